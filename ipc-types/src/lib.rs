@@ -1,0 +1,17 @@
+//! The qpick message contract: every type, service name, unit and frame convention that
+//! crosses a process boundary, plus the thin transport layer that speaks it over iceoryx2.
+//!
+//! Units are SI (m, rad, s, N) unless a field's name says otherwise; frames are right-handed
+//! with z up (REP-103); the robot base frame is the world frame; the camera optical frame has
+//! z forward, x right and y down. Stamps are `CLOCK_MONOTONIC` nanoseconds.
+
+pub mod config;
+pub mod conventions;
+pub mod messages;
+pub mod services;
+pub mod time;
+pub mod transport;
+
+pub use config::Config;
+pub use conventions::*;
+pub use messages::*;
