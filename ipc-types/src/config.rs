@@ -127,6 +127,10 @@ pub struct RobotConfig {
     pub gripper_max_width_m: f64,
     /// Default squeeze force per finger (N).
     pub gripper_force_n: f64,
+    /// Flange → tool point distance along the flange z axis (m). The tool point is the centre
+    /// between the fingertips; the tool frame is the flange frame (DH frame 6) moved by this
+    /// along its z, and the fingers close along its x (sim-server's `fk` module documents it).
+    pub tool_length_m: f64,
 }
 
 impl Default for RobotConfig {
@@ -143,6 +147,7 @@ impl Default for RobotConfig {
             collision_force_limit_n: 150.0,
             gripper_max_width_m: 0.085,
             gripper_force_n: 20.0,
+            tool_length_m: 0.145,
         }
     }
 }
@@ -217,8 +222,10 @@ impl Default for WorkspaceConfig {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
-    /// Physics substeps per servo tick.
+    /// Solver substeps of each physics step (rapier's `num_solver_iterations`).
     pub substeps: u32,
+    /// Longest physics step (s): a servo tick is split into ⌈period / this⌉ physics steps.
+    pub physics_dt_max_s: f64,
     /// Contact stiffness natural frequency (Hz); rapier's default of 30 lets fingers sink.
     pub contact_natural_frequency_hz: f64,
     /// Pad–block friction coefficient.
@@ -239,6 +246,7 @@ impl Default for SimConfig {
     fn default() -> Self {
         Self {
             substeps: 4,
+            physics_dt_max_s: 1.0 / 240.0,
             contact_natural_frequency_hz: 240.0,
             finger_friction: 0.7,
             object_friction: 0.6,
@@ -354,6 +362,45 @@ pub struct ControllerConfig {
     pub autorun: bool,
     /// Seed of the exploration RNG.
     pub seed: u64,
+    /// What the episode loop does: learn, evaluate (greedy, no resets: stops when the
+    /// workspace is clear or after `max_consecutive_failures`), or nothing.
+    pub mode: ControllerMode,
+    /// Stop after this many transitions (0: run until terminated).
+    pub iterations: u64,
+    /// Iteration number of the first transition (resume); a transitions log that already
+    /// holds later iterations wins.
+    pub start_iteration: u64,
+    /// Append-only JSON-lines log of every transition, flushed before publishing (empty: none).
+    pub transitions_log: String,
+    /// Straight-line tool motion limits (planned; the joint limits are checked on top).
+    pub cartesian_speed_m_s: f64,
+    pub cartesian_acceleration_m_s2: f64,
+    pub cartesian_jerk_m_s3: f64,
+    /// Tool yaw rate limit during straight-line moves (rad/s).
+    pub cartesian_yaw_speed_rad_s: f64,
+    /// World z of the table surface (m); heightmap depth is measured from it.
+    pub table_height_m: f64,
+    /// Lowest the finger tips go above the table (m).
+    pub table_clearance_m: f64,
+    /// Objects the sim drops on a reset.
+    pub reset_object_count: u32,
+    /// Resend unacknowledged transitions after this long (s).
+    pub ack_timeout_s: f64,
+    /// Scene change between s and s′: more than `change_cells` cells changed by more than
+    /// `change_height_m`.
+    pub change_cells: u32,
+    pub change_height_m: f64,
+    /// Longest wait for the fingers to stop while closing or opening (s).
+    pub gripper_timeout_s: f64,
+}
+
+/// What the controller's episode loop does ([`ControllerConfig::mode`]).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerMode {
+    Train,
+    Eval,
+    Idle,
 }
 
 impl Default for ControllerConfig {
@@ -372,6 +419,21 @@ impl Default for ControllerConfig {
             frame_timeout_s: 5.0,
             autorun: true,
             seed: 11,
+            mode: ControllerMode::Train,
+            iterations: 0,
+            start_iteration: 0,
+            transitions_log: String::new(),
+            cartesian_speed_m_s: 0.5,
+            cartesian_acceleration_m_s2: 2.5,
+            cartesian_jerk_m_s3: 25.0,
+            cartesian_yaw_speed_rad_s: 2.0,
+            table_height_m: 0.0,
+            table_clearance_m: 0.008,
+            reset_object_count: 10,
+            ack_timeout_s: 2.0,
+            change_cells: 300,
+            change_height_m: 0.01,
+            gripper_timeout_s: 1.5,
         }
     }
 }
@@ -569,6 +631,8 @@ impl Config {
             "sim.contact_natural_frequency_hz",
             self.sim.contact_natural_frequency_hz,
         )?;
+        positive("sim.physics_dt_max_s", self.sim.physics_dt_max_s)?;
+        positive("robot.tool_length_m", self.robot.tool_length_m)?;
         positive("sim.finger_friction", self.sim.finger_friction)?;
         positive("sim.object_friction", self.sim.object_friction)?;
         positive("sim.object_density_kg_m3", self.sim.object_density_kg_m3)?;

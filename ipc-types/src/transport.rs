@@ -8,6 +8,7 @@ use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
+use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -55,6 +56,44 @@ pub fn iceoryx_config(prefix: &str) -> Result<Config, TransportError> {
     config.global.prefix =
         FileName::new(file_prefix.as_bytes()).map_err(|e| ice("config", &file_prefix, e))?;
     Ok(config)
+}
+
+/// Names of the live iceoryx2 nodes of a deployment (empty: the prefix is free).
+pub fn alive_nodes(prefix: &str) -> Result<Vec<String>, TransportError> {
+    let config = iceoryx_config(prefix)?;
+    let mut names = Vec::new();
+    Node::<Svc>::list(&config, |state| {
+        if let NodeState::Alive(view) = state {
+            let name = view
+                .details()
+                .as_ref()
+                .map(|d| d.name().as_str().to_string())
+                .unwrap_or_else(|| "<unnamed>".into());
+            names.push(name);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| ice("node list", prefix, e))?;
+    Ok(names)
+}
+
+/// Removes what a deployment leaves behind once all of its processes have stopped: dead nodes'
+/// resources and the per-prefix global management segment (iceoryx2 keeps it by design).
+/// Call only when no process of the deployment runs any more.
+pub fn remove_deployment_residue(prefix: &str) -> Result<(), TransportError> {
+    let config = iceoryx_config(prefix)?;
+    Node::<Svc>::list(&config, |state| {
+        if let NodeState::Dead(view) = state {
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| ice("node list", prefix, e))?;
+    // SAFETY: the caller guarantees no process of this deployment (this iceoryx2 domain,
+    // selected by its file prefix) is running.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Svc>(&config) }
+        .map_err(|e| ice("remove global segment", prefix, e))?;
+    Ok(())
 }
 
 /// One process's connection to a deployment: its iceoryx2 node and the prefix.

@@ -1,1 +1,2 @@
-
+pub mod fk;
+pub mod render;

@@ -1,1 +1,6 @@
+//! The `qpick` command-line tool: supervisor, config check, benchmarks and the experiment
+//! commands. The binary in `main.rs` only parses arguments and calls in here.
 
+pub mod bench;
+pub mod cli;
+pub mod supervisor;

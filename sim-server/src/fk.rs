@@ -1,0 +1,187 @@
+//! UR5 forward kinematics (standard DH) and the gripper's tool frame.
+//!
+//! # Frames
+//! * World = robot base frame (DH frame 0), z up; the base stands on the table top (z = 0).
+//! * Flange = DH frame 6. The gripper is mounted on it without rotation: the **tool frame** is
+//!   the flange frame translated by [`TOOL_OFFSET_FROM_FLANGE_M`] along the flange z axis
+//!   (`robot.tool_length_m` in the config carries the same number for the controller).
+//!   The tool point is the centre between the two fingertips.
+//! * The fingers close along the **tool x axis** (= flange x axis); tool z is the approach
+//!   direction (from the flange toward the fingertips).
+//!
+//! # Gripper yaw and joint 6
+//! For a gripper pointing straight down (tool z = world −z) the gripper yaw is the angle of
+//! the closing axis (tool x) in the world x–y plane: `yaw = atan2(x_tool.y, x_tool.x)`, the
+//! convention of `ipc_types::closing_axis` (yaw 0 → fingers close along world x). A parallel
+//! jaw is symmetric, so yaw and yaw + π are the same grasp.
+//!
+//! On the pointing-down family of the UR5 (q5 = −π/2 and q2 + q3 + q4 = −π/2, i.e. the
+//! wrist-3 axis vertical), tool x works out to (−sin(q1 − q6), cos(q1 − q6), 0), hence
+//!
+//! ```text
+//! yaw = q1 − q6 + π/2        q6 = q1 + π/2 − yaw        (mod π for the symmetric jaw)
+//! ```
+//!
+//! At the home pose (q1 = 0, q6 = 0) the fingers close along world y (yaw π/2); yaw 0 needs
+//! q6 = q1 + π/2. Verified by `yaw_is_q1_minus_q6_plus_half_pi`.
+
+use nalgebra::{Isometry3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+/// Flange → tool point (centre between the fingertips) along the flange z axis (m).
+pub const TOOL_OFFSET_FROM_FLANGE_M: f64 = 0.145;
+
+/// Standard DH parameters of one robot: `(d, a, alpha)` per joint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DhParams {
+    pub d: [f64; 6],
+    pub a: [f64; 6],
+    pub alpha: [f64; 6],
+}
+
+const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
+
+/// UR5 (CB3).
+pub const UR5_DH: DhParams = DhParams {
+    d: [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823],
+    a: [0.0, -0.425, -0.39225, 0.0, 0.0, 0.0],
+    alpha: [HALF_PI, 0.0, 0.0, HALF_PI, -HALF_PI, 0.0],
+};
+
+/// UR5e.
+pub const UR5E_DH: DhParams = DhParams {
+    d: [0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996],
+    a: [0.0, -0.425, -0.3922, 0.0, 0.0, 0.0],
+    alpha: [HALF_PI, 0.0, 0.0, HALF_PI, -HALF_PI, 0.0],
+};
+
+impl DhParams {
+    pub fn for_model(model: ipc_types::config::RobotModel) -> DhParams {
+        match model {
+            ipc_types::config::RobotModel::Ur5 => UR5_DH,
+            ipc_types::config::RobotModel::Ur5e => UR5E_DH,
+        }
+    }
+
+    /// One DH transform `Rz(θ) Tz(d) Tx(a) Rx(α)`.
+    pub fn link_transform(&self, i: usize, theta: f64) -> Isometry3<f64> {
+        let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta);
+        let rx = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), self.alpha[i]);
+        Isometry3::from_parts(Translation3::identity(), rz)
+            * Isometry3::translation(self.a[i], 0.0, self.d[i])
+            * Isometry3::from_parts(Translation3::identity(), rx)
+    }
+
+    /// World poses of DH frames 1..=6 (index 5 is the flange).
+    pub fn frames(&self, q: &[f64; 6]) -> [Isometry3<f64>; 6] {
+        let mut out = [Isometry3::identity(); 6];
+        let mut t = Isometry3::identity();
+        for i in 0..6 {
+            t *= self.link_transform(i, q[i]);
+            out[i] = t;
+        }
+        out
+    }
+
+    /// The origin of frame i−1 expressed in frame i (constant: independent of θi).
+    pub fn parent_origin_in_frame(&self, i: usize) -> Point3<f64> {
+        let rx = Rotation3::from_axis_angle(&Vector3::x_axis(), -self.alpha[i]);
+        rx * Point3::new(-self.a[i], 0.0, -self.d[i])
+    }
+
+    /// World pose of the flange.
+    pub fn flange(&self, q: &[f64; 6]) -> Isometry3<f64> {
+        self.frames(q)[5]
+    }
+}
+
+/// World pose of the tool frame for a flange pose and tool length.
+pub fn tool_from_flange(flange: &Isometry3<f64>, tool_length_m: f64) -> Isometry3<f64> {
+    flange * Isometry3::translation(0.0, 0.0, tool_length_m)
+}
+
+/// Gripper yaw (rad, in (−π, π]) of a tool pose: the angle of its closing axis (tool x)
+/// projected on the world x–y plane.
+pub fn gripper_yaw(tool: &Isometry3<f64>) -> f64 {
+    let x = tool.rotation * Vector3::x();
+    x.y.atan2(x.x)
+}
+
+/// A pose as a row-major 4 × 4 matrix.
+pub fn to_row_major(pose: &Isometry3<f64>) -> [f64; 16] {
+    let m: Matrix4<f64> = pose.to_homogeneous();
+    let mut out = [0.0; 16];
+    for r in 0..4 {
+        for c in 0..4 {
+            out[r * 4 + c] = m[(r, c)];
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn zero_pose_is_stretched_along_minus_x() {
+        // At q = 0 the UR5 lies stretched along −x: x = a2 + a3, y = −(d4 + d6), z = d1 − d5.
+        let f = UR5_DH.flange(&[0.0; 6]);
+        let p = f.translation.vector;
+        assert!((p.x - (-0.425 - 0.39225)).abs() < 1e-9, "{p}");
+        assert!((p.y - (-(0.10915 + 0.0823))).abs() < 1e-9, "{p}");
+        assert!((p.z - (0.089159 - 0.09465)).abs() < 1e-9, "{p}");
+    }
+
+    #[test]
+    fn parent_origin_matches_frames() {
+        let q = [0.3, -1.1, 1.4, -0.7, -1.2, 0.5];
+        let frames = UR5_DH.frames(&q);
+        for i in 1..6 {
+            let expected = frames[i - 1].translation.vector;
+            let got = frames[i] * UR5_DH.parent_origin_in_frame(i);
+            assert!((got.coords - expected).norm() < 1e-9, "link {i}");
+        }
+        let got = frames[0] * UR5_DH.parent_origin_in_frame(0);
+        assert!(got.coords.norm() < 1e-9);
+    }
+
+    #[test]
+    fn yaw_is_q1_minus_q6_plus_half_pi() {
+        for (q1, q6) in [(0.0, 0.0), (0.4, 0.0), (0.0, 0.7), (-0.3, 1.2), (1.0, -0.5)] {
+            for (q2, q3) in [(-PI / 2.0, PI / 2.0), (-1.2, 1.8), (-0.8, 1.1)] {
+                let q4 = -PI / 2.0 - q2 - q3;
+                let q = [q1, q2, q3, q4, -PI / 2.0, q6];
+                let tool = tool_from_flange(&UR5_DH.flange(&q), TOOL_OFFSET_FROM_FLANGE_M);
+                let z = tool.rotation * Vector3::z();
+                assert!((z - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-9, "points down");
+                let yaw = gripper_yaw(&tool);
+                let d = (yaw - (q1 - q6 + PI / 2.0)).rem_euclid(2.0 * PI);
+                assert!(d < 1e-9 || (2.0 * PI - d) < 1e-9, "yaw {yaw} q1 {q1} q6 {q6}");
+            }
+        }
+    }
+
+    #[test]
+    fn home_points_down_with_yaw_half_pi() {
+        let home = ipc_types::config::RobotConfig::default().home_joint_positions_rad;
+        let tool = tool_from_flange(&UR5_DH.flange(&home), TOOL_OFFSET_FROM_FLANGE_M);
+        let z = tool.rotation * Vector3::z();
+        assert!(z.z < -0.999, "{z}");
+        assert!((gripper_yaw(&tool) - PI / 2.0).abs() < 1e-9);
+        // yaw 0: fingers close along world x.
+        let mut q = home;
+        q[5] = q[0] + PI / 2.0;
+        let tool = tool_from_flange(&UR5_DH.flange(&q), TOOL_OFFSET_FROM_FLANGE_M);
+        let x = tool.rotation * Vector3::x();
+        assert!((x - Vector3::x()).norm() < 1e-9, "{x}");
+    }
+
+    #[test]
+    fn tool_constant_matches_config_default() {
+        assert_eq!(
+            ipc_types::config::RobotConfig::default().tool_length_m,
+            TOOL_OFFSET_FROM_FLANGE_M
+        );
+    }
+}

@@ -1,0 +1,280 @@
+//! `qpick bench`: the benchmark suite as one command, printing a stable table (or `--json`)
+//! of each figure beside its baseline as a ratio. The micro benchmarks also exist as criterion
+//! benches in the crates; this command is the whole-system view with the same code paths.
+
+use std::io::{Read, Write};
+use std::os::unix::net::UnixStream;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use ipc_types::messages::{CameraTrigger, FrameHeader, FrameLayout};
+use ipc_types::services;
+use ipc_types::time::monotonic_ns;
+use ipc_types::transport::{self, write_bytes, Bus};
+use serde::Serialize;
+
+/// One row of the benchmark table.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
+pub struct BenchRow {
+    pub name: String,
+    pub median: f64,
+    pub p90: f64,
+    pub unit: String,
+    /// The row (or external peer) this one is compared with.
+    pub baseline: Option<String>,
+    /// `median / baseline median` (below 1: faster than the baseline).
+    pub ratio: Option<f64>,
+}
+
+/// Summary statistics of repeated samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stats {
+    pub median: f64,
+    pub p90: f64,
+}
+
+impl Stats {
+    pub fn of(samples: &mut [f64]) -> Stats {
+        assert!(!samples.is_empty(), "no samples");
+        samples.sort_by(|a, b| a.total_cmp(b));
+        let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize];
+        Stats {
+            median: at(0.5),
+            p90: at(0.9),
+        }
+    }
+}
+
+/// Times `f` `n` times after `warmup` runs; samples in microseconds.
+pub fn time_us(warmup: usize, n: usize, mut f: impl FnMut() -> Result<()>) -> Result<Stats> {
+    for _ in 0..warmup {
+        f()?;
+    }
+    let mut samples = Vec::with_capacity(n);
+    for _ in 0..n {
+        let t = Instant::now();
+        f()?;
+        samples.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    Ok(Stats::of(&mut samples))
+}
+
+pub fn row(name: &str, stats: Stats, unit: &str, baseline: Option<(&str, Stats)>) -> BenchRow {
+    BenchRow {
+        name: name.into(),
+        median: stats.median,
+        p90: stats.p90,
+        unit: unit.into(),
+        baseline: baseline.map(|(n, _)| n.to_string()),
+        ratio: baseline.map(|(_, b)| stats.median / b.median),
+    }
+}
+
+/// Prints rows as the stable table format (also used in BENCHMARKS.md).
+pub fn format_table(rows: &[BenchRow]) -> String {
+    let mut out = format!(
+        "| {:<34} | {:>12} | {:>12} | {:<6} | {:<26} | {:>8} |\n|{}|{}|{}|{}|{}|{}|\n",
+        "name", "median", "p90", "unit", "baseline", "ratio",
+        "-".repeat(36), "-".repeat(14), "-".repeat(14), "-".repeat(8), "-".repeat(28), "-".repeat(10)
+    );
+    for r in rows {
+        out.push_str(&format!(
+            "| {:<34} | {:>12.3} | {:>12.3} | {:<6} | {:<26} | {:>8} |\n",
+            r.name,
+            r.median,
+            r.p90,
+            r.unit,
+            r.baseline.as_deref().unwrap_or("-"),
+            r.ratio.map_or("-".to_string(), |x| format!("{x:.3}"))
+        ));
+    }
+    out
+}
+
+const FRAME_W: usize = 640;
+const FRAME_H: usize = 480;
+
+/// IPC latency of a 640×480 RGB-D frame (2.15 MB) to another process, beside a memcpy of the
+/// same bytes and a Unix-socket transfer of them.
+pub fn ipc_rows(samples: usize) -> Result<Vec<BenchRow>> {
+    let layout = FrameLayout::new(FRAME_W, FRAME_H);
+    let bytes = layout.total_len;
+    let src = vec![7u8; bytes];
+    let mut dst = vec![0u8; bytes];
+    let memcpy = time_us(20, samples, || {
+        dst.copy_from_slice(std::hint::black_box(&src));
+        std::hint::black_box(&dst);
+        Ok(())
+    })?;
+
+    let unix = unix_socket_us(&src, samples)?;
+    let ipc = iceoryx_frame_us(layout, samples)?;
+    let mb = bytes as f64 / 1e6;
+    Ok(vec![
+        row(&format!("ipc_frame_{mb:.2}MB_send_to_receive"), ipc, "us", Some(("unix_socket_same_bytes", unix))),
+        row(&format!("ipc_frame_{mb:.2}MB_vs_memcpy"), ipc, "us", Some(("memcpy_same_bytes", memcpy))),
+        row("unix_socket_same_bytes", unix, "us", Some(("memcpy_same_bytes", memcpy))),
+        row("memcpy_same_bytes", memcpy, "us", None),
+    ])
+}
+
+fn unix_socket_us(src: &[u8], samples: usize) -> Result<Stats> {
+    let (mut a, mut b) = UnixStream::pair()?;
+    let len = src.len();
+    let reader = std::thread::spawn(move || -> std::io::Result<()> {
+        let mut buf = vec![0u8; len];
+        loop {
+            match b.read_exact(&mut buf) {
+                Ok(()) => b.write_all(&[1])?,
+                Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Ok(()),
+                Err(e) => return Err(e),
+            }
+        }
+    });
+    let mut ack = [0u8; 1];
+    let stats = time_us(5, samples, || {
+        a.write_all(src)?;
+        a.read_exact(&mut ack)?;
+        Ok(())
+    })?;
+    drop(a);
+    reader
+        .join()
+        .map_err(|_| anyhow::anyhow!("unix socket reader panicked"))??;
+    Ok(stats)
+}
+
+/// One-way latency measured by the receiving process: its receive stamp minus the sender's
+/// stamp taken right before `send()` (one monotonic clock on one host).
+fn iceoryx_frame_us(layout: FrameLayout, samples: usize) -> Result<Stats> {
+    let prefix = format!("qpickbench{}", std::process::id());
+    let exe = std::env::current_exe()?;
+    let bus = Bus::open(&prefix, "bench-sender")?;
+    let frames = bus.slice_outbox::<FrameHeader>(&services::CAMERA_FRAME, layout.total_len)?;
+    let replies = bus.inbox::<CameraTrigger>(&services::CAMERA_TRIGGER)?;
+    let mut child = Command::new(exe)
+        .args(["__bench-echo", "--prefix", &prefix])
+        .stdin(Stdio::null())
+        .spawn()
+        .context("cannot start the IPC echo process")?;
+    let fill = vec![3u8; layout.total_len];
+    let result = (|| -> Result<Stats> {
+        // Wait until the echo process subscribed.
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let mut id = 0u64;
+        loop {
+            id += 1;
+            send_frame(&frames, &fill, id)?;
+            if replies.receive_timeout(Duration::from_millis(100))?.is_some() {
+                break;
+            }
+            if Instant::now() > deadline {
+                bail!("IPC echo process did not answer within 10 s");
+            }
+        }
+        while replies.receive_timeout(Duration::from_millis(50))?.is_some() {}
+        let mut lat = Vec::with_capacity(samples);
+        for _ in 0..samples + 5 {
+            id += 1;
+            send_frame(&frames, &fill, id)?;
+            let reply = replies
+                .receive_timeout(Duration::from_secs(2))?
+                .context("IPC echo process stopped answering")?;
+            lat.push(reply.stamp_ns as f64 / 1e3);
+        }
+        Ok(Stats::of(&mut lat[5..]))
+    })();
+    let _ = child.kill();
+    let _ = child.wait();
+    drop(frames);
+    drop(replies);
+    drop(bus);
+    let _ = transport::remove_deployment_residue(&prefix);
+    result
+}
+
+fn send_frame(
+    frames: &transport::SliceOutbox<FrameHeader>,
+    fill: &[u8],
+    id: u64,
+) -> Result<()> {
+    let header = FrameHeader {
+        frame_id: id,
+        ..Default::default()
+    };
+    frames.send_with::<transport::TransportError>(header, fill.len(), |h, out| {
+        write_bytes(out, fill);
+        h.stamps.frame_published_ns = monotonic_ns();
+        Ok(())
+    })?;
+    Ok(())
+}
+
+/// The hidden echo process of the IPC benchmark: answers each frame with its one-way latency.
+pub fn bench_echo(prefix: &str) -> Result<()> {
+    let bus = Bus::open(prefix, "bench-echo")?;
+    let frames = bus.slice_inbox::<FrameHeader>(&services::CAMERA_FRAME)?;
+    let replies = bus.outbox::<CameraTrigger>(&services::CAMERA_TRIGGER)?;
+    let waitset = bus.waitset()?;
+    let guard = waitset.attach_notification(frames.listener())?;
+    waitset.wait_and_process(|id| {
+        if id.has_event_from(&guard) {
+            frames.drain_events();
+            while let Ok(Some(sample)) = frames.receive() {
+                let latency = monotonic_ns().saturating_sub(sample.user_header().stamps.frame_published_ns);
+                // Touch the payload like a consumer would read its first row.
+                std::hint::black_box(sample.payload().first());
+                let _ = replies.send(CameraTrigger {
+                    trigger_id: sample.user_header().frame_id,
+                    stamp_ns: latency,
+                });
+            }
+        }
+        iceoryx2::prelude::CallbackProgression::Continue
+    })?;
+    Ok(())
+}
+
+/// Rows for the whole suite that exists so far.
+pub fn run_suite(quick: bool) -> Result<Vec<BenchRow>> {
+    let n = if quick { 50 } else { 300 };
+    ipc_rows(n)
+}
+
+pub fn write_json(rows: &[BenchRow], out: &mut impl Write) -> Result<()> {
+    serde_json::to_writer_pretty(&mut *out, rows)?;
+    writeln!(out)?;
+    Ok(())
+}
+
+/// Reads a JSON bench output (for comparisons against BENCHMARKS.md).
+pub fn read_json(path: &Path) -> Result<Vec<BenchRow>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not a qpick bench JSON array", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stats_pick_median_and_p90() {
+        let mut v: Vec<f64> = (1..=10).map(f64::from).rev().collect();
+        let s = Stats::of(&mut v);
+        assert_eq!(s.median, 6.0);
+        assert_eq!(s.p90, 9.0);
+    }
+
+    #[test]
+    fn table_has_stable_columns_and_ratio() {
+        let a = Stats { median: 2.0, p90: 3.0 };
+        let b = Stats { median: 4.0, p90: 5.0 };
+        let rows = vec![row("x", a, "us", Some(("y", b))), row("y", b, "us", None)];
+        let t = format_table(&rows);
+        assert!(t.starts_with("| name"));
+        assert!(t.contains("0.500"), "{t}");
+        assert_eq!(t.lines().count(), 4);
+    }
+}
