@@ -2,3 +2,7 @@
 //! grasp and place primitives, rewards and the episode loop.
 
 pub mod kinematics;
+pub mod trajectory;
+pub mod servo;
+pub mod primitives;
+pub mod episode;

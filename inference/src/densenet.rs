@@ -92,7 +92,13 @@ fn conv(
 // ---------------------------------------------------------------------------------------------
 
 /// Pads `x` along `dim` with `left`/`right` entries of a constant `value` (differentiable).
-pub fn pad_with_value(x: &Tensor, dim: usize, left: usize, right: usize, value: f64) -> Result<Tensor> {
+pub fn pad_with_value(
+    x: &Tensor,
+    dim: usize,
+    left: usize,
+    right: usize,
+    value: f64,
+) -> Result<Tensor> {
     if left == 0 && right == 0 {
         return Ok(x.clone());
     }
@@ -112,7 +118,13 @@ pub fn pad_with_value(x: &Tensor, dim: usize, left: usize, right: usize, value: 
 
 /// `x[.., start + i*stride, ..]` for `i in 0..count` along `dim` (differentiable).
 /// Requires `start + count * stride <= x.dim(dim)`.
-fn strided_slice(x: &Tensor, dim: usize, start: usize, count: usize, stride: usize) -> Result<Tensor> {
+fn strided_slice(
+    x: &Tensor,
+    dim: usize,
+    start: usize,
+    count: usize,
+    stride: usize,
+) -> Result<Tensor> {
     let x = x.narrow(dim, start, count * stride)?;
     if stride == 1 {
         return Ok(x);
@@ -120,7 +132,9 @@ fn strided_slice(x: &Tensor, dim: usize, start: usize, count: usize, stride: usi
     let mut split = x.dims().to_vec();
     split[dim] = count;
     split.insert(dim + 1, stride);
-    x.reshape(split.as_slice())?.narrow(dim + 1, 0, 1)?.squeeze(dim + 1)
+    x.reshape(split.as_slice())?
+        .narrow(dim + 1, 0, 1)?
+        .squeeze(dim + 1)
 }
 
 /// Output length of a pooling window over `len` (floor mode, as PyTorch).
@@ -134,7 +148,13 @@ fn pool_out_len(len: usize, kernel: usize, stride: usize, padding: usize) -> Res
 }
 
 /// Max over `kernel` strided slices along `dim` of an already padded tensor.
-fn max_pool_1d(xp: &Tensor, dim: usize, kernel: usize, stride: usize, out: usize) -> Result<Tensor> {
+fn max_pool_1d(
+    xp: &Tensor,
+    dim: usize,
+    kernel: usize,
+    stride: usize,
+    out: usize,
+) -> Result<Tensor> {
     let mut acc = strided_slice(xp, dim, 0, out, stride)?;
     for k in 1..kernel {
         acc = acc.maximum(&strided_slice(xp, dim, k, out, stride)?)?;
@@ -198,7 +218,10 @@ pub fn upsample_bilinear2d(x: &Tensor, out_h: usize, out_w: usize) -> Result<Ten
     // (N, h, w) · (w, out_w) → (N, h, out_w)
     let y = x.broadcast_matmul(&mwt)?;
     // (out_h, h) · (N, h, out_w) → (N, out_h, out_w)
-    let y = mh.broadcast_left(b * c)?.contiguous()?.matmul(&y.contiguous()?)?;
+    let y = mh
+        .broadcast_left(b * c)?
+        .contiguous()?
+        .matmul(&y.contiguous()?)?;
     y.reshape((b, c, out_h, out_w))
 }
 
@@ -207,7 +230,9 @@ pub fn upsample_bilinear2d(x: &Tensor, out_h: usize, out_w: usize) -> Result<Ten
 pub fn avg_pool2x2(x: &Tensor) -> Result<Tensor> {
     let (_b, _c, h, w) = x.dims4()?;
     if h % 2 != 0 || w % 2 != 0 {
-        candle_core::bail!("avg_pool2x2 needs even sizes, got {h}×{w} (pad the input to a multiple of 32)");
+        candle_core::bail!(
+            "avg_pool2x2 needs even sizes, got {h}×{w} (pad the input to a multiple of 32)"
+        );
     }
     x.avg_pool2d(2)
 }
@@ -263,8 +288,11 @@ impl DenseLayer {
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        let y = self.conv1.forward(&self.norm1.forward_t(x, train)?.relu()?)?;
-        self.conv2.forward(&self.norm2.forward_t(&y, train)?.relu()?)
+        let y = self
+            .conv1
+            .forward(&self.norm1.forward_t(x, train)?.relu()?)?;
+        self.conv2
+            .forward(&self.norm2.forward_t(&y, train)?.relu()?)
     }
 }
 
@@ -300,7 +328,15 @@ struct Trunk {
 
 impl Trunk {
     fn new(vb: VarBuilder, in_channels: usize) -> Result<Self> {
-        let conv0 = conv(vb.pp("conv0"), in_channels, NUM_INIT_FEATURES, 7, 2, 3, false)?;
+        let conv0 = conv(
+            vb.pp("conv0"),
+            in_channels,
+            NUM_INIT_FEATURES,
+            7,
+            2,
+            3,
+            false,
+        )?;
         let norm0 = batch_norm(NUM_INIT_FEATURES, bn_config(), vb.pp("norm0"))?;
         let mut c = NUM_INIT_FEATURES;
         let mut blocks = Vec::new();
@@ -314,7 +350,11 @@ impl Trunk {
             }
             blocks.push(layers);
             if i + 1 < BLOCK_CONFIG.len() {
-                transitions.push(Transition::new(vb.pp(format!("transition{}", i + 1)), c, c / 2)?);
+                transitions.push(Transition::new(
+                    vb.pp(format!("transition{}", i + 1)),
+                    c,
+                    c / 2,
+                )?);
                 c /= 2;
             }
         }
@@ -330,7 +370,10 @@ impl Trunk {
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        let x = self.norm0.forward_t(&self.conv0.forward(x)?, train)?.relu()?;
+        let x = self
+            .norm0
+            .forward_t(&self.conv0.forward(x)?, train)?
+            .relu()?;
         let mut x = max_pool2d(&x, 3, 2, 1)?;
         for (i, layers) in self.blocks.iter().enumerate() {
             for layer in layers {
@@ -367,8 +410,12 @@ impl Head {
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        let x = self.norm0.forward_t(&self.conv0.forward(x)?.relu()?, train)?;
-        let x = self.norm1.forward_t(&self.conv1.forward(&x)?.relu()?, train)?;
+        let x = self
+            .norm0
+            .forward_t(&self.conv0.forward(x)?.relu()?, train)?;
+        let x = self
+            .norm1
+            .forward_t(&self.conv1.forward(&x)?.relu()?, train)?;
         self.conv2.forward(&x)
     }
 }
@@ -417,7 +464,10 @@ impl QNetwork for DenseNet121QNet {
     fn forward(&self, input: &Tensor, train: bool) -> Result<Tensor> {
         let (_b, c, h, w) = input.dims4()?;
         if c != 4 {
-            candle_core::bail!("DenseNet121QNet expects (B, 4, H, W) input, got {:?}", input.dims());
+            candle_core::bail!(
+                "DenseNet121QNet expects (B, 4, H, W) input, got {:?}",
+                input.dims()
+            );
         }
         if h == 0 || w == 0 {
             candle_core::bail!("DenseNet121QNet: empty input {:?}", input.dims());
@@ -425,7 +475,9 @@ impl QNetwork for DenseNet121QNet {
         // Pad to a multiple of the trunk stride (bottom/right, zeros).
         let hp = h.div_ceil(TRUNK_STRIDE) * TRUNK_STRIDE;
         let wp = w.div_ceil(TRUNK_STRIDE) * TRUNK_STRIDE;
-        let x = input.pad_with_zeros(2, 0, hp - h)?.pad_with_zeros(3, 0, wp - w)?;
+        let x = input
+            .pad_with_zeros(2, 0, hp - h)?
+            .pad_with_zeros(3, 0, wp - w)?;
         let color = self.color_block.forward(&x.narrow(1, 0, 3)?, train)?;
         let x = match &self.depth_block {
             Some(depth_block) => {

@@ -2,5 +2,19 @@
 
 pub mod backbone;
 pub mod densenet;
+pub mod light;
+pub mod model;
+pub mod ops;
+pub mod optim;
+pub mod rotation;
 
 pub use backbone::QNetwork;
+pub use model::{HeightmapData, HeightmapRef, QMaps, QModel};
+
+/// The `densenet121` backbone behind the pinned interface.
+pub(crate) fn densenet_backbone(
+    vb: candle_nn::VarBuilder,
+    use_depth: bool,
+) -> anyhow::Result<Box<dyn QNetwork>> {
+    Ok(Box::new(densenet::DenseNet121QNet::new(vb, use_depth)?))
+}

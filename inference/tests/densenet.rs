@@ -13,9 +13,10 @@ use inference::densenet::{
 use inference::QNetwork;
 use rand::{Rng, SeedableRng};
 
+/// torchvision 0.29's DenseNet-121 `state_dict` listing (a copy of shared/data's, committed so
+/// that a clean clone tests against it).
 fn tsv_path() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data/densenet121_torchvision_params.tsv")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/densenet121_torchvision_params.tsv")
 }
 
 /// torchvision's state_dict entries: name → (dtype, shape).
@@ -102,12 +103,19 @@ fn trunk_names_and_shapes_match_torchvision() {
         let ours = var_shapes(&varmap, "features.");
         let names_ours: Vec<_> = ours.keys().collect();
         let names_tv: Vec<_> = expected.keys().collect();
-        assert_eq!(names_ours, names_tv, "trunk names differ (use_depth={use_depth})");
+        assert_eq!(
+            names_ours, names_tv,
+            "trunk names differ (use_depth={use_depth})"
+        );
         for (name, shape) in &expected {
             if name == STEM_CONV {
                 assert_eq!(shape, &vec![64, 3, 7, 7]);
                 let c_in = if use_depth { 4 } else { 3 };
-                assert_eq!(ours[name], vec![64, c_in, 7, 7], "stem (use_depth={use_depth})");
+                assert_eq!(
+                    ours[name],
+                    vec![64, c_in, 7, 7],
+                    "stem (use_depth={use_depth})"
+                );
             } else {
                 assert_eq!(&ours[name], shape, "{name}");
             }
@@ -149,12 +157,27 @@ fn loads_a_torchvision_named_subset() {
         &[
             (STEM_CONV, stem.clone()),
             ("features.norm0.weight", norm0_w.clone()),
-            ("features.norm0.num_batches_tracked", Tensor::new(7i64, &dev).unwrap()),
-            ("features.denseblock1.denselayer1.conv1.weight", l1_conv1.clone()),
+            (
+                "features.norm0.num_batches_tracked",
+                Tensor::new(7i64, &dev).unwrap(),
+            ),
+            (
+                "features.denseblock1.denselayer1.conv1.weight",
+                l1_conv1.clone(),
+            ),
             // f16 in the file is converted to the VarMap's f32.
-            ("features.norm5.running_var", norm5_var.to_dtype(DType::F16).unwrap()),
-            ("classifier.bias", Tensor::zeros(1000, DType::F32, &dev).unwrap()),
-            ("head.conv0.weight", Tensor::zeros((256, 1024, 3, 3), DType::F32, &dev).unwrap()),
+            (
+                "features.norm5.running_var",
+                norm5_var.to_dtype(DType::F16).unwrap(),
+            ),
+            (
+                "classifier.bias",
+                Tensor::zeros(1000, DType::F32, &dev).unwrap(),
+            ),
+            (
+                "head.conv0.weight",
+                Tensor::zeros((256, 1024, 3, 3), DType::F32, &dev).unwrap(),
+            ),
         ],
         "subset.safetensors",
     );
@@ -186,14 +209,23 @@ fn loads_a_torchvision_named_subset() {
     assert_eq!(to_vec(&got_stem.narrow(1, 0, 3).unwrap()), to_vec(&stem));
     let mean = stem.mean_keepdim(1).unwrap();
     assert_eq!(to_vec(&got_stem.narrow(1, 3, 1).unwrap()), to_vec(&mean));
-    assert_eq!(to_vec(&get_var(&varmap, "features.norm0.weight")), to_vec(&norm0_w));
     assert_eq!(
-        to_vec(&get_var(&varmap, "features.denseblock1.denselayer1.conv1.weight")),
+        to_vec(&get_var(&varmap, "features.norm0.weight")),
+        to_vec(&norm0_w)
+    );
+    assert_eq!(
+        to_vec(&get_var(
+            &varmap,
+            "features.denseblock1.denselayer1.conv1.weight"
+        )),
         to_vec(&l1_conv1)
     );
     let v5 = to_vec(&get_var(&varmap, "features.norm5.running_var"));
     let v5_expected = to_vec(&norm5_var);
-    assert!(v5.iter().zip(&v5_expected).all(|(a, b)| (a - b).abs() < 2e-3 * b.abs()));
+    assert!(v5
+        .iter()
+        .zip(&v5_expected)
+        .all(|(a, b)| (a - b).abs() < 2e-3 * b.abs()));
     // The head is not the loader's business.
     assert_eq!(to_vec(&get_var(&varmap, "head.conv0.weight")), head_before);
 
@@ -212,7 +244,10 @@ fn wrong_shape_errors_naming_the_tensor_and_writes_nothing() {
     let bad = "features.denseblock2.denselayer3.norm1.weight";
     let path = write_safetensors(
         &[
-            ("features.norm0.weight", Tensor::ones(64, DType::F32, &dev).unwrap()),
+            (
+                "features.norm0.weight",
+                Tensor::ones(64, DType::F32, &dev).unwrap(),
+            ),
             (bad, Tensor::ones(100, DType::F32, &dev).unwrap()),
         ],
         "wrong_shape.safetensors",
@@ -225,11 +260,17 @@ fn wrong_shape_errors_naming_the_tensor_and_writes_nothing() {
 
     // A stem with the wrong spatial size is not "adapted".
     let path = write_safetensors(
-        &[(STEM_CONV, Tensor::ones((64, 3, 5, 5), DType::F32, &dev).unwrap())],
+        &[(
+            STEM_CONV,
+            Tensor::ones((64, 3, 5, 5), DType::F32, &dev).unwrap(),
+        )],
         "wrong_stem.safetensors",
     );
     let msg = format!("{:#}", load_pretrained(&varmap, &path).unwrap_err());
-    assert!(msg.contains(STEM_CONV) && msg.contains("[64, 3, 5, 5]"), "{msg}");
+    assert!(
+        msg.contains(STEM_CONV) && msg.contains("[64, 3, 5, 5]"),
+        "{msg}"
+    );
 
     // Not a safetensors file.
     let path = std::env::temp_dir().join(format!("qpick-densenet-garbage-{}", std::process::id()));
@@ -251,18 +292,33 @@ fn output_shape_running_stats_and_gradient_flow() {
     let x2 = Tensor::randn(0f32, 1.0, (2, 4, 40, 72), &dev).unwrap();
     assert_eq!(net.forward(&x2, false).unwrap().dims(), &[2, 1, 40, 72]);
     assert!(net
-        .forward(&Tensor::zeros((1, 3, 64, 64), DType::F32, &dev).unwrap(), false)
+        .forward(
+            &Tensor::zeros((1, 3, 64, 64), DType::F32, &dev).unwrap(),
+            false
+        )
         .is_err());
 
     // Train mode updates running statistics held in the VarMap.
     let rm_before = to_vec(&get_var(&varmap, "features.norm0.running_mean"));
     let rv_before = to_vec(&get_var(&varmap, "head.norm1.running_var"));
     let q = net.forward(&x, true).unwrap();
-    assert_ne!(to_vec(&get_var(&varmap, "features.norm0.running_mean")), rm_before);
-    assert_ne!(to_vec(&get_var(&varmap, "head.norm1.running_var")), rv_before);
+    assert_ne!(
+        to_vec(&get_var(&varmap, "features.norm0.running_mean")),
+        rm_before
+    );
+    assert_ne!(
+        to_vec(&get_var(&varmap, "head.norm1.running_var")),
+        rv_before
+    );
 
     // Gradient at one pixel reaches the residual blocks, the stem and the head.
-    let loss = q.narrow(2, 20, 1).unwrap().narrow(3, 33, 1).unwrap().sum_all().unwrap();
+    let loss = q
+        .narrow(2, 20, 1)
+        .unwrap()
+        .narrow(3, 33, 1)
+        .unwrap()
+        .sum_all()
+        .unwrap();
     let grads = loss.backward().unwrap();
     for name in [
         "color_block.conv1.weight",
@@ -273,17 +329,28 @@ fn output_shape_running_stats_and_gradient_flow() {
         "head.conv2.bias",
     ] {
         let v = get_var(&varmap, name);
-        let g = grads.get(&v).unwrap_or_else(|| panic!("no gradient for {name}"));
+        let g = grads
+            .get(&v)
+            .unwrap_or_else(|| panic!("no gradient for {name}"));
         let norm: f64 = to_vec(g).iter().map(|x| x * x).sum();
         assert!(norm > 0.0 && norm.is_finite(), "{name}: |g|² = {norm}");
     }
     // Running statistics are not trained.
-    assert!(grads.get(&get_var(&varmap, "features.norm0.running_mean")).is_none());
+    assert!(grads
+        .get(&get_var(&varmap, "features.norm0.running_mean"))
+        .is_none());
 
     // Colour-only variant ignores channel 3.
     let (_vm, net3) = build(false);
     let a = net3.forward(&x, false).unwrap();
-    let x_other_depth = Tensor::cat(&[&x.narrow(1, 0, 3).unwrap(), &x.narrow(1, 3, 1).unwrap().affine(3.0, 1.0).unwrap()], 1).unwrap();
+    let x_other_depth = Tensor::cat(
+        &[
+            &x.narrow(1, 0, 3).unwrap(),
+            &x.narrow(1, 3, 1).unwrap().affine(3.0, 1.0).unwrap(),
+        ],
+        1,
+    )
+    .unwrap();
     let b = net3.forward(&x_other_depth, false).unwrap();
     assert_eq!(to_vec(&a), to_vec(&b));
 }
@@ -304,7 +371,12 @@ fn check_gradient(f: &dyn Fn(&Tensor) -> Tensor, x0: &Tensor, seed: u64) {
     let y0 = f(x0);
     let w = rand_tensor(&mut rng, y0.dims());
     let loss = |x: &Tensor| -> f64 {
-        (f(x) * &w).unwrap().sum_all().unwrap().to_scalar::<f64>().unwrap()
+        (f(x) * &w)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar::<f64>()
+            .unwrap()
     };
     let var = Var::from_tensor(x0).unwrap();
     let l = (f(var.as_tensor()) * &w).unwrap().sum_all().unwrap();
@@ -374,8 +446,16 @@ fn max_pool_forward_matches_reference_and_gradient_matches_finite_differences() 
         let y = max_pool2d(&x, k, s, p).unwrap();
         let ho = (shape[2] + 2 * p - k) / s + 1;
         let wo = (shape[3] + 2 * p - k) / s + 1;
-        assert_eq!(y.dims(), &[shape[0], shape[1], ho, wo], "{shape:?} k{k} s{s} p{p}");
-        assert_eq!(to_vec(&y), naive_max_pool(&x, k, s, p), "{shape:?} k{k} s{s} p{p}");
+        assert_eq!(
+            y.dims(),
+            &[shape[0], shape[1], ho, wo],
+            "{shape:?} k{k} s{s} p{p}"
+        );
+        assert_eq!(
+            to_vec(&y),
+            naive_max_pool(&x, k, s, p),
+            "{shape:?} k{k} s{s} p{p}"
+        );
         check_gradient(&|t| max_pool2d(t, k, s, p).unwrap(), &x, 5);
     }
     // Agrees with candle's own where candle's is defined (k = s, no padding).
@@ -387,7 +467,12 @@ fn max_pool_forward_matches_reference_and_gradient_matches_finite_differences() 
     // The gradient of the stem's window sums to the upstream gradient (each output has one argmax).
     let x = rand_tensor(&mut rng, &[1, 1, 8, 8]);
     let v = Var::from_tensor(&x).unwrap();
-    let g = max_pool2d(v.as_tensor(), 3, 2, 1).unwrap().sum_all().unwrap().backward().unwrap();
+    let g = max_pool2d(v.as_tensor(), 3, 2, 1)
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .backward()
+        .unwrap();
     let total: f64 = to_vec(g.get(v.as_tensor()).unwrap()).iter().sum();
     assert!((total - 16.0).abs() < 1e-12, "{total}");
 }
@@ -397,7 +482,10 @@ fn bilinear_upsampling_matches_pytorch_convention_and_finite_differences() {
     // PyTorch: interpolate([[0, 1]], scale_factor=2, mode="bilinear") → [0, 0.25, 0.75, 1].
     let m = bilinear_matrix(2, 4);
     let row = |o: usize| m[o * 2] * 0.0 + m[o * 2 + 1] * 1.0;
-    assert_eq!((0..4).map(row).collect::<Vec<_>>(), vec![0.0, 0.25, 0.75, 1.0]);
+    assert_eq!(
+        (0..4).map(row).collect::<Vec<_>>(),
+        vec![0.0, 0.25, 0.75, 1.0]
+    );
     // Rows sum to 1.
     for (i, o) in [(7usize, 224usize), (3, 5), (4, 4), (5, 3)] {
         let m = bilinear_matrix(i, o);

@@ -98,8 +98,21 @@ pub fn remove_deployment_residue(prefix: &str) -> Result<(), TransportError> {
 
 /// One process's connection to a deployment: its iceoryx2 node and the prefix.
 pub struct Bus {
-    node: Node<Svc>,
+    node: std::mem::ManuallyDrop<Node<Svc>>,
     prefix: String,
+}
+
+impl Drop for Bus {
+    fn drop(&mut self) {
+        // SAFETY: the node is never used again after this point.
+        unsafe { std::mem::ManuallyDrop::drop(&mut self.node) };
+        // The last process of a deployment to leave removes what iceoryx2 keeps per domain.
+        if let Ok(alive) = alive_nodes(&self.prefix) {
+            if alive.is_empty() {
+                let _ = remove_deployment_residue(&self.prefix);
+            }
+        }
+    }
 }
 
 impl Bus {
@@ -114,7 +127,7 @@ impl Bus {
             .create::<Svc>()
             .map_err(|e| ice("node create", node_name, e))?;
         Ok(Bus {
-            node,
+            node: std::mem::ManuallyDrop::new(node),
             prefix: prefix.to_string(),
         })
     }

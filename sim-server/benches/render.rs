@@ -98,7 +98,10 @@ fn bench_render(c: &mut Criterion) {
         .map(|(mesh, pose)| RenderInstance { mesh, pose: *pose })
         .collect();
     let triangles: usize = scene.iter().map(|(m, _)| m.indices.len()).sum();
-    eprintln!("scene: {} instances, {triangles} triangles", instances.len());
+    eprintln!(
+        "scene: {} instances, {triangles} triangles",
+        instances.len()
+    );
     let mut renderer = Renderer::new(&CameraConfig::default());
     c.bench_function("render_640x480_table_30_blocks_arm", |b| {
         b.iter(|| {

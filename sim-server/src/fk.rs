@@ -118,6 +118,63 @@ pub fn to_row_major(pose: &Isometry3<f64>) -> [f64; 16] {
     out
 }
 
+/// Tool pose pointing straight down (tool z = world −z) at `(x, y, z)` with the fingers
+/// closing along yaw `yaw` (rad), per `ipc_types::closing_axis`.
+pub fn tool_pose_down(x: f64, y: f64, z: f64, yaw: f64) -> Isometry3<f64> {
+    let (s, c) = yaw.sin_cos();
+    let m = nalgebra::Matrix3::new(c, s, 0.0, s, -c, 0.0, 0.0, 0.0, -1.0);
+    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
+    Isometry3::from_parts(Translation3::new(x, y, z), rot)
+}
+
+/// Numerical inverse kinematics near `seed` (damped Gauss–Newton on the tool pose): for tests,
+/// benches and scene tooling. The controller has its own closed-form solver.
+pub fn ik_near(
+    dh: &DhParams,
+    tool_length_m: f64,
+    target: &Isometry3<f64>,
+    seed: [f64; 6],
+) -> Option<[f64; 6]> {
+    let error = |q: &[f64; 6]| -> nalgebra::Vector6<f64> {
+        let t = tool_from_flange(&dh.flange(q), tool_length_m);
+        let dp = target.translation.vector - t.translation.vector;
+        let dr = (target.rotation * t.rotation.inverse()).scaled_axis();
+        nalgebra::Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
+    };
+    let mut q = seed;
+    let mut lambda = 1e-3;
+    let mut e = error(&q);
+    for _ in 0..500 {
+        if e.norm() < 1e-10 {
+            return Some(q);
+        }
+        let mut jac = nalgebra::Matrix6::<f64>::zeros();
+        for j in 0..6 {
+            let mut qp = q;
+            qp[j] += 1e-7;
+            let col = (e - error(&qp)) / 1e-7;
+            jac.set_column(j, &col);
+        }
+        let jt = jac.transpose();
+        let dq = (jt * jac + nalgebra::Matrix6::identity() * lambda)
+            .lu()
+            .solve(&(jt * e))?;
+        let mut trial = q;
+        for j in 0..6 {
+            trial[j] += dq[j].clamp(-0.3, 0.3);
+        }
+        let e_trial = error(&trial);
+        if e_trial.norm() < e.norm() {
+            q = trial;
+            e = e_trial;
+            lambda = (lambda * 0.3).max(1e-9);
+        } else {
+            lambda *= 10.0;
+        }
+    }
+    (error(&q).norm() < 1e-8).then_some(q)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -175,6 +232,16 @@ mod tests {
         let tool = tool_from_flange(&UR5_DH.flange(&q), TOOL_OFFSET_FROM_FLANGE_M);
         let x = tool.rotation * Vector3::x();
         assert!((x - Vector3::x()).norm() < 1e-9, "{x}");
+    }
+
+    #[test]
+    fn numeric_ik_round_trips() {
+        let home = ipc_types::config::RobotConfig::default().home_joint_positions_rad;
+        let target = tool_pose_down(0.5, 0.1, 0.05, 0.4);
+        let q = ik_near(&UR5_DH, TOOL_OFFSET_FROM_FLANGE_M, &target, home).unwrap();
+        let t = tool_from_flange(&UR5_DH.flange(&q), TOOL_OFFSET_FROM_FLANGE_M);
+        assert!((t.translation.vector - target.translation.vector).norm() < 1e-8);
+        assert!((gripper_yaw(&t) - 0.4).abs() < 1e-8);
     }
 
     #[test]

@@ -31,6 +31,8 @@ pub const COLORS: [[u8; 3]; 10] = [
 
 /// Edge rounding of the convex-hull shapes (prism, half-disc): sharp hulls jitter.
 const HULL_BORDER_M: f32 = 0.001;
+/// Side facets of the cylinder's hull.
+const CYLINDER_FACETS: usize = 32;
 
 impl ShapeKind {
     pub const ALL: [ShapeKind; 8] = [
@@ -88,11 +90,19 @@ impl ShapeKind {
             | ShapeKind::Plank
             | ShapeKind::Pillar
             | ShapeKind::Slab => (SharedShape::cuboid(hx, hy, hz), Pose::IDENTITY),
-            ShapeKind::Cylinder => (
-                // rapier's cylinder runs along its local y: turn it onto z.
-                SharedShape::cylinder(hz, hx),
-                Pose::rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0)),
-            ),
+            ShapeKind::Cylinder => {
+                // A rounded 32-sided prism: rapier's exact cylinder rolls on its own on a flat
+                // table (the solver feeds it energy); facets give it a wooden block's rest.
+                let r = hx - b;
+                let mut pts = Vec::new();
+                for z in [-(hz - b), hz - b] {
+                    for k in 0..CYLINDER_FACETS {
+                        let t = std::f32::consts::TAU * k as f32 / CYLINDER_FACETS as f32;
+                        pts.push(Vector::new(r * t.cos(), r * t.sin(), z));
+                    }
+                }
+                (hull(&pts, b, hx, hy, hz), Pose::IDENTITY)
+            }
             ShapeKind::Prism => {
                 let (ix, iy, iz) = (hx - b, hy - b, hz - b);
                 let mut pts = Vec::new();

@@ -54,11 +54,78 @@ pub enum Cmd {
         #[arg(long)]
         quick: bool,
     },
+    /// Attach to a running deployment and report per-stage and servo-loop latencies.
+    Profile {
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
+        /// Override `deployment.prefix` (the deployment to attach to).
+        #[arg(long)]
+        prefix: Option<String>,
+        /// How long to listen, e.g. 60s, 500ms, 2m.
+        #[arg(long, default_value = "60s", value_parser = crate::profile::parse_duration)]
+        duration: std::time::Duration,
+        #[arg(long)]
+        json: bool,
+        /// Also write the table as CSV.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// Write a Chrome trace (chrome://tracing, Perfetto) of the most recent frames.
+        #[arg(long)]
+        trace: Option<PathBuf>,
+    },
+    /// Check an implementation of the robot and camera services (the hardware seam).
+    /// Nothing else may command the robot meanwhile: start it with `qpick run --only sim-server`.
+    Conformance {
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
+        #[arg(long)]
+        prefix: Option<String>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Record camera frames from a running deployment (for the replay driver).
+    RecordFrames {
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
+        #[arg(long)]
+        prefix: Option<String>,
+        #[arg(long, default_value_t = 5)]
+        count: usize,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Hardware-style drivers that implement the robot/camera seam in place of sim-server.
+    Driver {
+        #[command(subcommand)]
+        driver: DriverCmd,
+    },
     /// Internal: the echo process of the IPC benchmark.
     #[command(name = "__bench-echo", hide = true)]
     BenchEcho {
         #[arg(long)]
         prefix: String,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+pub enum DriverCmd {
+    /// Recorded frames + a kinematic arm emulator with latency, jitter and dropped frames.
+    Replay {
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
+        #[arg(long)]
+        prefix: Option<String>,
+        /// A recording made by `qpick record-frames`.
+        #[arg(long)]
+        frames: PathBuf,
+        #[arg(long, default_value_t = 1)]
+        latency_ticks: usize,
+        #[arg(long, default_value_t = 0.5)]
+        jitter_ms: f64,
+        #[arg(long, default_value_t = 0.0)]
+        drop_frames: f64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
     },
 }
 
@@ -125,6 +192,73 @@ pub fn run(cli: Cli) -> Result<()> {
                 print!("{}", bench::format_table(&rows));
             }
             Ok(())
+        }
+        Cmd::Profile {
+            config,
+            prefix,
+            duration,
+            json,
+            csv,
+            trace,
+        } => {
+            let cfg = load_config(&config, prefix.as_deref())?;
+            let report = crate::profile::profile(&cfg.deployment.prefix, duration, trace.as_deref())?;
+            if let Some(path) = csv {
+                crate::profile::write_csv(&report, &path)?;
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{}", crate::profile::format_report(&report));
+            }
+            Ok(())
+        }
+        Cmd::Conformance { config, prefix, json } => {
+            let cfg = load_config(&config, prefix.as_deref())?;
+            let results = crate::conformance::run(&cfg)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&results)?);
+            } else {
+                print!("{}", crate::conformance::format_results(&results));
+            }
+            let failed = results.iter().filter(|r| !r.passed).count();
+            if failed > 0 {
+                anyhow::bail!("{failed} of {} conformance checks failed", results.len());
+            }
+            Ok(())
+        }
+        Cmd::RecordFrames { config, prefix, count, out } => {
+            let cfg = load_config(&config, prefix.as_deref())?;
+            crate::replay_driver::record_frames(&cfg, count, &out)?;
+            println!("recorded {count} frames in {}", out.display());
+            Ok(())
+        }
+        Cmd::Driver {
+            driver:
+                DriverCmd::Replay {
+                    config,
+                    prefix,
+                    frames,
+                    latency_ticks,
+                    jitter_ms,
+                    drop_frames,
+                    seed,
+                },
+        } => {
+            let cfg = load_config(&config, prefix.as_deref())?;
+            if !(0.0..=1.0).contains(&drop_frames) {
+                anyhow::bail!("--drop-frames {drop_frames}: expected a probability in [0, 1]");
+            }
+            crate::replay_driver::run(
+                &cfg,
+                &crate::replay_driver::ReplayOptions {
+                    frames_dir: frames,
+                    latency_ticks,
+                    jitter_ms,
+                    frame_drop_rate: drop_frames,
+                    seed,
+                },
+            )
         }
         Cmd::BenchEcho { prefix } => bench::bench_echo(&prefix),
     }

@@ -3,4 +3,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod conformance;
+pub mod profile;
+pub mod replay_driver;
 pub mod supervisor;

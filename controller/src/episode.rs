@@ -1,0 +1,776 @@
+//! The episode: observe → choose (ε-greedy) → grasp (and place) → reward once s′ is seen →
+//! log and publish the transition → reset when the workspace looks empty or after repeated
+//! failures. The loop is generic over its environment so that it runs in-process in tests.
+
+use std::io::Write;
+use std::path::Path;
+
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use ipc_types::config::{Config, ControllerMode};
+use ipc_types::messages::{outcome, Action, ProposalHeader, StageStamps, Transition};
+use ipc_types::{pixel_to_world, rotation_to_yaw, WorkspaceBounds};
+
+use crate::primitives::{Arm, GraspOutcome};
+use crate::servo::{MotionTag, RobotLink, ServoError};
+
+/// A depth heightmap (m above the table, row-major, row 0 at y_min).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Heightmap {
+    pub rows: usize,
+    pub cols: usize,
+    pub cell_m: f64,
+    pub workspace: WorkspaceBounds,
+    pub depth: Vec<f32>,
+}
+
+impl Heightmap {
+    pub fn at(&self, row: usize, col: usize) -> f32 {
+        self.depth[row * self.cols + col]
+    }
+}
+
+/// One observation: the heightmap and proposal answering one camera trigger.
+#[derive(Debug, Clone)]
+pub struct Observation {
+    pub trigger_id: u64,
+    pub frame_id: u64,
+    pub heightmap: Heightmap,
+    pub proposal: ProposalHeader,
+    /// `num_rotations × rows × cols` Q values (may be empty when the proposer sent none).
+    pub qmaps: Vec<f32>,
+    /// Stage stamps with `proposal_received_ns` set.
+    pub stamps: StageStamps,
+}
+
+/// ε of an iteration: linear from start to end over the decay iterations, then constant.
+pub fn epsilon(iteration: u64, c: &ipc_types::config::ControllerConfig) -> f64 {
+    if c.mode != ControllerMode::Train {
+        return 0.0;
+    }
+    if c.epsilon_decay_iterations == 0 {
+        return c.epsilon_end;
+    }
+    let f = (iteration as f64 / c.epsilon_decay_iterations as f64).min(1.0);
+    c.epsilon_start + (c.epsilon_end - c.epsilon_start) * f
+}
+
+/// VPG's change test: more than `cells` cells differ by more than `height_m`.
+pub fn heightmap_changed(a: &[f32], b: &[f32], height_m: f64, cells: u32) -> bool {
+    if a.len() != b.len() {
+        return true;
+    }
+    let n = a
+        .iter()
+        .zip(b)
+        .filter(|(x, y)| ((**x - **y).abs() as f64) > height_m)
+        .count();
+    n > cells as usize
+}
+
+/// The workspace looks empty: fewer than `cells` cells stand above 2 cm.
+pub fn workspace_empty(depth: &[f32], cells: u32) -> bool {
+    depth.iter().filter(|d| **d > 0.02).count() < cells as usize
+}
+
+/// Reward: 1 held and placed; 0.5 contact or scene change without a place; 0 otherwise.
+pub fn reward(contact: bool, placed: bool, changed: bool) -> f32 {
+    if placed {
+        1.0
+    } else if contact || changed {
+        0.5
+    } else {
+        0.0
+    }
+}
+
+/// World grasp target (x, y, surface z, yaw) of a heightmap action.
+pub fn grasp_target(
+    hm: &Heightmap,
+    action: &Action,
+    num_rotations: u32,
+    span_deg: f64,
+    table_z: f64,
+) -> Option<(f64, f64, f64, f64)> {
+    let (r, c) = (action.row as usize, action.col as usize);
+    if r >= hm.rows || c >= hm.cols || num_rotations == 0 || action.rotation_index >= num_rotations
+    {
+        return None;
+    }
+    let (x, y) = pixel_to_world(&hm.workspace, hm.cell_m, r, c);
+    let d = hm.at(r, c);
+    let d = if d.is_finite() { d.max(0.0) as f64 } else { 0.0 };
+    let yaw = rotation_to_yaw(
+        action.rotation_index as usize,
+        num_rotations as usize,
+        span_deg,
+    );
+    Some((x, y, table_z + d, yaw))
+}
+
+/// The chosen action, its predicted Q and whether it explored.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Choice {
+    pub action: Action,
+    pub predicted_q: f32,
+    pub explored: bool,
+}
+
+/// ε-greedy: with probability ε a random rotation and a random cell among those above 1 cm
+/// (any cell when none is), else the proposal's best action.
+pub fn choose(obs: &Observation, eps: f64, rng: &mut impl Rng) -> Choice {
+    let p = &obs.proposal;
+    let greedy = Choice {
+        action: Action {
+            rotation_index: p.rotation_index,
+            row: p.row,
+            col: p.col,
+            _pad: 0,
+        },
+        predicted_q: p.q,
+        explored: false,
+    };
+    if eps <= 0.0 || !rng.random_bool(eps.clamp(0.0, 1.0)) {
+        return greedy;
+    }
+    let hm = &obs.heightmap;
+    let objects: Vec<usize> = (0..hm.depth.len())
+        .filter(|i| hm.depth[*i] > 0.01)
+        .collect();
+    let cell = if objects.is_empty() {
+        rng.random_range(0..hm.depth.len().max(1))
+    } else {
+        objects[rng.random_range(0..objects.len())]
+    };
+    let rot = rng.random_range(0..p.num_rotations.max(1));
+    let (row, col) = ((cell / hm.cols.max(1)) as u32, (cell % hm.cols.max(1)) as u32);
+    let idx = (rot as usize * hm.rows + row as usize) * hm.cols + col as usize;
+    Choice {
+        action: Action {
+            rotation_index: rot,
+            row,
+            col,
+            _pad: 0,
+        },
+        predicted_q: obs.qmaps.get(idx).copied().unwrap_or(f32::NAN),
+        explored: true,
+    }
+}
+
+/// One line of the transitions log (JSON lines, append-only, flushed per transition).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TransitionRecord {
+    pub iteration: u64,
+    pub frame_id_s: u64,
+    pub frame_id_s_next: u64,
+    pub rotation_index: u32,
+    pub row: u32,
+    pub col: u32,
+    pub reward: f32,
+    pub predicted_q: f32,
+    pub next_max_q: f32,
+    pub epsilon: f32,
+    pub outcome: u32,
+    /// Outcome flags by name, for people and scripts.
+    pub flags: Vec<String>,
+    /// Grasp target (x, y, surface z, yaw), m and rad; absent for an invalid action.
+    pub target: Option<[f64; 4]>,
+    /// Simulated/robot time of the grasp and place (s).
+    pub motion_time_s: f64,
+    pub stamp_ns: u64,
+}
+
+/// Names of the outcome bits, in bit order.
+pub const OUTCOME_NAMES: [(u32, &str); 9] = [
+    (outcome::CONTACT, "contact"),
+    (outcome::HELD, "held"),
+    (outcome::PLACED, "placed"),
+    (outcome::SLIPPED, "slipped"),
+    (outcome::INVALID, "invalid"),
+    (outcome::EXPLORED, "explored"),
+    (outcome::SCENE_CHANGED, "scene_changed"),
+    (outcome::PROTECTIVE_STOP, "protective_stop"),
+    (outcome::RESET_AFTER, "reset_after"),
+];
+
+impl TransitionRecord {
+    pub fn to_message(&self) -> Transition {
+        Transition {
+            iteration: self.iteration,
+            frame_id_s: self.frame_id_s,
+            frame_id_s_next: self.frame_id_s_next,
+            action: Action {
+                rotation_index: self.rotation_index,
+                row: self.row,
+                col: self.col,
+                _pad: 0,
+            },
+            reward: self.reward,
+            predicted_q: self.predicted_q,
+            next_max_q: self.next_max_q,
+            epsilon: self.epsilon,
+            outcome: self.outcome,
+            _pad: 0,
+            stamp_ns: self.stamp_ns,
+        }
+    }
+
+    pub fn set_flags(&mut self) {
+        self.flags = OUTCOME_NAMES
+            .iter()
+            .filter(|(bit, _)| self.outcome & bit != 0)
+            .map(|(_, n)| n.to_string())
+            .collect();
+    }
+}
+
+/// Appends a record as one JSON line and flushes it to disk.
+pub fn append_record(path: &Path, rec: &TransitionRecord) -> anyhow::Result<()> {
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(|e| anyhow::anyhow!("{}: cannot open transitions log: {e}", path.display()))?;
+    let mut line = serde_json::to_string(rec)?;
+    line.push('\n');
+    f.write_all(line.as_bytes())?;
+    f.sync_data()?;
+    Ok(())
+}
+
+/// Every record of a log; a torn last line (killed mid-write) is skipped.
+pub fn read_records(path: &Path) -> anyhow::Result<Vec<TransitionRecord>> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => anyhow::bail!("{}: {e}", path.display()),
+    };
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str(line) {
+            Ok(r) => out.push(r),
+            Err(e) => tracing::warn!("{}:{}: skipped unreadable line: {e}", path.display(), i + 1),
+        }
+    }
+    Ok(out)
+}
+
+/// What the episode needs from the rest of the system besides the arm.
+pub trait Environment {
+    /// Triggers a frame and returns the heightmap and proposal answering it.
+    fn observe(&mut self) -> Result<Observation, ServoError>;
+    /// Publishes a transition (already logged).
+    fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError>;
+    /// Resets the scene; false when no one can (a real robot: ask the operator).
+    fn reset(&mut self, seed: u64) -> Result<bool, ServoError>;
+    /// Clears a protective stop.
+    fn clear_protective_stop(&mut self) -> Result<bool, ServoError>;
+}
+
+/// The executed action awaiting s′.
+#[derive(Debug, Clone)]
+struct Pending {
+    rec: TransitionRecord,
+    contact: bool,
+    placed: bool,
+    heightmap: Vec<f32>,
+}
+
+/// Counters of an episode run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct EpisodeStats {
+    pub transitions: u64,
+    pub grasps_held: u64,
+    pub places: u64,
+    pub resets: u64,
+    pub invalid: u64,
+    pub protective_stops: u64,
+}
+
+/// The episode loop state.
+pub struct Episode {
+    pub config: Config,
+    pub iteration: u64,
+    pub consecutive_failures: u32,
+    pub place_index: u64,
+    pub stats: EpisodeStats,
+    pub log_path: Option<std::path::PathBuf>,
+    rng: rand::rngs::StdRng,
+}
+
+impl Episode {
+    pub fn new(config: &Config) -> anyhow::Result<(Episode, Vec<TransitionRecord>)> {
+        let c = &config.controller;
+        let log_path =
+            (!c.transitions_log.is_empty()).then(|| std::path::PathBuf::from(&c.transitions_log));
+        let mut iteration = c.start_iteration;
+        let mut tail = Vec::new();
+        if let Some(p) = &log_path {
+            let recs = read_records(p)?;
+            if let Some(last) = recs.last() {
+                iteration = iteration.max(last.iteration + 1);
+            }
+            let keep = recs.len().saturating_sub(64);
+            tail = recs[keep..].to_vec();
+        }
+        Ok((
+            Episode {
+                config: config.clone(),
+                iteration,
+                consecutive_failures: 0,
+                place_index: 0,
+                stats: EpisodeStats::default(),
+                log_path,
+                rng: rand::rngs::StdRng::seed_from_u64(c.seed ^ iteration.wrapping_mul(0x9e37)),
+            },
+            tail,
+        ))
+    }
+
+    /// Runs until `iterations` transitions were published (0: forever), or in eval mode until
+    /// the workspace looks clear or failures run out. Returns the stats.
+    pub fn run<L: RobotLink, E: Environment>(
+        &mut self,
+        arm: &mut Arm<L>,
+        env: &mut E,
+    ) -> Result<EpisodeStats, ServoError> {
+        let c = self.config.controller.clone();
+        let eval = c.mode == ControllerMode::Eval;
+        let limit = c.iterations;
+        arm.retreat()?;
+        let mut pending: Option<Pending> = None;
+        let mut published = 0u64;
+        loop {
+            let obs = env.observe()?;
+            let empty = workspace_empty(&obs.heightmap.depth, c.empty_workspace_cells);
+            if let Some(p) = pending.take() {
+                let changed = heightmap_changed(
+                    &p.heightmap,
+                    &obs.heightmap.depth,
+                    c.change_height_m,
+                    c.change_cells,
+                );
+                let mut rec = p.rec;
+                rec.frame_id_s_next = obs.frame_id;
+                rec.next_max_q = obs.proposal.max_q;
+                if changed {
+                    rec.outcome |= outcome::SCENE_CHANGED;
+                }
+                rec.reward = reward(p.contact, p.placed, changed);
+                if p.placed {
+                    self.consecutive_failures = 0;
+                } else {
+                    self.consecutive_failures += 1;
+                }
+                let failures_out = self.consecutive_failures >= c.max_consecutive_failures;
+                let reset = !eval && (empty || failures_out);
+                if reset {
+                    rec.outcome |= outcome::RESET_AFTER;
+                }
+                rec.stamp_ns = ipc_types::time::monotonic_ns();
+                rec.set_flags();
+                if let Some(path) = &self.log_path {
+                    append_record(path, &rec).map_err(|e| ServoError::Link(e.to_string()))?;
+                }
+                env.publish(&rec)?;
+                tracing::info!(
+                    iteration = rec.iteration,
+                    reward = rec.reward,
+                    flags = ?rec.flags,
+                    "transition"
+                );
+                self.stats.transitions += 1;
+                published += 1;
+                self.iteration += 1;
+                if limit > 0 && published >= limit {
+                    return Ok(self.stats.clone());
+                }
+                if eval && (empty || failures_out) {
+                    return Ok(self.stats.clone());
+                }
+                if reset {
+                    self.stats.resets += 1;
+                    self.consecutive_failures = 0;
+                    let seed = c.seed.wrapping_add(self.iteration);
+                    if !env.reset(seed)? {
+                        tracing::warn!("no scene reset service: operator, refill the workspace");
+                    }
+                    continue;
+                }
+            } else if eval && empty {
+                return Ok(self.stats.clone());
+            }
+            pending = Some(self.act(arm, env, &obs)?);
+        }
+    }
+
+    fn act<L: RobotLink, E: Environment>(
+        &mut self,
+        arm: &mut Arm<L>,
+        env: &mut E,
+        obs: &Observation,
+    ) -> Result<Pending, ServoError> {
+        let c = &self.config;
+        let eps = epsilon(self.iteration, &c.controller);
+        let choice = choose(obs, eps, &mut self.rng);
+        let mut rec = TransitionRecord {
+            iteration: self.iteration,
+            frame_id_s: obs.frame_id,
+            frame_id_s_next: 0,
+            rotation_index: choice.action.rotation_index,
+            row: choice.action.row,
+            col: choice.action.col,
+            reward: 0.0,
+            predicted_q: choice.predicted_q,
+            next_max_q: 0.0,
+            epsilon: eps as f32,
+            outcome: if choice.explored {
+                outcome::EXPLORED
+            } else {
+                0
+            },
+            flags: Vec::new(),
+            target: None,
+            motion_time_s: 0.0,
+            stamp_ns: 0,
+        };
+        let (rotations, span) = if obs.proposal.num_rotations > 0 {
+            (obs.proposal.num_rotations, obs.proposal.rotation_span_deg)
+        } else {
+            (c.model.num_rotations, c.model.rotation_span_deg)
+        };
+        let target = grasp_target(
+            &obs.heightmap,
+            &choice.action,
+            rotations,
+            span,
+            c.controller.table_height_m,
+        );
+        let mut pending = Pending {
+            rec: rec.clone(),
+            contact: false,
+            placed: false,
+            heightmap: obs.heightmap.depth.clone(),
+        };
+        let Some((x, y, z, yaw)) = target else {
+            pending.rec.outcome |= outcome::INVALID;
+            self.stats.invalid += 1;
+            return Ok(pending);
+        };
+        rec.target = Some([x, y, z, yaw]);
+        arm.servo.pending_tag = Some(MotionTag {
+            source_frame_id: obs.frame_id,
+            stamps: obs.stamps,
+        });
+        let t0 = arm.motion_time_s;
+        let g = arm.grasp(x, y, z, yaw)?;
+        let mut stop = false;
+        match g {
+            GraspOutcome::Invalid(why) => {
+                tracing::info!("action invalid: {why}");
+                rec.outcome |= outcome::INVALID;
+                self.stats.invalid += 1;
+                arm.servo.pending_tag = None;
+            }
+            GraspOutcome::Done {
+                contact,
+                held,
+                protective_stop,
+                ..
+            } => {
+                pending.contact = contact;
+                if contact {
+                    rec.outcome |= outcome::CONTACT;
+                }
+                stop |= protective_stop;
+                if held && !protective_stop {
+                    rec.outcome |= outcome::HELD;
+                    self.stats.grasps_held += 1;
+                    let p = arm.place(self.place_index)?;
+                    self.place_index += 1;
+                    stop |= p.protective_stop;
+                    if p.slipped {
+                        rec.outcome |= outcome::SLIPPED;
+                    }
+                    if p.placed {
+                        rec.outcome |= outcome::PLACED;
+                        pending.placed = true;
+                        self.stats.places += 1;
+                    } else if !p.protective_stop && !arm.retreat()? {
+                        stop = true;
+                    }
+                } else if !protective_stop && !arm.retreat()? {
+                    stop = true;
+                }
+            }
+        }
+        arm.servo.clear_tag();
+        if stop {
+            rec.outcome |= outcome::PROTECTIVE_STOP;
+            self.stats.protective_stops += 1;
+            tracing::warn!("protective stop: clearing it and returning home");
+            if env.clear_protective_stop()? {
+                arm.servo.commanded = None;
+                if arm.retreat().is_err() {
+                    tracing::warn!("could not return home after a protective stop");
+                }
+            }
+        }
+        rec.motion_time_s = arm.motion_time_s - t0;
+        pending.rec = rec;
+        Ok(pending)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::servo::fake::FakeRobot;
+
+    fn hm_with_block(row: usize, col: usize, half: usize, h: f32) -> Heightmap {
+        let mut depth = vec![0.0f32; 224 * 224];
+        for r in row - half..=row + half {
+            for c in col - half..=col + half {
+                depth[r * 224 + c] = h;
+            }
+        }
+        Heightmap {
+            rows: 224,
+            cols: 224,
+            cell_m: 0.002,
+            workspace: WorkspaceBounds::DEFAULT,
+            depth,
+        }
+    }
+
+    #[test]
+    fn epsilon_decays_linearly_then_holds_and_is_zero_in_eval() {
+        let mut c = Config::default().controller;
+        assert_eq!(epsilon(0, &c), 0.5);
+        assert!((epsilon(1000, &c) - 0.3).abs() < 1e-12);
+        assert!((epsilon(5000, &c) - 0.1).abs() < 1e-12);
+        c.mode = ControllerMode::Eval;
+        assert_eq!(epsilon(0, &c), 0.0);
+    }
+
+    #[test]
+    fn change_detection_counts_cells_above_the_height_threshold() {
+        let a = vec![0.0f32; 1000];
+        let mut b = a.clone();
+        for v in b.iter_mut().take(300) {
+            *v = 0.02;
+        }
+        assert!(!heightmap_changed(&a, &b, 0.01, 300), "exactly 300 is not more");
+        b[300] = 0.02;
+        assert!(heightmap_changed(&a, &b, 0.01, 300));
+        let small: Vec<f32> = a.iter().map(|_| 0.009).collect();
+        assert!(!heightmap_changed(&a, &small, 0.01, 300), "below 1 cm");
+    }
+
+    #[test]
+    fn rewards() {
+        assert_eq!(reward(false, false, false), 0.0);
+        assert_eq!(reward(true, false, false), 0.5);
+        assert_eq!(reward(false, false, true), 0.5);
+        assert_eq!(reward(true, true, true), 1.0);
+    }
+
+    #[test]
+    fn workspace_emptiness() {
+        let hm = hm_with_block(100, 100, 5, 0.04); // 121 cells
+        assert!(workspace_empty(&hm.depth, 300));
+        let hm = hm_with_block(100, 100, 10, 0.04); // 441 cells
+        assert!(!workspace_empty(&hm.depth, 300));
+    }
+
+    #[test]
+    fn pixel_and_rotation_map_to_a_grasp_target() {
+        let hm = hm_with_block(100, 120, 8, 0.04);
+        let a = Action {
+            rotation_index: 4,
+            row: 100,
+            col: 120,
+            _pad: 0,
+        };
+        let (x, y, z, yaw) = grasp_target(&hm, &a, 16, 180.0, 0.0).unwrap();
+        assert!((x - (0.276 + 120.5 * 0.002)).abs() < 1e-12);
+        assert!((y - (-0.224 + 100.5 * 0.002)).abs() < 1e-12);
+        assert!((z - 0.04).abs() < 1e-6);
+        assert!((yaw - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+        let bad = Action { row: 224, ..a };
+        assert!(grasp_target(&hm, &bad, 16, 180.0, 0.0).is_none());
+    }
+
+    #[test]
+    fn records_round_trip_and_a_torn_line_is_skipped() {
+        let dir = std::env::temp_dir().join(format!("ctl-log-{}", std::process::id()));
+        let _ = std::fs::create_dir_all(&dir);
+        let path = dir.join("t.jsonl");
+        let _ = std::fs::remove_file(&path);
+        let mut rec = TransitionRecord {
+            iteration: 3,
+            frame_id_s: 1,
+            frame_id_s_next: 2,
+            rotation_index: 1,
+            row: 2,
+            col: 3,
+            reward: 0.5,
+            predicted_q: 0.1,
+            next_max_q: 0.2,
+            epsilon: 0.5,
+            outcome: outcome::CONTACT | outcome::EXPLORED,
+            flags: vec![],
+            target: Some([0.5, 0.0, 0.02, 0.0]),
+            motion_time_s: 3.0,
+            stamp_ns: 9,
+        };
+        rec.set_flags();
+        assert_eq!(rec.flags, vec!["contact", "explored"]);
+        append_record(&path, &rec).unwrap();
+        std::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .unwrap()
+            .write_all(b"{\"iteration\": 4, \"fra")
+            .unwrap();
+        let back = read_records(&path).unwrap();
+        assert_eq!(back, vec![rec.clone()]);
+        assert_eq!(back[0].to_message().action.col, 3);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A scene of one block that a grasp at its centre removes.
+    struct FakeEnv {
+        block: Option<(usize, usize)>,
+        frame: u64,
+        published: Vec<TransitionRecord>,
+        resets: u32,
+        grasp_holds: bool,
+    }
+
+    impl Environment for FakeEnv {
+        fn observe(&mut self) -> Result<Observation, ServoError> {
+            self.frame += 1;
+            let hm = match self.block {
+                Some((r, c)) => hm_with_block(r, c, 12, 0.04),
+                None => hm_with_block(10, 10, 1, 0.0),
+            };
+            let (r, c) = self.block.unwrap_or((112, 112));
+            Ok(Observation {
+                trigger_id: self.frame,
+                frame_id: self.frame,
+                heightmap: hm,
+                proposal: ProposalHeader {
+                    row: r as u32,
+                    col: c as u32,
+                    num_rotations: 16,
+                    rotation_span_deg: 180.0,
+                    q: 0.7,
+                    max_q: 0.7,
+                    ..Default::default()
+                },
+                qmaps: vec![],
+                stamps: StageStamps {
+                    proposal_received_ns: 1,
+                    ..Default::default()
+                },
+            })
+        }
+        fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
+            self.published.push(rec.clone());
+            Ok(())
+        }
+        fn reset(&mut self, _seed: u64) -> Result<bool, ServoError> {
+            self.resets += 1;
+            self.block = Some((112, 112));
+            Ok(true)
+        }
+        fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
+            Ok(true)
+        }
+    }
+
+    #[test]
+    fn greedy_episode_places_then_resets_when_the_table_is_clear() {
+        let mut config = Config::default();
+        config.controller.epsilon_start = 0.0;
+        config.controller.epsilon_end = 0.0;
+        config.controller.iterations = 3;
+        let robot = FakeRobot::new(
+            config.robot.home_joint_positions_rad,
+            config.clock.servo_period_s(),
+            config.robot.joint_velocity_limit_rad_s,
+            config.robot.joint_acceleration_limit_rad_s2,
+        );
+        let mut arm = Arm::new(robot, &config);
+        let mut env = FakeEnv {
+            block: Some((112, 112)),
+            frame: 0,
+            published: vec![],
+            resets: 0,
+            grasp_holds: true,
+        };
+        let (mut ep, tail) = Episode::new(&config).unwrap();
+        assert!(tail.is_empty());
+        // The fake robot holds whatever it closes on; the fake scene loses its block when the
+        // gripper closed on it, emulated here by holding 4 cm and clearing the block.
+        arm.servo.link.object_width_m = Some(0.04);
+        struct Clearing<'a>(&'a mut FakeEnv);
+        impl Environment for Clearing<'_> {
+            fn observe(&mut self) -> Result<Observation, ServoError> {
+                self.0.observe()
+            }
+            fn publish(&mut self, r: &TransitionRecord) -> Result<(), ServoError> {
+                if r.outcome & outcome::PLACED != 0 && self.0.grasp_holds {
+                    self.0.block = None;
+                }
+                self.0.publish(r)
+            }
+            fn reset(&mut self, s: u64) -> Result<bool, ServoError> {
+                self.0.reset(s)
+            }
+            fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
+                Ok(true)
+            }
+        }
+        let stats = ep.run(&mut arm, &mut Clearing(&mut env)).unwrap();
+        assert_eq!(stats.transitions, 3);
+        let p = &env.published;
+        assert_eq!(p.len(), 3);
+        assert_eq!(
+            p.iter().map(|r| r.iteration).collect::<Vec<_>>(),
+            vec![0, 1, 2]
+        );
+        // Each transition's s′ is the next transition's s, except across a reset (the next
+        // s is the freshly reset scene).
+        for w in p.windows(2) {
+            if w[0].outcome & outcome::RESET_AFTER == 0 {
+                assert_eq!(w[0].frame_id_s_next, w[1].frame_id_s);
+            } else {
+                assert!(w[1].frame_id_s > w[0].frame_id_s_next);
+            }
+        }
+        assert_eq!(p[0].reward, 1.0);
+        assert!(p[0].flags.contains(&"placed".to_string()));
+        assert_eq!(p[0].next_max_q, 0.7);
+        // The first place was published before the scene emptied; the next observation's
+        // workspace is empty, so the second transition asks for a reset.
+        assert!(env.resets >= 1);
+        assert!(p.iter().any(|r| r.outcome & outcome::RESET_AFTER != 0));
+        assert_eq!(arm.servo.stats.protective_stops, 0);
+        // Every command of the first motion carries the frame it derives from.
+        let first = arm
+            .servo
+            .link
+            .commands
+            .iter()
+            .find(|c| c.source_frame_id != 0)
+            .unwrap();
+        assert_eq!(first.source_frame_id, 1);
+        assert!(first.stamps.first_setpoint_ns != 0);
+    }
+}

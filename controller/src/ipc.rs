@@ -1,0 +1,377 @@
+//! The controller process: wires the episode, the arm and the servo loop to iceoryx2.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::CallbackProgression;
+use ipc_types::config::{Config, ControllerMode};
+use ipc_types::messages::{
+    HeightmapHeader, ProcessKind, ProposalHeader, RobotRequest, RobotRequestKind, RobotResponse,
+    RobotState, ServoCommand, SimControlRequest, SimControlResponse, SimRequestKind, Transition,
+    TransitionAck,
+};
+use ipc_types::services;
+use ipc_types::time::monotonic_ns;
+use ipc_types::transport::{bytes_as_f32, Bus, HeartbeatHandle, Inbox, Outbox, SliceInbox};
+
+use crate::episode::{Environment, Episode, Heightmap, Observation, TransitionRecord};
+use crate::primitives::Arm;
+use crate::servo::{RobotLink, ServoError};
+
+/// Longest single blocking wait, so that SIGTERM/SIGINT is noticed promptly.
+const SLICE: Duration = Duration::from_millis(50);
+
+fn link_err(e: impl std::fmt::Display) -> ServoError {
+    ServoError::Link(e.to_string())
+}
+
+/// The robot-state and servo-command services.
+pub struct IpcRobot<'b> {
+    bus: &'b Bus,
+    state: Inbox<RobotState>,
+    command: Outbox<ServoCommand>,
+}
+
+impl<'b> IpcRobot<'b> {
+    pub fn open(bus: &'b Bus) -> anyhow::Result<Self> {
+        Ok(Self {
+            bus,
+            state: bus.inbox(&services::ROBOT_STATE)?,
+            command: bus.outbox(&services::SERVO_COMMAND)?,
+        })
+    }
+}
+
+impl RobotLink for IpcRobot<'_> {
+    fn next_state(
+        &mut self,
+        after: Option<u64>,
+        timeout: Duration,
+    ) -> Result<Option<RobotState>, ServoError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let mut newest = None;
+            while let Some(s) = self.state.receive().map_err(link_err)? {
+                if after.is_none_or(|t| s.tick > t) {
+                    newest = Some(s);
+                }
+            }
+            if newest.is_some() {
+                return Ok(newest);
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            if self.bus.termination_requested() {
+                return Err(ServoError::Terminated);
+            }
+            if let Some(s) = self
+                .state
+                .receive_timeout(left.min(SLICE))
+                .map_err(link_err)?
+            {
+                if after.is_none_or(|t| s.tick > t) {
+                    // Newer ones may be queued behind it (real time): take the newest.
+                    let mut newest = s;
+                    while let Some(n) = self.state.receive().map_err(link_err)? {
+                        newest = n;
+                    }
+                    return Ok(Some(newest));
+                }
+            }
+        }
+    }
+
+    fn poll_latest(&mut self) -> Result<Option<RobotState>, ServoError> {
+        self.state.receive_latest().map_err(link_err)
+    }
+
+    fn send(&mut self, command: &ServoCommand) -> Result<(), ServoError> {
+        self.command.send(*command).map_err(link_err)
+    }
+}
+
+/// Camera, perception, inference, learner and sim-control services.
+pub struct IpcEnv<'b> {
+    bus: &'b Bus,
+    config: Config,
+    heartbeat: &'b HeartbeatHandle,
+    trigger: Outbox<ipc_types::CameraTrigger>,
+    heightmaps: SliceInbox<HeightmapHeader>,
+    proposals: SliceInbox<ProposalHeader>,
+    transitions: Outbox<Transition>,
+    acks: Inbox<TransitionAck>,
+    sim_request: Outbox<SimControlRequest>,
+    sim_response: Inbox<SimControlResponse>,
+    robot_request: Outbox<RobotRequest>,
+    robot_response: Inbox<RobotResponse>,
+    /// Published but not yet acknowledged, with when each was last sent.
+    pub unacked: Vec<(TransitionRecord, Option<Instant>)>,
+    last_trigger: u64,
+}
+
+impl<'b> IpcEnv<'b> {
+    pub fn open(bus: &'b Bus, config: &Config, heartbeat: &'b HeartbeatHandle) -> anyhow::Result<Self> {
+        Ok(Self {
+            bus,
+            config: config.clone(),
+            heartbeat,
+            trigger: bus.outbox(&services::CAMERA_TRIGGER)?,
+            heightmaps: bus.slice_inbox(&services::HEIGHTMAP)?,
+            proposals: bus.slice_inbox(&services::PROPOSAL)?,
+            transitions: bus.outbox(&services::TRANSITION)?,
+            acks: bus.inbox(&services::TRANSITION_ACK)?,
+            sim_request: bus.outbox(&services::SIM_REQUEST)?,
+            sim_response: bus.inbox(&services::SIM_RESPONSE)?,
+            robot_request: bus.outbox(&services::ROBOT_REQUEST)?,
+            robot_response: bus.inbox(&services::ROBOT_RESPONSE)?,
+            unacked: Vec::new(),
+            last_trigger: 0,
+        })
+    }
+
+    fn check_term(&self) -> Result<(), ServoError> {
+        if self.bus.termination_requested() {
+            Err(ServoError::Terminated)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Drops acknowledged transitions; resends the rest when the ack is overdue.
+    pub fn service_acks(&mut self) -> Result<(), ServoError> {
+        while let Some(ack) = self.acks.receive().map_err(link_err)? {
+            self.unacked
+                .retain(|(r, _)| r.iteration >= ack.persisted_through);
+        }
+        let timeout = Duration::from_secs_f64(self.config.controller.ack_timeout_s);
+        let overdue = self
+            .unacked
+            .iter()
+            .any(|(_, sent)| sent.is_none_or(|t| t.elapsed() >= timeout));
+        if overdue {
+            for (rec, sent) in &mut self.unacked {
+                self.transitions
+                    .send(rec.to_message())
+                    .map_err(link_err)?;
+                *sent = Some(Instant::now());
+            }
+        }
+        const CAP: usize = 4096;
+        if self.unacked.len() > CAP {
+            let drop = self.unacked.len() - CAP;
+            tracing::warn!("no learner acknowledges: forgetting {drop} old transitions");
+            self.unacked.drain(..drop);
+        }
+        Ok(())
+    }
+
+    fn copy_heightmap(
+        sample: &ipc_types::transport::SliceSample<HeightmapHeader>,
+    ) -> Result<Heightmap, String> {
+        let h = *sample.user_header();
+        let bytes = sample.payload();
+        let layout = h.validate(bytes.len()).map_err(|e| e.to_string())?;
+        let depth = bytes_as_f32(&bytes[layout.depth_offset..]).map_err(|e| e.to_string())?;
+        Ok(Heightmap {
+            rows: layout.rows,
+            cols: layout.cols,
+            cell_m: h.cell_m,
+            workspace: h.workspace,
+            depth: depth.to_vec(),
+        })
+    }
+}
+
+impl Environment for IpcEnv<'_> {
+    fn observe(&mut self) -> Result<Observation, ServoError> {
+        let timeout = Duration::from_secs_f64(self.config.controller.frame_timeout_s);
+        loop {
+            let id = monotonic_ns().max(self.last_trigger + 1);
+            self.last_trigger = id;
+            self.trigger
+                .send(ipc_types::CameraTrigger {
+                    trigger_id: id,
+                    stamp_ns: monotonic_ns(),
+                })
+                .map_err(link_err)?;
+            let deadline = Instant::now() + timeout;
+            let mut heightmap: Option<Heightmap> = None;
+            let mut proposal: Option<(ProposalHeader, Vec<f32>)> = None;
+            while Instant::now() < deadline {
+                self.check_term()?;
+                while let Some(s) = self.heightmaps.receive().map_err(link_err)? {
+                    if s.user_header().trigger_id == id {
+                        match Self::copy_heightmap(&s) {
+                            Ok(h) => heightmap = Some(h),
+                            Err(e) => tracing::warn!("bad heightmap: {e}"),
+                        }
+                    }
+                }
+                while let Some(s) = self.proposals.receive().map_err(link_err)? {
+                    let mut h = *s.user_header();
+                    if h.trigger_id != id {
+                        continue;
+                    }
+                    h.stamps.proposal_received_ns = monotonic_ns();
+                    let bytes = s.payload();
+                    let q = if bytes.len() == h.qmaps_len() {
+                        bytes_as_f32(bytes).map(|v| v.to_vec()).unwrap_or_default()
+                    } else {
+                        Vec::new()
+                    };
+                    proposal = Some((h, q));
+                }
+                if let (Some(hm), Some((p, q))) = (&heightmap, &proposal) {
+                    let delay = self.config.injected_delay("controller");
+                    if !delay.is_zero() {
+                        std::thread::sleep(delay);
+                    }
+                    self.heartbeat.count_handled();
+                    return Ok(Observation {
+                        trigger_id: id,
+                        frame_id: p.source_frame_id,
+                        heightmap: hm.clone(),
+                        proposal: *p,
+                        qmaps: q.clone(),
+                        stamps: p.stamps,
+                    });
+                }
+                self.service_acks()?;
+                let left = deadline.saturating_duration_since(Instant::now());
+                // Block on the proposal (it comes after the heightmap).
+                if heightmap.is_some() {
+                    self.proposals.listener().timed_wait(|_| {}, left.min(SLICE)).map_err(link_err)?;
+                } else {
+                    self.heightmaps.listener().timed_wait(|_| {}, left.min(SLICE)).map_err(link_err)?;
+                }
+            }
+            tracing::warn!(
+                trigger_id = id,
+                got_heightmap = heightmap.is_some(),
+                "no proposal within {timeout:?}: re-triggering"
+            );
+        }
+    }
+
+    fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
+        self.transitions
+            .send(rec.to_message())
+            .map_err(link_err)?;
+        self.unacked.push((rec.clone(), Some(Instant::now())));
+        self.service_acks()
+    }
+
+    fn reset(&mut self, seed: u64) -> Result<bool, ServoError> {
+        let request_id = monotonic_ns();
+        self.sim_request
+            .send(SimControlRequest {
+                request_id,
+                kind: SimRequestKind::Reset as u32,
+                object_count: self.config.controller.reset_object_count,
+                seed,
+                ..Default::default()
+            })
+            .map_err(link_err)?;
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while Instant::now() < deadline {
+            self.check_term()?;
+            if let Some(r) = self.sim_response.receive_timeout(SLICE).map_err(link_err)? {
+                if r.request_id == request_id {
+                    if r.ok == 0 {
+                        tracing::warn!("scene reset refused: {}", r.error.as_str());
+                    }
+                    return Ok(r.ok != 0);
+                }
+            }
+            self.service_acks()?;
+        }
+        Ok(false)
+    }
+
+    fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
+        let request_id = monotonic_ns();
+        self.robot_request
+            .send(RobotRequest {
+                request_id,
+                kind: RobotRequestKind::ClearProtectiveStop as u32,
+                _pad: 0,
+            })
+            .map_err(link_err)?;
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while Instant::now() < deadline {
+            self.check_term()?;
+            if let Some(r) = self.robot_response.receive_timeout(SLICE).map_err(link_err)? {
+                if r.request_id == request_id {
+                    return Ok(r.ok != 0);
+                }
+            }
+        }
+        Ok(false)
+    }
+}
+
+/// The controller process: opens its ports, reports ready and runs the episode loop (or, in
+/// idle mode, waits) until the configured iterations are done or SIGTERM/SIGINT arrives.
+pub fn run(config: &Config) -> anyhow::Result<()> {
+    let bus = Bus::open(&config.deployment.prefix, "controller")?;
+    bus.cleanup_dead_nodes();
+    let robot = IpcRobot::open(&bus)?;
+    let heartbeat = bus.start_heartbeat(
+        ProcessKind::Controller,
+        Duration::from_millis(config.supervisor.heartbeat_period_ms),
+    )?;
+    let mut env = IpcEnv::open(&bus, config, &heartbeat)?;
+    heartbeat.set_ready();
+    let idle = !config.controller.autorun || config.controller.mode == ControllerMode::Idle;
+    if idle {
+        tracing::info!("controller idle: waiting for termination");
+        let ws = bus.waitset()?;
+        let _tick = ws
+            .attach_interval(Duration::from_secs(1))
+            .map_err(|e| anyhow::anyhow!("waitset interval: {e:?}"))?;
+        let r = ws
+            .wait_and_process(|_| CallbackProgression::Continue)
+            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        tracing::info!(?r, "controller stopping");
+        return Ok(());
+    }
+    let (mut episode, tail) = Episode::new(config)?;
+    env.unacked = tail.into_iter().map(|r| (r, None)).collect();
+    tracing::info!(
+        iteration = episode.iteration,
+        resend = env.unacked.len(),
+        mode = ?config.controller.mode,
+        "controller running"
+    );
+    let mut arm = Arm::new(robot, config);
+    let result = episode.run(&mut arm, &mut env);
+    let s = arm.servo.stats;
+    tracing::info!(
+        commands = s.commands,
+        overruns = s.overruns,
+        max_cycle_us = s.max_cycle_ns / 1000,
+        late_commands = s.late_commands,
+        protective_stops = s.protective_stops,
+        "servo statistics"
+    );
+    match result {
+        Ok(stats) => {
+            tracing::info!(?stats, "episode finished");
+            // Give the learner a moment to acknowledge the last transitions.
+            let deadline = Instant::now() + Duration::from_secs_f64(config.controller.ack_timeout_s);
+            while !env.unacked.is_empty() && Instant::now() < deadline {
+                if env.service_acks().is_err() || bus.termination_requested() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            Ok(())
+        }
+        Err(ServoError::Terminated) => {
+            tracing::info!("termination requested");
+            Ok(())
+        }
+        Err(e) => Err(anyhow::anyhow!("controller: {e}")),
+    }
+}

@@ -1,0 +1,549 @@
+//! Grasp and place primitives over the servo loop.
+//!
+//! Outcomes are judged only from what a real robot reports: finger width, the gripper's
+//! object-detected flag and protective stops; never from simulator ground truth.
+
+use ipc_types::config::Config;
+use ipc_types::messages::RobotState;
+
+use crate::kinematics::{GraspPose, IkError, Joints, Kinematics};
+use crate::servo::{GripperCommand, MotionEnd, RobotLink, Servo, ServoError};
+use crate::trajectory::{CartesianLimits, JointLimits, JointSample, PlanError, Planner, Segment};
+
+/// Knobs of the primitives, from the config.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PrimitiveConfig {
+    pub home: Joints,
+    pub approach_height_m: f64,
+    pub grasp_depth_below_surface_m: f64,
+    pub lift_height_m: f64,
+    pub empty_width_m: f64,
+    pub open_width_m: f64,
+    pub force_n: f64,
+    pub table_height_m: f64,
+    pub table_clearance_m: f64,
+    pub gripper_timeout_ticks: usize,
+    pub workspace: ipc_types::WorkspaceBounds,
+    pub bin_center_m: [f64; 2],
+    pub bin_inner_size_m: [f64; 2],
+    pub bin_wall_height_m: f64,
+}
+
+impl PrimitiveConfig {
+    pub fn from_config(c: &Config) -> Self {
+        Self {
+            home: c.robot.home_joint_positions_rad,
+            approach_height_m: c.controller.approach_height_m,
+            grasp_depth_below_surface_m: c.controller.grasp_depth_below_surface_m,
+            lift_height_m: c.controller.lift_height_m,
+            empty_width_m: c.controller.empty_width_m,
+            open_width_m: c.robot.gripper_max_width_m,
+            force_n: c.robot.gripper_force_n,
+            table_height_m: c.controller.table_height_m,
+            table_clearance_m: c.controller.table_clearance_m,
+            gripper_timeout_ticks: (c.controller.gripper_timeout_s * c.clock.servo_rate_hz).ceil()
+                as usize,
+            workspace: c.workspace.bounds,
+            bin_center_m: c.workspace.bin_center_m,
+            bin_inner_size_m: c.workspace.bin_inner_size_m,
+            bin_wall_height_m: c.workspace.bin_wall_height_m,
+        }
+    }
+}
+
+/// Why an action was refused before anything moved.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InvalidAction {
+    #[error("target ({0:.3}, {1:.3}) is outside the workspace")]
+    OutsideWorkspace(f64, f64),
+    #[error("target is not finite")]
+    NotFinite,
+    #[error("{what} pose unreachable: {source}")]
+    Unreachable {
+        what: &'static str,
+        source: IkError,
+    },
+    #[error("{what} motion cannot be planned: {source}")]
+    Plan {
+        what: &'static str,
+        source: PlanError,
+    },
+}
+
+/// What a grasp attempt did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GraspOutcome {
+    /// Refused without moving.
+    Invalid(InvalidAction),
+    /// The grasp ran (possibly cut short by a protective stop).
+    Done {
+        /// The gripper reported an object at some moment during the close or the lift.
+        contact: bool,
+        /// Judged held after the lift (width above empty and object detected).
+        held: bool,
+        width_m: f64,
+        protective_stop: bool,
+        /// Tool pose of the grasp (fingertip centre at the bottom of the descent).
+        pose: GraspPose,
+    },
+}
+
+/// What a place did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PlaceOutcome {
+    /// Released above the bin while still held.
+    pub placed: bool,
+    /// Lost between the lift and the bin.
+    pub slipped: bool,
+    pub protective_stop: bool,
+}
+
+/// The arm with its planner and servo loop.
+pub struct Arm<L: RobotLink> {
+    pub servo: Servo<L>,
+    pub planner: Planner,
+    pub cfg: PrimitiveConfig,
+    /// Simulated (robot) time spent in motions, s.
+    pub motion_time_s: f64,
+}
+
+fn planning_limits(c: &Config) -> (JointLimits, CartesianLimits) {
+    let f = c.controller.planning_fraction;
+    (
+        JointLimits {
+            velocity: c.robot.joint_velocity_limit_rad_s,
+            acceleration: c.robot.joint_acceleration_limit_rad_s2,
+            jerk: c.robot.joint_jerk_limit_rad_s3,
+        }
+        .scaled(f),
+        CartesianLimits {
+            speed_m_s: c.controller.cartesian_speed_m_s,
+            acceleration_m_s2: c.controller.cartesian_acceleration_m_s2,
+            jerk_m_s3: c.controller.cartesian_jerk_m_s3,
+            yaw_speed_rad_s: c.controller.cartesian_yaw_speed_rad_s,
+        },
+    )
+}
+
+/// A planner configured from the config (planning fraction of the robot's limits).
+pub fn planner_from_config(c: &Config) -> Planner {
+    let (joint, cart) = planning_limits(c);
+    Planner::new(
+        Kinematics::from_config(&c.robot),
+        c.clock.servo_period_s(),
+        joint,
+        cart,
+    )
+}
+
+impl<L: RobotLink> Arm<L> {
+    pub fn new(link: L, config: &Config) -> Self {
+        let cfg = PrimitiveConfig::from_config(config);
+        let servo = Servo::new(
+            link,
+            config.clock.servo_period_s(),
+            GripperCommand {
+                target_width_m: cfg.open_width_m,
+                force_n: cfg.force_n,
+            },
+        );
+        Self {
+            servo,
+            planner: planner_from_config(config),
+            cfg,
+            motion_time_s: 0.0,
+        }
+    }
+
+    fn play(
+        &mut self,
+        seg: &Segment,
+        watch: impl FnMut(&RobotState),
+    ) -> Result<MotionEnd, ServoError> {
+        let t0 = self.servo.state.map(|s| s.tick).unwrap_or(0);
+        let end = self.servo.execute(seg, |_| false, watch)?;
+        self.account(t0);
+        Ok(end)
+    }
+
+    fn account(&mut self, t0: u64) {
+        if let Some(s) = self.servo.state {
+            self.motion_time_s += s.tick.saturating_sub(t0) as f64 * self.planner.dt_s;
+        }
+    }
+
+    /// Moves the gripper to `width` and waits for the fingers to stop.
+    pub fn gripper_to(
+        &mut self,
+        width: f64,
+        watch: impl FnMut(&RobotState),
+    ) -> Result<MotionEnd, ServoError> {
+        self.servo.gripper.target_width_m = width;
+        let t0 = self.servo.state.map(|s| s.tick).unwrap_or(0);
+        let mut ticks = 0usize;
+        // At least a few ticks so the command is applied before "not moving" counts.
+        let end = self.servo.hold(
+            self.cfg.gripper_timeout_ticks.max(4),
+            |s| {
+                ticks += 1;
+                ticks >= 3 && s.gripper_moving == 0
+            },
+            watch,
+        )?;
+        self.account(t0);
+        Ok(end)
+    }
+
+    /// Joint move to home (after opening or from wherever the arm is).
+    pub fn go_home(&mut self) -> Result<MotionEnd, ServoError> {
+        let start = self.servo.start_sample()?;
+        let home = self.cfg.home;
+        match self.planner.joint_move(&start, &home) {
+            Ok(seg) => self.play(&seg, |_| {}),
+            Err(e) => Err(ServoError::Link(format!("cannot plan the way home: {e}"))),
+        }
+    }
+
+    /// The fingertip height for a surface point: `depth` below it, never below the table.
+    pub fn grasp_height(&self, surface_z: f64) -> f64 {
+        (surface_z - self.cfg.grasp_depth_below_surface_m)
+            .max(self.cfg.table_height_m + self.cfg.table_clearance_m)
+    }
+
+    /// Plans the approach, descent and lift for a grasp at (x, y, surface z, yaw): the yaw or
+    /// its parallel-jaw twin (yaw + π), whichever turns the wrist less.
+    pub fn plan_grasp(
+        &mut self,
+        start: &JointSample,
+        x: f64,
+        y: f64,
+        surface_z: f64,
+        yaw: f64,
+    ) -> Result<(GraspPose, [Segment; 3]), InvalidAction> {
+        if ![x, y, surface_z, yaw].iter().all(|v| v.is_finite()) {
+            return Err(InvalidAction::NotFinite);
+        }
+        if !self.cfg.workspace.contains_xy(x, y) {
+            return Err(InvalidAction::OutsideWorkspace(x, y));
+        }
+        let z = self.grasp_height(surface_z);
+        let mut best: Option<(f64, GraspPose, [Segment; 3])> = None;
+        let mut last_err = None;
+        for yaw in [yaw, yaw + std::f64::consts::PI] {
+            match self.plan_grasp_yaw(start, x, y, z, yaw) {
+                Ok((pose, segs)) => {
+                    let turn = segs[0]
+                        .end()
+                        .map(|e| (e.q[5] - start.q[5]).abs())
+                        .unwrap_or(0.0);
+                    if best.as_ref().is_none_or(|(t, _, _)| turn < *t) {
+                        best = Some((turn, pose, segs));
+                    }
+                }
+                Err(e) => last_err = Some(e),
+            }
+        }
+        match best {
+            Some((_, pose, segs)) => Ok((pose, segs)),
+            None => Err(last_err.unwrap_or(InvalidAction::NotFinite)),
+        }
+    }
+
+    fn plan_grasp_yaw(
+        &mut self,
+        start: &JointSample,
+        x: f64,
+        y: f64,
+        z: f64,
+        yaw: f64,
+    ) -> Result<(GraspPose, [Segment; 3]), InvalidAction> {
+        let yaw = (yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        let above = GraspPose::new(x, y, z + self.cfg.approach_height_m, yaw);
+        let grasp = GraspPose::new(x, y, z, yaw);
+        let lift = GraspPose::new(x, y, z + self.cfg.lift_height_m, yaw);
+        let q_above = self
+            .planner
+            .kin
+            .ik_nearest(&above.isometry(), &start.q)
+            .map_err(|source| InvalidAction::Unreachable {
+                what: "pre-grasp",
+                source,
+            })?;
+        let to_above = self
+            .planner
+            .joint_move(start, &q_above)
+            .map_err(|source| InvalidAction::Plan {
+                what: "approach",
+                source,
+            })?;
+        let a = JointSample::at_rest(q_above);
+        let descend = self
+            .planner
+            .cartesian_move(&a, &grasp)
+            .map_err(|source| InvalidAction::Plan {
+                what: "descent",
+                source,
+            })?;
+        let b = descend.end().unwrap_or(a);
+        let up = self
+            .planner
+            .cartesian_move(&b, &lift)
+            .map_err(|source| InvalidAction::Plan {
+                what: "lift",
+                source,
+            })?;
+        Ok((grasp, [to_above, descend, up]))
+    }
+
+    /// Grasp at a surface point: open, approach above, descend, close with force, lift,
+    /// judge. A refused target moves nothing. A failed grasp returns home.
+    pub fn grasp(
+        &mut self,
+        x: f64,
+        y: f64,
+        surface_z: f64,
+        yaw: f64,
+    ) -> Result<GraspOutcome, ServoError> {
+        let start = self.servo.start_sample()?;
+        let (pose, [to_above, descend, lift]) = match self.plan_grasp(&start, x, y, surface_z, yaw)
+        {
+            Ok(p) => p,
+            Err(e) => return Ok(GraspOutcome::Invalid(e)),
+        };
+        let stopped = |e: MotionEnd| e.stopped();
+        let mut contact = false;
+        let done = |contact, held, width_m, protective_stop| GraspOutcome::Done {
+            contact,
+            held,
+            width_m,
+            protective_stop,
+            pose,
+        };
+        self.servo.gripper.target_width_m = self.cfg.open_width_m;
+        if stopped(self.play(&to_above, |_| {})?) || stopped(self.play(&descend, |_| {})?) {
+            return Ok(done(false, false, 0.0, true));
+        }
+        let watch = |s: &RobotState, c: &mut bool| *c |= s.gripper_object_detected != 0;
+        if stopped(self.gripper_to(0.0, |s| watch(s, &mut contact))?) {
+            return Ok(done(contact, false, 0.0, true));
+        }
+        self.servo.clear_tag();
+        if stopped(self.play(&lift, |s| watch(s, &mut contact))?) {
+            return Ok(done(contact, false, 0.0, true));
+        }
+        let state = self.servo.sync()?;
+        let width = state.gripper_width_m;
+        let held = state.gripper_object_detected != 0 && width > self.cfg.empty_width_m;
+        Ok(done(contact, held, width, false))
+    }
+
+    /// The drop point for the `index`-th place: a 3 × 3 grid inside the bin, shifted by a
+    /// quarter cell each round, so that a table's worth of objects spreads over the floor.
+    pub fn drop_point(&self, index: u64) -> (f64, f64) {
+        let [cx, cy] = self.cfg.bin_center_m;
+        let [sx, sy] = self.cfg.bin_inner_size_m;
+        let margin = 0.05;
+        let (ux, uy) = ((sx - 2.0 * margin).max(0.0), (sy - 2.0 * margin).max(0.0));
+        let cell = (index % 9) as f64;
+        let round = ((index / 9) % 4) as f64;
+        let (i, j) = ((cell % 3.0), (cell / 3.0).floor());
+        let shift = (round - 1.5) * 0.25 / 3.0;
+        (
+            cx - ux / 2.0 + ux * ((i + 0.5) / 3.0 + shift),
+            cy - uy / 2.0 + uy * ((j + 0.5) / 3.0 + shift),
+        )
+    }
+
+    /// Carries the held object to the bin, checks it is still held, opens, returns home.
+    pub fn place(&mut self, index: u64) -> Result<PlaceOutcome, ServoError> {
+        let start = self.servo.start_sample()?;
+        let here = self.planner.kin.fk(&start.q);
+        let (dx, dy) = self.drop_point(index);
+        let p = here.translation.vector;
+        let carry_z = p
+            .z
+            .max(self.cfg.table_height_m + self.cfg.bin_wall_height_m + 0.12);
+        // Keep the wrist still relative to the base: the yaw turns with the base angle.
+        let yaw = GraspPose::yaw_of(&here) + dy.atan2(dx) - p.y.atan2(p.x);
+        let pose = GraspPose::new(dx, dy, carry_z, yaw);
+        let target = self.planner.kin.ik_nearest(&pose.isometry(), &start.q);
+        let seg = target
+            .ok()
+            .and_then(|q| self.planner.joint_move(&start, &q).ok());
+        let mut out = PlaceOutcome {
+            placed: false,
+            slipped: false,
+            protective_stop: false,
+        };
+        if let Some(seg) = seg {
+            if self.play(&seg, |_| {})?.stopped() {
+                out.protective_stop = true;
+                return Ok(out);
+            }
+        } else {
+            tracing::warn!("bin drop pose at ({dx:.3}, {dy:.3}) unreachable; releasing here");
+        }
+        let state = self.servo.sync()?;
+        let held = state.gripper_object_detected != 0
+            && state.gripper_width_m > self.cfg.empty_width_m;
+        out.slipped = !held;
+        if out.slipped {
+            tracing::info!(width = state.gripper_width_m, "object slipped before the bin");
+        }
+        if self.gripper_to(self.cfg.open_width_m, |_| {})?.stopped() {
+            out.protective_stop = true;
+            return Ok(out);
+        }
+        out.placed = held;
+        if self.go_home()?.stopped() {
+            out.protective_stop = true;
+        }
+        Ok(out)
+    }
+
+    /// Opens and returns home (after a failed grasp or a protective stop was cleared).
+    pub fn retreat(&mut self) -> Result<bool, ServoError> {
+        let a = self.gripper_to(self.cfg.open_width_m, |_| {})?;
+        if a.stopped() {
+            return Ok(false);
+        }
+        // Straight up first when low over the table, so the fingers clear the objects.
+        let start = self.servo.start_sample()?;
+        let here = self.planner.kin.fk(&start.q);
+        let p = here.translation.vector;
+        let clear_z = self.cfg.table_height_m + 0.12;
+        if p.z < clear_z && self.cfg.workspace.contains_xy(p.x, p.y) {
+            let up = GraspPose::new(p.x, p.y, clear_z, GraspPose::yaw_of(&here));
+            if let Ok(seg) = self.planner.cartesian_move(&start, &up) {
+                if self.play(&seg, |_| {})?.stopped() {
+                    return Ok(false);
+                }
+            }
+        }
+        Ok(!self.go_home()?.stopped())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::servo::fake::FakeRobot;
+
+    fn arm() -> Arm<FakeRobot> {
+        let config = Config::default();
+        let robot = FakeRobot::new(
+            config.robot.home_joint_positions_rad,
+            config.clock.servo_period_s(),
+            config.robot.joint_velocity_limit_rad_s,
+            config.robot.joint_acceleration_limit_rad_s2,
+        );
+        Arm::new(robot, &config)
+    }
+
+    #[test]
+    fn grasp_and_place_an_object_without_protective_stop() {
+        let mut arm = arm();
+        arm.servo.link.object_width_m = Some(0.04);
+        let out = arm.grasp(0.5, 0.05, 0.04, 0.3).unwrap();
+        let GraspOutcome::Done {
+            contact,
+            held,
+            protective_stop,
+            pose,
+            ..
+        } = out
+        else {
+            panic!("{out:?}")
+        };
+        assert!(contact && held && !protective_stop);
+        assert!((pose.position_m[2] - 0.01).abs() < 1e-9, "3 cm below 4 cm");
+        let placed = arm.place(0).unwrap();
+        assert!(placed.placed && !placed.slipped && !placed.protective_stop);
+        let s = arm.servo.state.unwrap();
+        assert_eq!(s.protective_stop, 0);
+        for (a, b) in s.joint_positions_rad.iter().zip(&arm.cfg.home) {
+            assert!((a - b).abs() < 1e-9);
+        }
+        // The gripper's lowest point over the whole grasp: never below the table.
+        let kin = &arm.planner.kin;
+        let lowest = arm
+            .servo
+            .link
+            .commands
+            .iter()
+            .map(|c| kin.fk(&c.joint_positions_rad).translation.z)
+            .fold(f64::INFINITY, f64::min);
+        assert!(lowest >= arm.cfg.table_height_m + arm.cfg.table_clearance_m - 1e-9);
+        assert!(arm.motion_time_s > 2.0 && arm.motion_time_s < 10.0);
+    }
+
+    #[test]
+    fn empty_grasp_is_not_held_and_has_no_contact() {
+        let mut arm = arm();
+        let out = arm.grasp(0.45, -0.1, 0.0, 1.0).unwrap();
+        let GraspOutcome::Done {
+            contact,
+            held,
+            pose,
+            ..
+        } = out
+        else {
+            panic!("{out:?}")
+        };
+        assert!(!contact && !held);
+        assert!(pose.position_m[2] >= arm.cfg.table_clearance_m - 1e-12);
+        assert!(arm.retreat().unwrap());
+    }
+
+    #[test]
+    fn slip_before_the_bin_is_reported() {
+        let mut arm = arm();
+        arm.servo.link.object_width_m = Some(0.03);
+        let out = arm.grasp(0.55, 0.0, 0.03, 0.0).unwrap();
+        assert!(matches!(out, GraspOutcome::Done { held: true, .. }));
+        let now = arm.servo.state.unwrap().tick;
+        arm.servo.link.slip_at_tick = Some(now + 5);
+        let placed = arm.place(1).unwrap();
+        assert!(placed.slipped && !placed.placed);
+    }
+
+    #[test]
+    fn out_of_workspace_target_is_invalid_without_moving() {
+        let mut arm = arm();
+        let out = arm.grasp(0.1, 0.0, 0.02, 0.0).unwrap();
+        assert!(matches!(
+            out,
+            GraspOutcome::Invalid(InvalidAction::OutsideWorkspace(..))
+        ));
+        let out = arm.grasp(f64::NAN, 0.0, 0.02, 0.0).unwrap();
+        assert!(matches!(out, GraspOutcome::Invalid(_)));
+        // A workspace that reaches beyond the arm: unreachable, refused.
+        arm.cfg.workspace.x_max_m = 3.0;
+        let out = arm.grasp(1.5, 0.0, 0.02, 0.0).unwrap();
+        assert!(
+            matches!(out, GraspOutcome::Invalid(InvalidAction::Unreachable { .. })),
+            "{out:?}"
+        );
+        assert!(arm.servo.link.commands.is_empty());
+    }
+
+    #[test]
+    fn drop_points_spread_inside_the_bin() {
+        let arm = arm();
+        let mut pts = Vec::new();
+        for i in 0..36 {
+            let (x, y) = arm.drop_point(i);
+            let [cx, cy] = arm.cfg.bin_center_m;
+            let [sx, sy] = arm.cfg.bin_inner_size_m;
+            assert!((x - cx).abs() < sx / 2.0 - 0.03 && (y - cy).abs() < sy / 2.0 - 0.03);
+            pts.push((x, y));
+        }
+        for i in 0..36 {
+            for j in 0..i {
+                let d = (pts[i].0 - pts[j].0).hypot(pts[i].1 - pts[j].1);
+                assert!(d > 1e-3, "{i} and {j} coincide");
+            }
+        }
+    }
+}

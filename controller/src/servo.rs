@@ -1,0 +1,469 @@
+//! The servo loop: read the robot state of tick t, answer with the set-point of tick t + 1.
+//!
+//! The same code runs in lockstep (the simulator steps once per command) and in real time
+//! (the robot steps on its own clock; a late command is counted by the robot). The set-point
+//! for tick T is the motion's sample for T, indexed by the robot's tick rather than by how
+//! many states arrived, so a skipped tick in real time does not slow the motion down.
+
+use std::time::Duration;
+
+use ipc_types::messages::{ProtectiveStopReason, RobotState, ServoCommand, StageStamps};
+use ipc_types::time::monotonic_ns;
+
+use crate::kinematics::Joints;
+use crate::trajectory::{JointSample, Segment};
+
+/// Why the servo loop stopped talking to the robot.
+#[derive(Debug, thiserror::Error)]
+pub enum ServoError {
+    #[error("no robot state for {0:?}: is the robot (sim-server) running?")]
+    RobotSilent(Duration),
+    #[error("termination requested")]
+    Terminated,
+    #[error("robot link: {0}")]
+    Link(String),
+}
+
+/// The robot side of the servo loop: the robot-state and servo-command services.
+pub trait RobotLink {
+    /// Blocks until a state with `tick > after` arrives (any state when `after` is `None`),
+    /// or `timeout` passes (`Ok(None)`).
+    fn next_state(
+        &mut self,
+        after: Option<u64>,
+        timeout: Duration,
+    ) -> Result<Option<RobotState>, ServoError>;
+    /// The newest state waiting now, if any (never blocks).
+    fn poll_latest(&mut self) -> Result<Option<RobotState>, ServoError>;
+    fn send(&mut self, command: &ServoCommand) -> Result<(), ServoError>;
+}
+
+/// Gripper part of every set-point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GripperCommand {
+    pub target_width_m: f64,
+    pub force_n: f64,
+}
+
+/// Where the frame → motion latency chain of the current motion stands.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MotionTag {
+    pub source_frame_id: u64,
+    pub stamps: StageStamps,
+}
+
+/// Servo statistics since start.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ServoStats {
+    pub commands: u64,
+    /// Cycles whose state → command time exceeded the servo period, or whose state skipped ticks.
+    pub overruns: u64,
+    pub max_cycle_ns: u64,
+    /// The robot's own count of ticks without a fresh command.
+    pub late_commands: u32,
+    pub protective_stops: u64,
+}
+
+/// How a motion ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MotionEnd {
+    /// Every set-point was applied.
+    Completed,
+    /// `until` returned true (e.g. the fingers stopped).
+    Condition,
+    /// The robot entered protective stop: the primitive must end.
+    ProtectiveStop(u32),
+}
+
+impl MotionEnd {
+    pub fn stopped(&self) -> bool {
+        matches!(self, MotionEnd::ProtectiveStop(_))
+    }
+}
+
+/// The servo loop over a [`RobotLink`].
+pub struct Servo<L: RobotLink> {
+    pub link: L,
+    pub state: Option<RobotState>,
+    pub stats: ServoStats,
+    pub gripper: GripperCommand,
+    /// Set by the episode when a proposal arrived; consumed by the next motion's first set-point.
+    pub pending_tag: Option<MotionTag>,
+    current_tag: MotionTag,
+    /// The last set-point sent (the trajectory continues from here).
+    pub commanded: Option<JointSample>,
+    period_ns: u64,
+    pub state_timeout: Duration,
+}
+
+impl<L: RobotLink> Servo<L> {
+    pub fn new(link: L, period_s: f64, gripper: GripperCommand) -> Self {
+        Self {
+            link,
+            state: None,
+            stats: ServoStats::default(),
+            gripper,
+            pending_tag: None,
+            current_tag: MotionTag::default(),
+            commanded: None,
+            period_ns: (period_s * 1e9) as u64,
+            state_timeout: Duration::from_secs(3),
+        }
+    }
+
+    /// The newest robot state (waits for the first one).
+    pub fn sync(&mut self) -> Result<RobotState, ServoError> {
+        if let Some(s) = self.link.poll_latest()? {
+            self.observe(&s);
+        }
+        if self.state.is_none() {
+            let s = self
+                .link
+                .next_state(None, self.state_timeout)?
+                .ok_or(ServoError::RobotSilent(self.state_timeout))?;
+            self.observe(&s);
+        }
+        self.state.ok_or(ServoError::RobotSilent(self.state_timeout))
+    }
+
+    fn observe(&mut self, s: &RobotState) {
+        if let Some(prev) = self.state {
+            if s.tick > prev.tick + 1 && self.commanded.is_some() && prev.tick > 0 {
+                self.stats.overruns += 1;
+            }
+        }
+        self.stats.late_commands = s.late_commands;
+        self.state = Some(*s);
+    }
+
+    /// The start of the next motion: the last set-point when the robot is where it was
+    /// commanded (continuity), else the measured position at rest.
+    pub fn start_sample(&mut self) -> Result<JointSample, ServoError> {
+        let state = self.sync()?;
+        let measured = state.joint_positions_rad;
+        match self.commanded {
+            Some(c) if c.q.iter().zip(&measured).all(|(a, b)| (a - b).abs() < 1e-3) => Ok(c),
+            _ => Ok(JointSample::at_rest(measured)),
+        }
+    }
+
+    /// Plays `segment` (one sample per tick) with the current gripper command; stops early
+    /// when `until(state)` is true or on protective stop. `watch` sees every new state.
+    pub fn execute(
+        &mut self,
+        segment: &Segment,
+        mut until: impl FnMut(&RobotState) -> bool,
+        mut watch: impl FnMut(&RobotState),
+    ) -> Result<MotionEnd, ServoError> {
+        let mut state = self.sync()?;
+        if state.protective_stop != 0 {
+            return Ok(MotionEnd::ProtectiveStop(state.protective_stop_reason));
+        }
+        if segment.samples.is_empty() {
+            return Ok(MotionEnd::Completed);
+        }
+        if let Some(tag) = self.pending_tag.take() {
+            self.current_tag = tag;
+        }
+        let start_tick = state.tick;
+        let last = segment.samples.len() as u64;
+        let mut received_ns = monotonic_ns();
+        loop {
+            let target_tick = state.tick + 1;
+            let index = (target_tick - start_tick).min(last) as usize - 1;
+            let sample = segment.samples[index];
+            let now = monotonic_ns();
+            let mut stamps = self.current_tag.stamps;
+            if stamps.proposal_received_ns != 0 && stamps.first_setpoint_ns == 0 {
+                stamps.first_setpoint_ns = now;
+                self.current_tag.stamps.first_setpoint_ns = now;
+            }
+            let cmd = ServoCommand {
+                tick: target_tick,
+                stamp_ns: now,
+                joint_positions_rad: sample.q,
+                gripper_target_width_m: self.gripper.target_width_m,
+                gripper_force_n: self.gripper.force_n,
+                source_frame_id: self.current_tag.source_frame_id,
+                stamps,
+            };
+            self.link.send(&cmd)?;
+            self.commanded = Some(sample);
+            self.stats.commands += 1;
+            let cycle = now.saturating_sub(received_ns);
+            self.stats.max_cycle_ns = self.stats.max_cycle_ns.max(cycle);
+            if cycle > self.period_ns {
+                self.stats.overruns += 1;
+            }
+            let next = self
+                .link
+                .next_state(Some(state.tick), self.state_timeout)?
+                .ok_or(ServoError::RobotSilent(self.state_timeout))?;
+            received_ns = monotonic_ns();
+            self.observe(&next);
+            state = next;
+            watch(&state);
+            if state.protective_stop != 0 {
+                self.stats.protective_stops += 1;
+                self.commanded = None;
+                return Ok(MotionEnd::ProtectiveStop(state.protective_stop_reason));
+            }
+            if until(&state) {
+                return Ok(MotionEnd::Condition);
+            }
+            if state.tick >= start_tick + last {
+                return Ok(MotionEnd::Completed);
+            }
+        }
+    }
+
+    /// Holds the current set-point while `until` is false, for at most `ticks` ticks.
+    pub fn hold(
+        &mut self,
+        ticks: usize,
+        until: impl FnMut(&RobotState) -> bool,
+        watch: impl FnMut(&RobotState),
+    ) -> Result<MotionEnd, ServoError> {
+        let at = self.start_sample()?;
+        let dt = self.period_ns as f64 * 1e-9;
+        self.execute(&Segment::hold(at.q, ticks, dt), until, watch)
+    }
+
+    /// Forgets the motion tag (after the motion derived from a proposal ended).
+    pub fn clear_tag(&mut self) {
+        self.current_tag = MotionTag::default();
+    }
+
+    pub fn measured(&self) -> Option<Joints> {
+        self.state.map(|s| s.joint_positions_rad)
+    }
+}
+
+/// An in-process robot for tests: follows set-points exactly, enforces the robot's velocity
+/// and acceleration limits with a protective stop, and models a force-limited gripper that
+/// stops on an object of a given width.
+pub mod fake {
+    use super::*;
+    use std::collections::VecDeque;
+
+    #[derive(Debug, Clone)]
+    pub struct FakeRobot {
+        pub state: RobotState,
+        pub dt_s: f64,
+        pub max_velocity: f64,
+        pub max_acceleration: f64,
+        /// Width of the object between the fingers while closing (None: nothing).
+        pub object_width_m: Option<f64>,
+        /// Lose the object at this tick (a slip).
+        pub slip_at_tick: Option<u64>,
+        pub finger_speed_m_s: f64,
+        pub commands: Vec<ServoCommand>,
+        prev_v: Joints,
+        outbox: VecDeque<RobotState>,
+    }
+
+    impl FakeRobot {
+        pub fn new(q: Joints, dt_s: f64, max_velocity: f64, max_acceleration: f64) -> Self {
+            let state = RobotState {
+                tick: 1,
+                joint_positions_rad: q,
+                gripper_width_m: 0.085,
+                servo_period_ns: (dt_s * 1e9) as u64,
+                ..Default::default()
+            };
+            Self {
+                state,
+                dt_s,
+                max_velocity,
+                max_acceleration,
+                object_width_m: None,
+                slip_at_tick: None,
+                finger_speed_m_s: 0.15,
+                commands: Vec::new(),
+                prev_v: [0.0; 6],
+                outbox: VecDeque::from([state]),
+            }
+        }
+
+        fn step(&mut self, cmd: &ServoCommand) {
+            let s = &mut self.state;
+            s.tick += 1;
+            s.applied_command_tick = cmd.tick;
+            s.applied_command_stamp_ns = cmd.stamp_ns;
+            if s.protective_stop == 0 {
+                let mut v = [0.0; 6];
+                for i in 0..6 {
+                    v[i] = (cmd.joint_positions_rad[i] - s.joint_positions_rad[i]) / self.dt_s;
+                    let a = (v[i] - self.prev_v[i]) / self.dt_s;
+                    if v[i].abs() > self.max_velocity {
+                        s.protective_stop = 1;
+                        s.protective_stop_reason = ProtectiveStopReason::JointVelocityLimit as u32;
+                    } else if a.abs() > self.max_acceleration {
+                        s.protective_stop = 1;
+                        s.protective_stop_reason =
+                            ProtectiveStopReason::JointAccelerationLimit as u32;
+                    }
+                }
+                if s.protective_stop == 0 {
+                    s.joint_positions_rad = cmd.joint_positions_rad;
+                    s.joint_velocities_rad_s = v;
+                    self.prev_v = v;
+                }
+            }
+            if self.slip_at_tick.is_some_and(|t| s.tick >= t) {
+                self.object_width_m = None;
+            }
+            let target = cmd.gripper_target_width_m;
+            let stop_at = match self.object_width_m {
+                Some(w) if target < w => w,
+                _ => target,
+            };
+            let step = self.finger_speed_m_s * self.dt_s;
+            let w = s.gripper_width_m;
+            let next = if (stop_at - w).abs() <= step {
+                stop_at
+            } else {
+                w + step * (stop_at - w).signum()
+            };
+            s.gripper_width_m = next;
+            s.gripper_moving = u8::from((next - stop_at).abs() > 1e-12);
+            s.gripper_object_detected =
+                u8::from(self.object_width_m.is_some_and(|o| target < o && (next - o).abs() < 1e-9));
+        }
+    }
+
+    impl RobotLink for FakeRobot {
+        fn next_state(
+            &mut self,
+            after: Option<u64>,
+            _timeout: Duration,
+        ) -> Result<Option<RobotState>, ServoError> {
+            while let Some(s) = self.outbox.pop_front() {
+                if after.is_none_or(|t| s.tick > t) {
+                    return Ok(Some(s));
+                }
+            }
+            Ok(None)
+        }
+
+        fn poll_latest(&mut self) -> Result<Option<RobotState>, ServoError> {
+            let latest = self.outbox.back().copied();
+            self.outbox.clear();
+            Ok(latest)
+        }
+
+        fn send(&mut self, command: &ServoCommand) -> Result<(), ServoError> {
+            if command.tick != self.state.tick + 1 {
+                return Err(ServoError::Link(format!(
+                    "command for tick {} answers state {}",
+                    command.tick, self.state.tick
+                )));
+            }
+            self.commands.push(*command);
+            self.step(command);
+            self.outbox.push_back(self.state);
+            Ok(())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fake::FakeRobot;
+    use super::*;
+    use crate::kinematics::Kinematics;
+    use crate::trajectory::{CartesianLimits, JointLimits, Planner};
+    use ipc_types::config::RobotConfig;
+
+    fn setup() -> (Servo<FakeRobot>, Planner, RobotConfig) {
+        let cfg = RobotConfig::default();
+        let dt = 1.0 / 125.0;
+        let robot = FakeRobot::new(cfg.home_joint_positions_rad, dt, 3.14, 5.0);
+        let servo = Servo::new(
+            robot,
+            dt,
+            GripperCommand {
+                target_width_m: 0.085,
+                force_n: 20.0,
+            },
+        );
+        let limits = JointLimits {
+            velocity: 3.14,
+            acceleration: 5.0,
+            jerk: 50.0,
+        };
+        let planner = Planner::new(
+            Kinematics::from_config(&cfg),
+            dt,
+            limits.scaled(0.8),
+            CartesianLimits {
+                speed_m_s: 0.5,
+                acceleration_m_s2: 2.5,
+                jerk_m_s3: 25.0,
+                yaw_speed_rad_s: 2.0,
+            },
+        );
+        (servo, planner, cfg)
+    }
+
+    #[test]
+    fn answers_each_state_with_the_next_tick_and_tags_the_first_setpoint() {
+        let (mut servo, mut planner, cfg) = setup();
+        let start = servo.start_sample().unwrap();
+        let mut target = cfg.home_joint_positions_rad;
+        target[0] += 0.5;
+        let seg = planner.joint_move(&start, &target).unwrap();
+        servo.pending_tag = Some(MotionTag {
+            source_frame_id: 42,
+            stamps: StageStamps {
+                capture_ns: 1,
+                proposal_received_ns: 5,
+                ..Default::default()
+            },
+        });
+        let end = servo.execute(&seg, |_| false, |_| {}).unwrap();
+        assert_eq!(end, MotionEnd::Completed);
+        let cmds = &servo.link.commands;
+        assert_eq!(cmds.len(), seg.samples.len());
+        for (k, c) in cmds.iter().enumerate() {
+            assert_eq!(c.tick, 2 + k as u64);
+            assert_eq!(c.source_frame_id, 42);
+            assert_eq!(c.stamps.proposal_received_ns, 5);
+            assert_eq!(c.stamps.first_setpoint_ns, cmds[0].stamps.first_setpoint_ns);
+        }
+        assert!(cmds[0].stamps.first_setpoint_ns >= cmds[0].stamp_ns);
+        assert_eq!(servo.state.unwrap().joint_positions_rad, target);
+        assert_eq!(servo.stats.protective_stops, 0);
+    }
+
+    #[test]
+    fn protective_stop_ends_the_motion() {
+        let (mut servo, _planner, cfg) = setup();
+        // A set-point jump the robot refuses.
+        let mut q = cfg.home_joint_positions_rad;
+        q[1] += 0.2;
+        let seg = Segment::hold(q, 50, 1.0 / 125.0);
+        let end = servo.execute(&seg, |_| false, |_| {}).unwrap();
+        assert!(end.stopped(), "{end:?}");
+        assert_eq!(servo.link.commands.len(), 1);
+        assert_eq!(servo.stats.protective_stops, 1);
+    }
+
+    #[test]
+    fn hold_until_gripper_stops() {
+        let (mut servo, _planner, _cfg) = setup();
+        servo.link.object_width_m = Some(0.04);
+        servo.gripper.target_width_m = 0.0;
+        let mut seen_detect = false;
+        let end = servo
+            .hold(
+                400,
+                |s| s.gripper_moving == 0,
+                |s| seen_detect |= s.gripper_object_detected != 0,
+            )
+            .unwrap();
+        assert_eq!(end, MotionEnd::Condition);
+        assert!(seen_detect);
+        assert!((servo.state.unwrap().gripper_width_m - 0.04).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,467 @@
+//! Jerk-limited motions with ruckig, sampled at the servo period.
+//!
+//! Every motion is planned completely before the robot moves and stored as one joint
+//! set-point per servo tick, so that a motion that would leave the limits (or an unreachable
+//! pose on the way) is refused without moving:
+//! * joint-space moves: one 6-DoF ruckig profile from the current position, velocity and
+//!   acceleration to rest at the target;
+//! * straight-line Cartesian moves (position + yaw): a 1-D ruckig profile over the path
+//!   parameter u ∈ [0, 1], mapped through IK at every servo tick (nearest solution to the
+//!   previous tick's). The sampled joint motion is checked against the planning limits and
+//!   the profile is slowed down (time-scaled) until it passes.
+//!
+//! Segments chain: each starts from the last sample (position, velocity, acceleration) of the
+//! previous one, so set-points are continuous in position, velocity and acceleration.
+//! Intermediate waypoints of ruckig are never used (offline they abort the process).
+
+use ruckig::{InputParameter, Ruckig, Trajectory};
+
+use crate::kinematics::{GraspPose, IkError, Joints, Kinematics};
+
+/// Per-joint limits (rad/s, rad/s², rad/s³), the same for all joints.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointLimits {
+    pub velocity: f64,
+    pub acceleration: f64,
+    pub jerk: f64,
+}
+
+impl JointLimits {
+    pub fn scaled(&self, f: f64) -> JointLimits {
+        JointLimits {
+            velocity: self.velocity * f,
+            acceleration: self.acceleration * f,
+            jerk: self.jerk * f,
+        }
+    }
+}
+
+/// Tool limits of straight-line moves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CartesianLimits {
+    pub speed_m_s: f64,
+    pub acceleration_m_s2: f64,
+    pub jerk_m_s3: f64,
+    pub yaw_speed_rad_s: f64,
+}
+
+/// One joint set-point with its velocity and acceleration.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct JointSample {
+    pub q: Joints,
+    pub v: Joints,
+    pub a: Joints,
+}
+
+impl JointSample {
+    pub fn at_rest(q: Joints) -> Self {
+        Self {
+            q,
+            ..Default::default()
+        }
+    }
+
+    pub fn is_at_rest(&self, tol: f64) -> bool {
+        self.v.iter().chain(&self.a).all(|x| x.abs() <= tol)
+    }
+}
+
+/// A planned motion: `samples[k]` is the set-point `k + 1` servo ticks after its start.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Segment {
+    pub samples: Vec<JointSample>,
+    pub dt_s: f64,
+}
+
+impl Segment {
+    pub fn duration_s(&self) -> f64 {
+        self.samples.len() as f64 * self.dt_s
+    }
+
+    /// The last set-point, or `None` for an empty segment.
+    pub fn end(&self) -> Option<JointSample> {
+        self.samples.last().copied()
+    }
+
+    /// Holds `at` for `ticks` ticks (gripper actions, settling).
+    pub fn hold(at: Joints, ticks: usize, dt_s: f64) -> Segment {
+        Segment {
+            samples: vec![JointSample::at_rest(at); ticks],
+            dt_s,
+        }
+    }
+}
+
+/// Why a motion could not be planned.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    #[error("ruckig refused the motion: {0}")]
+    Ruckig(String),
+    #[error("inverse kinematics failed at u = {u:.3} of the straight line: {source}")]
+    Ik { u: f64, source: IkError },
+    #[error("the straight-line move needs joint {joint} {kind} {value:.3} > {limit:.3} even slowed down")]
+    Limits {
+        joint: usize,
+        kind: &'static str,
+        value: f64,
+        limit: f64,
+    },
+    #[error("a straight-line move must start at rest")]
+    NotAtRest,
+    #[error("target is not finite")]
+    NotFinite,
+}
+
+/// The first limit a sampled joint motion breaks: (joint, kind, value, limit), with finite
+/// differences over the servo period. `start` is the set-point before `samples[0]`.
+pub fn check_limits(
+    start: &JointSample,
+    samples: &[JointSample],
+    dt: f64,
+    limits: &JointLimits,
+) -> Result<(), PlanError> {
+    // Back-fill the history before the start from its velocity and acceleration, so the
+    // first differences see the true derivatives across a segment boundary.
+    let mut prev = [[0.0; 6]; 3];
+    for i in 0..6 {
+        let (q, v, a) = (start.q[i], start.v[i], start.a[i]);
+        prev[2][i] = q;
+        prev[1][i] = q - v * dt + 0.5 * a * dt * dt;
+        prev[0][i] = q - 2.0 * v * dt + 2.0 * a * dt * dt;
+    }
+    let tol = 1e-6;
+    for s in samples {
+        for i in 0..6 {
+            let (q0, q1, q2, q3) = (prev[0][i], prev[1][i], prev[2][i], s.q[i]);
+            let v = (q3 - q2) / dt;
+            let a = (q3 - 2.0 * q2 + q1) / (dt * dt);
+            let j = (q3 - 3.0 * q2 + 3.0 * q1 - q0) / (dt * dt * dt);
+            for (kind, value, limit) in [
+                ("velocity", v, limits.velocity),
+                ("acceleration", a, limits.acceleration),
+                ("jerk", j, limits.jerk),
+            ] {
+                if !value.is_finite() || value.abs() > limit * (1.0 + tol) + tol {
+                    return Err(PlanError::Limits {
+                        joint: i,
+                        kind,
+                        value: value.abs(),
+                        limit,
+                    });
+                }
+            }
+        }
+        prev[0] = prev[1];
+        prev[1] = prev[2];
+        prev[2] = s.q;
+    }
+    Ok(())
+}
+
+/// Plans joint and straight-line motions at a fixed servo period.
+pub struct Planner {
+    pub kin: Kinematics,
+    pub dt_s: f64,
+    /// Planning limits (already reduced to the planning fraction of the robot's limits).
+    pub joint: JointLimits,
+    pub cartesian: CartesianLimits,
+    ruckig: Ruckig,
+    /// ruckig objects are sized by their DoF count: one per dimension (mixing them corrupts memory).
+    ruckig1: Ruckig,
+    traj: Trajectory,
+    traj1: Trajectory,
+    input6: InputParameter,
+    input1: InputParameter,
+}
+
+impl Planner {
+    pub fn new(kin: Kinematics, dt_s: f64, joint: JointLimits, cartesian: CartesianLimits) -> Self {
+        let mut input6 = InputParameter::new(6);
+        input6.max_velocity = vec![joint.velocity; 6];
+        input6.max_acceleration = vec![joint.acceleration; 6];
+        input6.max_jerk = vec![joint.jerk; 6];
+        Self {
+            kin,
+            dt_s,
+            joint,
+            cartesian,
+            ruckig: Ruckig::new_direct_and_offline(6),
+            ruckig1: Ruckig::new_direct_and_offline(1),
+            traj: Trajectory::new_direct(6),
+            traj1: Trajectory::new_direct(1),
+            input6,
+            input1: InputParameter::new(1),
+        }
+    }
+
+    /// Plans the 6-DoF ruckig profile only (no sampling); returns its duration (s). Used by
+    /// [`Planner::joint_move`] and the benches.
+    pub fn plan_joint(&mut self, start: &JointSample, target: &Joints) -> Result<f64, PlanError> {
+        if target.iter().any(|v| !v.is_finite()) {
+            return Err(PlanError::NotFinite);
+        }
+        let inp = &mut self.input6;
+        inp.current_position.copy_from_slice(&start.q);
+        inp.current_velocity.copy_from_slice(&start.v);
+        inp.current_acceleration.copy_from_slice(&start.a);
+        inp.target_position.copy_from_slice(target);
+        inp.target_velocity.iter_mut().for_each(|v| *v = 0.0);
+        inp.target_acceleration.iter_mut().for_each(|v| *v = 0.0);
+        let r = self.ruckig.calculate(inp, &mut self.traj);
+        match r {
+            ruckig::Result::Working | ruckig::Result::Finished => Ok(self.traj.get_duration()),
+            other => Err(PlanError::Ruckig(format!("{other:?}"))),
+        }
+    }
+
+    /// A jerk-limited joint-space move from `start` to rest at `target`.
+    pub fn joint_move(&mut self, start: &JointSample, target: &Joints) -> Result<Segment, PlanError> {
+        let duration = self.plan_joint(start, target)?;
+        let n = ((duration / self.dt_s) - 1e-9).ceil().max(1.0) as usize;
+        let mut samples = Vec::with_capacity(n);
+        for k in 1..=n {
+            let t = (k as f64 * self.dt_s).min(duration);
+            let (p, v, a) = self.traj.at_time(t);
+            let mut s = JointSample::default();
+            s.q.copy_from_slice(&p);
+            s.v.copy_from_slice(&v);
+            s.a.copy_from_slice(&a);
+            samples.push(s);
+        }
+        if let Some(last) = samples.last_mut() {
+            *last = JointSample::at_rest(*target);
+        }
+        Ok(Segment {
+            samples,
+            dt_s: self.dt_s,
+        })
+    }
+
+    /// Plans the 1-D path-parameter profile with limits (v, a, j) on u; returns its duration.
+    pub fn plan_path(&mut self, v: f64, a: f64, j: f64) -> Result<f64, PlanError> {
+        let inp = &mut self.input1;
+        inp.current_position[0] = 0.0;
+        inp.current_velocity[0] = 0.0;
+        inp.current_acceleration[0] = 0.0;
+        inp.target_position[0] = 1.0;
+        inp.target_velocity[0] = 0.0;
+        inp.target_acceleration[0] = 0.0;
+        inp.max_velocity[0] = v;
+        inp.max_acceleration[0] = a;
+        inp.max_jerk[0] = j;
+        match self.ruckig1.calculate(inp, &mut self.traj1) {
+            ruckig::Result::Working | ruckig::Result::Finished => Ok(self.traj1.get_duration()),
+            other => Err(PlanError::Ruckig(format!("{other:?}"))),
+        }
+    }
+
+    /// A straight-line tool move from `start` (at rest) to `target`, through IK every tick.
+    pub fn cartesian_move(
+        &mut self,
+        start: &JointSample,
+        target: &GraspPose,
+    ) -> Result<Segment, PlanError> {
+        if !start.is_at_rest(1e-9) {
+            return Err(PlanError::NotAtRest);
+        }
+        if target.position_m.iter().any(|v| !v.is_finite()) || !target.yaw_rad.is_finite() {
+            return Err(PlanError::NotFinite);
+        }
+        let from = self.kin.fk(&start.q);
+        let p0 = from.translation.vector;
+        let yaw0 = GraspPose::yaw_of(&from);
+        let p1 = nalgebra::Vector3::from(target.position_m);
+        let dyaw = wrap_pi(target.yaw_rad - yaw0);
+        let length = (p1 - p0).norm();
+        let c = self.cartesian;
+        // Limits on u: the tighter of the linear and the angular ones.
+        let mut ratio = f64::INFINITY;
+        if length > 1e-9 {
+            ratio = ratio.min(c.speed_m_s / length);
+        }
+        if dyaw.abs() > 1e-9 {
+            ratio = ratio.min(c.yaw_speed_rad_s / dyaw.abs());
+        }
+        if !ratio.is_finite() {
+            return Ok(Segment {
+                samples: vec![*start],
+                dt_s: self.dt_s,
+            });
+        }
+        let (acc_per_speed, jerk_per_speed) = (
+            c.acceleration_m_s2 / c.speed_m_s,
+            c.jerk_m_s3 / c.speed_m_s,
+        );
+        let mut scale = 1.0;
+        let mut last_err = None;
+        for _ in 0..8 {
+            let v = ratio * scale;
+            let a = ratio * acc_per_speed * scale * scale;
+            let j = ratio * jerk_per_speed * scale * scale * scale;
+            let duration = self.plan_path(v, a, j)?;
+            let n = ((duration / self.dt_s) - 1e-9).ceil().max(1.0) as usize;
+            let mut samples = Vec::with_capacity(n);
+            let mut prev = *start;
+            for k in 1..=n {
+                let t = (k as f64 * self.dt_s).min(duration);
+                let u = if k == n { 1.0 } else { self.traj1.at_time(t).0[0] };
+                let p = p0 + (p1 - p0) * u;
+                let pose = GraspPose::new(p.x, p.y, p.z, yaw0 + dyaw * u).isometry();
+                let q = self
+                    .kin
+                    .ik_nearest(&pose, &prev.q)
+                    .map_err(|source| PlanError::Ik { u, source })?;
+                let mut s = JointSample::at_rest(q);
+                for i in 0..6 {
+                    s.v[i] = (q[i] - prev.q[i]) / self.dt_s;
+                    s.a[i] = (s.v[i] - prev.v[i]) / self.dt_s;
+                }
+                samples.push(s);
+                prev = s;
+            }
+            if let Some(last) = samples.last_mut() {
+                last.v = [0.0; 6];
+                last.a = [0.0; 6];
+            }
+            match check_limits(start, &samples, self.dt_s, &self.joint) {
+                Ok(()) => {
+                    return Ok(Segment {
+                        samples,
+                        dt_s: self.dt_s,
+                    })
+                }
+                Err(e) => last_err = Some(e),
+            }
+            scale *= 0.7;
+        }
+        Err(last_err.unwrap_or(PlanError::NotAtRest))
+    }
+}
+
+fn wrap_pi(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_types::config::RobotConfig;
+    use nalgebra::Vector3;
+
+    fn planner() -> (Planner, RobotConfig) {
+        let cfg = RobotConfig::default();
+        let kin = Kinematics::from_config(&cfg);
+        let robot = JointLimits {
+            velocity: cfg.joint_velocity_limit_rad_s,
+            acceleration: cfg.joint_acceleration_limit_rad_s2,
+            jerk: cfg.joint_jerk_limit_rad_s3,
+        };
+        let cart = CartesianLimits {
+            speed_m_s: 0.5,
+            acceleration_m_s2: 2.5,
+            jerk_m_s3: 25.0,
+            yaw_speed_rad_s: 2.0,
+        };
+        (Planner::new(kin, 1.0 / 125.0, robot.scaled(0.8), cart), cfg)
+    }
+
+    #[test]
+    fn multi_segment_trajectory_stays_within_limits_and_is_continuous() {
+        let (mut p, cfg) = planner();
+        let home = JointSample::at_rest(cfg.home_joint_positions_rad);
+        let above = GraspPose::new(0.55, 0.1, 0.2, 0.8);
+        let q_above = p.kin.ik_nearest(&above.isometry(), &home.q).unwrap();
+        let mut segments = vec![p.joint_move(&home, &q_above).unwrap()];
+        let s = segments[0].end().unwrap();
+        segments.push(p.cartesian_move(&s, &GraspPose::new(0.55, 0.1, 0.02, 0.8)).unwrap());
+        let s = segments[1].end().unwrap();
+        segments.push(Segment::hold(s.q, 20, p.dt_s));
+        segments.push(p.cartesian_move(&s, &GraspPose::new(0.55, 0.1, 0.22, 0.8)).unwrap());
+        let s = segments[3].end().unwrap();
+        let bin = GraspPose::new(0.0, -0.5, 0.25, -0.5);
+        let q_bin = p.kin.ik_nearest(&bin.isometry(), &s.q).unwrap();
+        segments.push(p.joint_move(&s, &q_bin).unwrap());
+        // A second joint move that starts while the first is still moving (mid-motion replan).
+        let mid = segments[4].samples[segments[4].samples.len() / 2];
+        segments.push(p.joint_move(&mid, &home.q).unwrap());
+
+        let all: Vec<JointSample> = segments[..5]
+            .iter()
+            .flat_map(|s| s.samples.iter().copied())
+            .collect();
+        // The robot's limits and the planning limits (80 %) both hold over every tick,
+        // including across the segment boundaries.
+        check_limits(&home, &all, p.dt_s, &p.joint).unwrap();
+        let half = &segments[4].samples[..segments[4].samples.len() / 2 + 1];
+        let mut replanned: Vec<JointSample> = all[..all.len() - segments[4].samples.len()].to_vec();
+        replanned.extend_from_slice(half);
+        replanned.extend_from_slice(&segments[5].samples);
+        check_limits(&home, &replanned, p.dt_s, &p.joint).unwrap();
+        // Position continuity: no step larger than v_max · dt anywhere.
+        let mut prev = home.q;
+        for s in &all {
+            for i in 0..6 {
+                assert!((s.q[i] - prev[i]).abs() <= p.joint.velocity * p.dt_s + 1e-9);
+            }
+            prev = s.q;
+        }
+        // Ends where it was sent.
+        assert_eq!(segments[4].end().unwrap().q, q_bin);
+        assert!(segments[4].end().unwrap().is_at_rest(0.0));
+    }
+
+    #[test]
+    fn limit_check_catches_a_jump() {
+        let (p, cfg) = planner();
+        let home = JointSample::at_rest(cfg.home_joint_positions_rad);
+        let mut jump = home;
+        jump.q[0] += 0.05; // 6.25 rad/s at 125 Hz
+        assert!(matches!(
+            check_limits(&home, &[jump], p.dt_s, &p.joint),
+            Err(PlanError::Limits { joint: 0, .. })
+        ));
+    }
+
+    #[test]
+    fn cartesian_descent_stays_on_the_straight_line() {
+        let (mut p, cfg) = planner();
+        let home = JointSample::at_rest(cfg.home_joint_positions_rad);
+        let above = GraspPose::new(0.42, -0.12, 0.18, 1.9);
+        let q = p.kin.ik_nearest(&above.isometry(), &home.q).unwrap();
+        let start = JointSample::at_rest(q);
+        let target = GraspPose::new(0.42, -0.12, 0.015, 2.3);
+        let seg = p.cartesian_move(&start, &target).unwrap();
+        let a = Vector3::from(above.position_m);
+        let b = Vector3::from(target.position_m);
+        let dir = (b - a).normalize();
+        let mut max_dev: f64 = 0.0;
+        for s in &seg.samples {
+            let x = p.kin.fk(&s.q).translation.vector;
+            let along = (x - a).dot(&dir);
+            assert!((-1e-9..=(b - a).norm() + 1e-9).contains(&along));
+            max_dev = max_dev.max(((x - a) - dir * along).norm());
+            let z = p.kin.fk(&s.q).rotation * Vector3::z();
+            assert!(z.z < -0.999999, "tool stays pointing down");
+        }
+        assert!(max_dev < 1e-3, "deviation {max_dev} m");
+        let end = p.kin.fk(&seg.end().unwrap().q);
+        assert!((end.translation.vector - b).norm() < 1e-9);
+        assert!((GraspPose::yaw_of(&end) - 2.3).abs() < 1e-9);
+        check_limits(&start, &seg.samples, p.dt_s, &p.joint).unwrap();
+    }
+
+    #[test]
+    fn cartesian_move_through_unreachable_space_is_refused() {
+        let (mut p, cfg) = planner();
+        let home = JointSample::at_rest(cfg.home_joint_positions_rad);
+        let q = p
+            .kin
+            .ik_nearest(&GraspPose::new(0.5, 0.0, 0.2, 0.0).isometry(), &home.q)
+            .unwrap();
+        let far = GraspPose::new(1.4, 0.0, 0.2, 0.0);
+        assert!(matches!(
+            p.cartesian_move(&JointSample::at_rest(q), &far),
+            Err(PlanError::Ik { .. })
+        ));
+    }
+}

@@ -1,0 +1,35 @@
+//! `light` backbone: all-rotation inference and one training step at 224 × 224.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use inference::optim::SgdMomentum;
+use inference::{HeightmapData, QModel};
+use ipc_types::config::ModelConfig;
+
+fn heightmap() -> HeightmapData {
+    let (rows, cols) = (224, 224);
+    let mut hm = HeightmapData { rows, cols, color: vec![90; rows * cols * 3], depth: vec![0.0; rows * cols] };
+    for r in 80..120 {
+        for c in 100..130 {
+            hm.depth[r * cols + c] = 0.04;
+            hm.color[(r * cols + c) * 3] = 200;
+        }
+    }
+    hm
+}
+
+fn bench(c: &mut Criterion) {
+    let model = QModel::new(&ModelConfig::default(), 224, 224).unwrap();
+    eprintln!("light parameters: {}", model.num_parameters());
+    let hm = heightmap();
+    let mut g = c.benchmark_group("light");
+    g.sample_size(10);
+    g.bench_function("infer_16_rotations_224", |b| b.iter(|| model.infer(hm.view()).unwrap()));
+    let mut opt = SgdMomentum::new(1e-4, 0.9, 2e-5);
+    g.bench_function("train_step_224", |b| {
+        b.iter(|| model.train_step(&mut opt, hm.view(), 3, 100, 115, 1.0).unwrap())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,180 @@
+//! The `light` backbone: a small residual FCN sized for a 2-core CPU.
+//!
+//! ```text
+//! (B,4,H,W) ─ pad to a multiple of 8
+//!   stem   conv4×4 /4 (4→C1) BN ReLU                 H/4   (as a patchify matmul)
+//!   down   conv3×3 /2 (C1→C2) BN ReLU                 H/8
+//!   block ×2 [conv3×3 BN ReLU conv3×3 BN] + skip, ReLU H/8  receptive field 76 cells (15 cm)
+//!   head   conv1×1 (C2→C3) BN ReLU conv1×1 (C3→1)     H/8
+//!   bilinear ×8 (two matmuls, differentiable) and crop → (B,1,H,W)
+//! ```
+//! Everything runs at 1/4 or 1/8 resolution; only the 1-channel Q-map is upsampled. The
+//! stem's non-overlapping 4×4/4 convolution is computed as space-to-depth + one matmul:
+//! candle's im2col for it cost more than the rest of the network together (36 ms of a
+//! 16 × 224² batch on this CPU).
+
+use candle_core::{Module, ModuleT, Result, Tensor};
+use candle_nn::{batch_norm, conv2d, BatchNorm, BatchNormConfig, Conv2d, Conv2dConfig, VarBuilder};
+
+use crate::backbone::QNetwork;
+use crate::ops::upsample_bilinear;
+
+/// Channel widths of the light network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LightSize {
+    pub c1: usize,
+    pub c2: usize,
+    pub c3: usize,
+}
+
+impl Default for LightSize {
+    fn default() -> Self {
+        Self { c1: 16, c2: 32, c3: 32 }
+    }
+}
+
+/// Output stride of the trunk (the Q-map is upsampled by this factor).
+pub const LIGHT_STRIDE: usize = 8;
+
+fn bn(c: usize, vb: VarBuilder) -> Result<BatchNorm> {
+    batch_norm(c, BatchNormConfig { eps: 1e-5, remove_mean: true, affine: true, momentum: 0.1 }, vb)
+}
+
+fn conv(cin: usize, cout: usize, k: usize, stride: usize, pad: usize, vb: VarBuilder) -> Result<Conv2d> {
+    let cfg = Conv2dConfig { padding: pad, stride, ..Default::default() };
+    conv2d(cin, cout, k, cfg, vb)
+}
+
+struct ConvBn {
+    conv: Conv2d,
+    bn: BatchNorm,
+}
+
+impl ConvBn {
+    fn new(cin: usize, cout: usize, k: usize, stride: usize, pad: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Self { conv: conv(cin, cout, k, stride, pad, vb.pp("conv"))?, bn: bn(cout, vb.pp("bn"))? })
+    }
+
+    fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        self.bn.forward_t(&self.conv.forward(x)?, train)
+    }
+}
+
+struct Residual {
+    a: ConvBn,
+    b: ConvBn,
+}
+
+impl Residual {
+    fn new(c: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Self { a: ConvBn::new(c, c, 3, 1, 1, vb.pp("a"))?, b: ConvBn::new(c, c, 3, 1, 1, vb.pp("b"))? })
+    }
+
+    fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        let y = self.a.forward(x, train)?.relu()?;
+        let y = self.b.forward(&y, train)?;
+        (y + x)?.relu()
+    }
+}
+
+/// A k×k, stride-k, unpadded convolution as space-to-depth and one matmul (same result as
+/// `conv.forward(x)`; differentiable through reshape, permute and matmul).
+pub fn patchify_conv(x: &Tensor, conv: &Conv2d) -> Result<Tensor> {
+    let (b, c, h, w) = x.dims4()?;
+    let weight = conv.weight();
+    let (cout, cin, k, _) = weight.dims4()?;
+    if cin != c || h % k != 0 || w % k != 0 {
+        candle_core::bail!("patchify_conv: input {:?} vs kernel {:?}", x.dims(), weight.dims());
+    }
+    let (oh, ow) = (h / k, w / k);
+    let patches = x
+        .reshape((b, c, oh, k, ow, k))?
+        .permute(vec![0, 2, 4, 1, 3, 5])?
+        .contiguous()?
+        .reshape((b * oh * ow, c * k * k))?;
+    let mut y = patches.matmul(&weight.reshape((cout, c * k * k))?.t()?)?;
+    if let Some(bias) = conv.bias() {
+        y = y.broadcast_add(bias)?;
+    }
+    y.reshape((b, oh, ow, cout))?.permute((0, 3, 1, 2))?.contiguous()
+}
+
+/// The light Q-network (see the module docs).
+pub struct LightQNet {
+    stem: ConvBn,
+    down: ConvBn,
+    block2: Residual,
+    block3: Residual,
+    head1: ConvBn,
+    head2: Conv2d,
+}
+
+impl LightQNet {
+    /// Builds the network in `vb` (variables `stem.*`, `down.*`, `block2.*`, `block3.*`, `head*`).
+    pub fn new(vb: VarBuilder, size: LightSize) -> Result<Self> {
+        Ok(Self {
+            stem: ConvBn::new(4, size.c1, 4, 4, 0, vb.pp("stem"))?,
+            down: ConvBn::new(size.c1, size.c2, 3, 2, 1, vb.pp("down"))?,
+            block2: Residual::new(size.c2, vb.pp("block2"))?,
+            block3: Residual::new(size.c2, vb.pp("block3"))?,
+            head1: ConvBn::new(size.c2, size.c3, 1, 1, 0, vb.pp("head1"))?,
+            head2: conv(size.c3, 1, 1, 1, 0, vb.pp("head2"))?,
+        })
+    }
+}
+
+impl QNetwork for LightQNet {
+    fn forward(&self, input: &Tensor, train: bool) -> Result<Tensor> {
+        let (_, _, h, w) = input.dims4()?;
+        let (ph, pw) = (h.div_ceil(LIGHT_STRIDE) * LIGHT_STRIDE, w.div_ceil(LIGHT_STRIDE) * LIGHT_STRIDE);
+        let x = if (ph, pw) != (h, w) {
+            input.pad_with_zeros(2, 0, ph - h)?.pad_with_zeros(3, 0, pw - w)?
+        } else {
+            input.clone()
+        };
+        let x = patchify_conv(&x, &self.stem.conv)?;
+        let x = self.stem.bn.forward_t(&x, train)?.relu()?;
+        let x = self.down.forward(&x, train)?.relu()?;
+        let x = self.block2.forward(&x, train)?;
+        let x = self.block3.forward(&x, train)?;
+        let x = self.head1.forward(&x, train)?.relu()?;
+        let q = self.head2.forward(&x)?;
+        let q = upsample_bilinear(&q, ph, pw)?;
+        if (ph, pw) != (h, w) {
+            q.narrow(2, 0, h)?.narrow(3, 0, w)
+        } else {
+            Ok(q)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{DType, Device};
+    use candle_nn::VarMap;
+
+    #[test]
+    fn patchify_equals_strided_convolution() {
+        let vm = VarMap::new();
+        let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
+        let c = conv(4, 6, 4, 4, 0, vb).unwrap();
+        let x = Tensor::randn(0f32, 1.0, (2, 4, 16, 24), &Device::Cpu).unwrap();
+        let a = patchify_conv(&x, &c).unwrap();
+        let b = c.forward(&x).unwrap();
+        assert_eq!(a.dims(), b.dims());
+        let d = (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert!(d < 1e-4, "{d}");
+    }
+
+    #[test]
+    fn output_has_input_resolution_even_when_not_a_multiple_of_the_stride() {
+        let vm = VarMap::new();
+        let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
+        let net = LightQNet::new(vb, LightSize::default()).unwrap();
+        for (h, w) in [(224, 224), (50, 37)] {
+            let x = Tensor::zeros((3, 4, h, w), DType::F32, &Device::Cpu).unwrap();
+            assert_eq!(net.forward(&x, false).unwrap().dims(), &[3, 1, h, w]);
+        }
+    }
+}

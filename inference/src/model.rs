@@ -1,0 +1,295 @@
+//! The Q-model: a backbone behind [`QNetwork`], its weights, the rotations, input
+//! normalisation, all-rotation inference, and one Q-learning update.
+
+use std::collections::HashMap;
+
+use candle_core::{DType, Device, Result, Tensor, Var};
+use candle_nn::{VarBuilder, VarMap};
+use ipc_types::config::{Backbone, ModelConfig};
+
+use crate::backbone::{normalise_color, normalise_depth, QNetwork};
+use crate::light::{LightQNet, LightSize};
+use crate::ops::{huber_loss, sample_taps, to_vec_f32};
+use crate::optim::SgdMomentum;
+use crate::rotation::{Rotations, INVALID_Q};
+
+/// A heightmap as it travels on the bus: RGB8 colour and f32 depth (m), row-major.
+#[derive(Debug, Clone, Copy)]
+pub struct HeightmapRef<'a> {
+    pub rows: usize,
+    pub cols: usize,
+    pub color: &'a [u8],
+    pub depth: &'a [f32],
+}
+
+/// An owned heightmap (the learner keeps these).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeightmapData {
+    pub rows: usize,
+    pub cols: usize,
+    pub color: Vec<u8>,
+    pub depth: Vec<f32>,
+}
+
+impl HeightmapData {
+    pub fn view(&self) -> HeightmapRef<'_> {
+        HeightmapRef { rows: self.rows, cols: self.cols, color: &self.color, depth: &self.depth }
+    }
+}
+
+/// Q-maps of every rotation in the unrotated heightmap frame, `rotation × row × col`;
+/// pixels a rotation cannot see hold [`INVALID_Q`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct QMaps {
+    pub num_rotations: usize,
+    pub rows: usize,
+    pub cols: usize,
+    pub values: Vec<f32>,
+}
+
+impl QMaps {
+    pub fn get(&self, rotation: usize, row: usize, col: usize) -> f32 {
+        self.values[(rotation * self.rows + row) * self.cols + col]
+    }
+
+    /// The best valid action (rotation, row, col) and its Q; `None` if nothing is valid.
+    pub fn best(&self) -> Option<(usize, usize, usize, f32)> {
+        let mut best: Option<(usize, f32)> = None;
+        for (k, &v) in self.values.iter().enumerate() {
+            if v.is_finite() && best.is_none_or(|(_, b)| v > b) {
+                best = Some((k, v));
+            }
+        }
+        best.map(|(k, v)| {
+            let n = self.rows * self.cols;
+            (k / n, (k % n) / self.cols, k % self.cols, v)
+        })
+    }
+}
+
+/// SplitMix64: a tiny PRNG whose whole state is one `u64` (saved in checkpoints).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct SplitMix64(pub u64);
+
+impl SplitMix64 {
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn next_f64(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    pub fn normal(&mut self) -> f64 {
+        let u1 = self.next_f64().max(1e-300);
+        let u2 = self.next_f64();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+/// Result of one update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepResult {
+    pub loss: f32,
+    /// Q at the executed pixel before the update (train-mode forward).
+    pub predicted: f32,
+}
+
+/// Network + weights + rotations.
+pub struct QModel {
+    pub varmap: VarMap,
+    net: Box<dyn QNetwork>,
+    pub rotations: Rotations,
+    pub backbone: Backbone,
+    pub use_depth: bool,
+}
+
+/// Builds the backbone named in the config on `vb`.
+pub fn build_backbone(config: &ModelConfig, vb: VarBuilder) -> anyhow::Result<Box<dyn QNetwork>> {
+    match config.backbone {
+        Backbone::Light => Ok(Box::new(LightQNet::new(vb, LightSize::default())?)),
+        Backbone::Densenet121 => crate::densenet_backbone(vb, config.use_depth),
+    }
+}
+
+impl QModel {
+    /// A fresh model with weights drawn from `config.seed` (Kaiming-normal convolutions,
+    /// zero biases, BatchNorm at identity).
+    pub fn new(config: &ModelConfig, rows: usize, cols: usize) -> anyhow::Result<Self> {
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+        let net = build_backbone(config, vb)?;
+        let model = Self {
+            varmap,
+            net,
+            rotations: Rotations::new(config.num_rotations as usize, config.rotation_span_deg, rows, cols),
+            backbone: config.backbone,
+            use_depth: config.use_depth,
+        };
+        model.init_weights(config.seed)?;
+        Ok(model)
+    }
+
+    fn init_weights(&self, seed: u64) -> Result<()> {
+        let mut rng = SplitMix64(seed);
+        for (name, var) in self.named_vars() {
+            let dims = var.dims().to_vec();
+            if dims.len() == 4 && name.ends_with("weight") {
+                let fan_in: usize = dims[1..].iter().product();
+                let std = (2.0 / fan_in as f64).sqrt();
+                let n: usize = dims.iter().product();
+                let v: Vec<f32> = (0..n).map(|_| (rng.normal() * std) as f32).collect();
+                var.set(&Tensor::from_vec(v, dims.as_slice(), &Device::Cpu)?)?;
+            } else if dims.len() == 1 && name.ends_with("bias") {
+                var.set(&var.zeros_like()?)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Every variable (weights and BatchNorm statistics), sorted by name.
+    pub fn named_vars(&self) -> Vec<(String, Var)> {
+        let data = self.varmap.data().lock().unwrap_or_else(|p| p.into_inner());
+        let mut v: Vec<(String, Var)> = data.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        v.sort_by(|a, b| a.0.cmp(&b.0));
+        v
+    }
+
+    pub fn num_parameters(&self) -> usize {
+        self.named_vars()
+            .iter()
+            .filter(|(n, _)| !is_running_stat(n))
+            .map(|(_, v)| v.elem_count())
+            .sum()
+    }
+
+    pub fn num_rotations(&self) -> usize {
+        self.rotations.num_rotations
+    }
+
+    /// Normalised channel planes `(4, rows, cols)` of a heightmap (depth 0 when not used).
+    pub fn normalised_planes(&self, hm: HeightmapRef) -> Vec<f32> {
+        let n = hm.rows * hm.cols;
+        let mut planes = vec![0f32; 4 * n];
+        for (k, rgb) in hm.color.chunks_exact(3).take(n).enumerate() {
+            for ch in 0..3 {
+                planes[ch * n + k] = normalise_color(rgb[ch], ch);
+            }
+        }
+        for (k, &d) in hm.depth.iter().take(n).enumerate() {
+            planes[3 * n + k] = if self.use_depth { normalise_depth(d) } else { 0.0 };
+        }
+        planes
+    }
+
+    /// Normalised value of an empty cell per channel (what lies outside the rotated view).
+    fn fill_values(&self) -> [f32; 4] {
+        let d = if self.use_depth { normalise_depth(0.0) } else { 0.0 };
+        [normalise_color(0, 0), normalise_color(0, 1), normalise_color(0, 2), d]
+    }
+
+    /// The rotated input batch `(len, 4, rows, cols)` for the given rotation indices.
+    pub fn rotated_batch(&self, planes: &[f32], indices: &[usize]) -> Result<Tensor> {
+        let (rows, cols) = (self.rotations.rows, self.rotations.cols);
+        let per = 4 * rows * cols;
+        let mut data = vec![0f32; indices.len() * per];
+        let fill = self.fill_values();
+        for (b, &i) in indices.iter().enumerate() {
+            self.rotations.rotate_input(i, planes, 4, &fill, &mut data[b * per..(b + 1) * per]);
+        }
+        Tensor::from_vec(data, (indices.len(), 4, rows, cols), &Device::Cpu)
+    }
+
+    /// Raw backbone output for a prepared batch.
+    pub fn forward(&self, batch: &Tensor, train: bool) -> Result<Tensor> {
+        self.net.forward(batch, train)
+    }
+
+    fn check_size(&self, hm: &HeightmapRef) -> anyhow::Result<()> {
+        let (r, c) = (self.rotations.rows, self.rotations.cols);
+        anyhow::ensure!(
+            hm.rows == r && hm.cols == c && hm.color.len() == r * c * 3 && hm.depth.len() == r * c,
+            "heightmap is {}×{} ({} colour bytes, {} depths); the model expects {r}×{c}",
+            hm.rows,
+            hm.cols,
+            hm.color.len(),
+            hm.depth.len()
+        );
+        Ok(())
+    }
+
+    /// Q-maps of all rotations (one batch, BatchNorm in eval mode), mapped back and masked.
+    pub fn infer(&self, hm: HeightmapRef) -> anyhow::Result<QMaps> {
+        self.check_size(&hm)?;
+        let planes = self.normalised_planes(hm);
+        let r = self.num_rotations();
+        let indices: Vec<usize> = (0..r).collect();
+        let batch = self.rotated_batch(&planes, &indices)?;
+        let out = to_vec_f32(&self.forward(&batch, false)?)?;
+        let n = hm.rows * hm.cols;
+        let mut values = vec![0f32; r * n];
+        for i in 0..r {
+            self.rotations.unrotate_map(i, &out[i * n..(i + 1) * n], &mut values[i * n..(i + 1) * n]);
+        }
+        Ok(QMaps { num_rotations: r, rows: hm.rows, cols: hm.cols, values })
+    }
+
+    /// The differentiable Q at heightmap pixel (row, col) for rotation `rotation` and, with
+    /// 360° coverage, its twin (ψ + 180°): a tensor of shape `(k,)`, k = 1 or 2.
+    pub fn q_at(&self, hm: HeightmapRef, rotation: usize, row: usize, col: usize, train: bool) -> anyhow::Result<Tensor> {
+        self.check_size(&hm)?;
+        let mut indices = vec![rotation];
+        if let Some(t) = self.rotations.twin(rotation) {
+            indices.push(t);
+        }
+        let planes = self.normalised_planes(hm);
+        let batch = self.rotated_batch(&planes, &indices)?;
+        let out = self.forward(&batch, train)?;
+        let mut qs = Vec::new();
+        for (b, &i) in indices.iter().enumerate() {
+            let taps = self
+                .rotations
+                .taps_for_pixel(i, row, col)
+                .ok_or_else(|| anyhow::anyhow!("pixel ({row}, {col}) is outside the view of rotation {i}"))?;
+            qs.push(sample_taps(&out.get(b)?, &taps)?);
+        }
+        Ok(Tensor::cat(&qs, 0)?)
+    }
+
+    /// One Q-learning update: Huber loss between Q at the executed pixel (and its twin
+    /// rotation) and `target`, backward, one optimiser step.
+    pub fn train_step(
+        &self,
+        opt: &mut SgdMomentum,
+        hm: HeightmapRef,
+        rotation: usize,
+        row: usize,
+        col: usize,
+        target: f32,
+    ) -> anyhow::Result<StepResult> {
+        let q = self.q_at(hm, rotation, row, col, true)?;
+        let predicted = to_vec_f32(&q)?[0];
+        let loss = huber_loss(&q, target)?;
+        let grads = loss.backward()?;
+        opt.step(&self.named_vars(), &grads)?;
+        Ok(StepResult { loss: loss.to_dtype(DType::F32)?.to_scalar::<f32>()?, predicted })
+    }
+
+    /// All variable values by name (for checkpoints and comparisons).
+    pub fn tensors(&self) -> HashMap<String, Tensor> {
+        self.named_vars().into_iter().map(|(k, v)| (k, v.as_tensor().clone())).collect()
+    }
+}
+
+/// BatchNorm running statistics are state, not parameters: no gradient, no weight decay.
+pub fn is_running_stat(name: &str) -> bool {
+    name.ends_with("running_mean") || name.ends_with("running_var")
+}
+
+/// A stand-in for [`INVALID_Q`] re-exported for consumers of the proposal's Q-maps.
+pub const INVALID: f32 = INVALID_Q;

@@ -1,0 +1,184 @@
+//! Differentiable operations candle lacks on the CPU, built from ops that have a backward:
+//! bilinear upsampling as two matmuls with interpolation matrices, and bilinear sampling of a
+//! map at one (fractional) point as a weighted 4-neighbour `index_select`.
+
+use candle_core::{DType, Device, Result, Tensor};
+
+/// Row-stochastic `(n_out, n_in)` matrix of 1-D linear interpolation with PyTorch's
+/// `align_corners = False` convention (`src = (dst + ½)·n_in/n_out − ½`, clamped at the edges).
+pub fn interpolation_matrix(n_in: usize, n_out: usize) -> Vec<f32> {
+    let mut m = vec![0f32; n_out * n_in];
+    let scale = n_in as f64 / n_out as f64;
+    for o in 0..n_out {
+        let src = ((o as f64 + 0.5) * scale - 0.5).max(0.0);
+        let i0 = (src.floor() as usize).min(n_in - 1);
+        let i1 = (i0 + 1).min(n_in - 1);
+        let l = (src - i0 as f64) as f32;
+        m[o * n_in + i0] += 1.0 - l;
+        m[o * n_in + i1] += l;
+    }
+    m
+}
+
+/// Bilinear resize of `(B, C, h, w)` to `(B, C, out_h, out_w)` as `A_h · X · A_wᵀ`; the
+/// gradient flows through both matmuls (candle's `upsample_bilinear2d` has no backward).
+pub fn upsample_bilinear(x: &Tensor, out_h: usize, out_w: usize) -> Result<Tensor> {
+    let (b, c, h, w) = x.dims4()?;
+    let dev = x.device();
+    let dt = x.dtype();
+    let a_w = Tensor::from_vec(interpolation_matrix(w, out_w), (out_w, w), dev)?.to_dtype(dt)?;
+    let a_h = Tensor::from_vec(interpolation_matrix(h, out_h), (out_h, h), dev)?.to_dtype(dt)?;
+    // Along width: (B·C·h, w) · (w, out_w).
+    let xw = x.reshape((b * c * h, w))?.matmul(&a_w.t()?)?;
+    // Along height: (out_h, h) · (h, out_w) for each of B·C maps.
+    let xw = xw.reshape((b * c, h, out_w))?;
+    let a_h = a_h.unsqueeze(0)?.broadcast_as((b * c, out_h, h))?;
+    a_h.contiguous()?
+        .matmul(&xw)?
+        .reshape((b, c, out_h, out_w))
+}
+
+/// The 4 neighbours and weights of bilinear sampling at fractional (row, col) in an
+/// `rows × cols` grid, or `None` when the point lies outside `[0, rows−1] × [0, cols−1]`.
+pub fn bilinear_taps(rows: usize, cols: usize, r: f64, c: f64) -> Option<[(usize, f32); 4]> {
+    let eps = 1e-9;
+    if !(r >= -eps && c >= -eps && r <= rows as f64 - 1.0 + eps && c <= cols as f64 - 1.0 + eps) {
+        return None;
+    }
+    let r = r.clamp(0.0, rows as f64 - 1.0);
+    let c = c.clamp(0.0, cols as f64 - 1.0);
+    let (r0, c0) = (r.floor() as usize, c.floor() as usize);
+    let (r1, c1) = ((r0 + 1).min(rows - 1), (c0 + 1).min(cols - 1));
+    let (fr, fc) = ((r - r0 as f64) as f32, (c - c0 as f64) as f32);
+    Some([
+        (r0 * cols + c0, (1.0 - fr) * (1.0 - fc)),
+        (r0 * cols + c1, (1.0 - fr) * fc),
+        (r1 * cols + c0, fr * (1.0 - fc)),
+        (r1 * cols + c1, fr * fc),
+    ])
+}
+
+/// Differentiable bilinear sample of `map` (any shape whose last two dims are rows × cols,
+/// leading dims of size 1) at the given taps: a scalar tensor of shape `(1,)`.
+pub fn sample_taps(map: &Tensor, taps: &[(usize, f32); 4]) -> Result<Tensor> {
+    let dev = map.device();
+    let flat = map.flatten_all()?;
+    let idx: Vec<u32> = taps.iter().map(|t| t.0 as u32).collect();
+    let w: Vec<f32> = taps.iter().map(|t| t.1).collect();
+    let idx = Tensor::from_vec(idx, 4, dev)?;
+    let w = Tensor::from_vec(w, 4, dev)?.to_dtype(map.dtype())?;
+    (flat.index_select(&idx, 0)? * w)?.sum_keepdim(0)
+}
+
+/// Huber (smooth-L1, δ = 1) loss between a prediction tensor and a constant target, as
+/// PyTorch's `SmoothL1Loss` (mean over elements).
+pub fn huber_loss(pred: &Tensor, target: f32) -> Result<Tensor> {
+    let diff = (pred - target as f64)?;
+    let abs = diff.abs()?;
+    let small = abs.lt(1.0)?.to_dtype(pred.dtype())?;
+    // 0.5·d² where |d| < 1, |d| − 0.5 elsewhere; the mask has no gradient.
+    let quad = (diff.sqr()? * 0.5)?;
+    let lin = (abs - 0.5)?;
+    let one = Tensor::ones_like(&small)?;
+    let loss = ((quad * &small)? + (lin * (one - &small)?)?)?;
+    loss.mean_all()
+}
+
+/// A CPU tensor of f32 values with shape `shape`.
+pub fn cpu_tensor(values: Vec<f32>, shape: &[usize]) -> Result<Tensor> {
+    Tensor::from_vec(values, shape, &Device::Cpu)
+}
+
+/// Converts a tensor to a flat `Vec<f32>`.
+pub fn to_vec_f32(t: &Tensor) -> Result<Vec<f32>> {
+    t.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::Var;
+
+    fn det_values(n: usize, seed: u64) -> Vec<f64> {
+        let mut s = seed;
+        (0..n)
+            .map(|_| {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((s >> 33) as f64 / (1u64 << 31) as f64) - 0.5
+            })
+            .collect()
+    }
+
+    /// Checks d f / d x from candle's backward against central finite differences (f64).
+    fn check_grad(f: impl Fn(&Tensor) -> Result<Tensor>, shape: &[usize]) {
+        let n: usize = shape.iter().product();
+        let x0 = det_values(n, 3);
+        let var = Var::from_tensor(&Tensor::from_vec(x0.clone(), shape, &Device::Cpu).unwrap()).unwrap();
+        let y = f(var.as_tensor()).unwrap();
+        // A fixed random projection turns the output into a scalar.
+        let proj = Tensor::from_vec(det_values(y.elem_count(), 9), y.shape(), &Device::Cpu).unwrap();
+        let loss = (y * &proj).unwrap().sum_all().unwrap();
+        let grads = loss.backward().unwrap();
+        let g = grads.get(&var).expect("gradient exists").flatten_all().unwrap().to_vec1::<f64>().unwrap();
+        let h = 1e-6;
+        let eval = |x: &[f64]| -> f64 {
+            let t = Tensor::from_vec(x.to_vec(), shape, &Device::Cpu).unwrap();
+            (f(&t).unwrap() * &proj).unwrap().sum_all().unwrap().to_scalar::<f64>().unwrap()
+        };
+        for i in 0..n {
+            let mut xp = x0.clone();
+            xp[i] += h;
+            let mut xm = x0.clone();
+            xm[i] -= h;
+            let fd = (eval(&xp) - eval(&xm)) / (2.0 * h);
+            assert!((fd - g[i]).abs() < 1e-6 * (1.0 + fd.abs()), "element {i}: fd {fd} vs backward {}", g[i]);
+        }
+    }
+
+    #[test]
+    fn interpolation_rows_sum_to_one_and_match_pytorch_edges() {
+        let m = interpolation_matrix(4, 16);
+        for r in 0..16 {
+            let s: f32 = m[r * 4..r * 4 + 4].iter().sum();
+            assert!((s - 1.0).abs() < 1e-6);
+        }
+        // align_corners=False: output 0 and 1 copy input 0 (src clamps to 0), output 2 is
+        // src = 2.5/4 − 0.5 = 0.125.
+        assert_eq!(&m[0..4], &[1.0, 0.0, 0.0, 0.0]);
+        assert!((m[2 * 4] - 0.875).abs() < 1e-6 && (m[2 * 4 + 1] - 0.125).abs() < 1e-6);
+    }
+
+    #[test]
+    fn upsample_matches_candle_forward() {
+        let x = Tensor::from_vec(det_values(2 * 3 * 5 * 7, 1), (2, 3, 5, 7), &Device::Cpu)
+            .unwrap()
+            .to_dtype(DType::F32)
+            .unwrap();
+        let ours = upsample_bilinear(&x, 40, 56).unwrap();
+        let theirs = x.upsample_bilinear2d(40, 56, false).unwrap();
+        let d = (ours - theirs).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert!(d < 1e-5, "max difference {d}");
+    }
+
+    #[test]
+    fn upsample_gradient_matches_finite_differences() {
+        check_grad(|x| upsample_bilinear(x, 12, 9), &[2, 1, 3, 4]);
+    }
+
+    #[test]
+    fn sample_taps_gradient_matches_finite_differences() {
+        let taps = bilinear_taps(5, 6, 2.3, 4.6).unwrap();
+        check_grad(|x| sample_taps(x, &taps), &[1, 1, 5, 6]);
+        assert!(bilinear_taps(5, 6, 4.1, 1.0).is_none());
+        assert!(bilinear_taps(5, 6, 4.0, 5.0).is_some());
+    }
+
+    #[test]
+    fn huber_is_quadratic_then_linear_with_right_gradient() {
+        for (p, t, want) in [(0.3f64, 0.8f32, 0.125f64), (3.0, 0.5, 2.0)] {
+            let l = huber_loss(&Tensor::new(&[p], &Device::Cpu).unwrap(), t).unwrap();
+            assert!((l.to_scalar::<f64>().unwrap() - want).abs() < 1e-9);
+        }
+        check_grad(|x| huber_loss(x, 0.1).map(|l| l.reshape(1).unwrap()), &[3]);
+    }
+}

@@ -1,0 +1,73 @@
+//! SGD with momentum and weight decay, PyTorch semantics (candle's `SGD` has neither):
+//! `g = ∇w + λ·w`, `b = μ·b + g` (b = g on the first step), `w ← w − η·b`.
+
+use std::collections::HashMap;
+
+use candle_core::backprop::GradStore;
+use candle_core::{Result, Tensor, Var};
+
+use crate::model::is_running_stat;
+
+#[derive(Debug, Clone)]
+pub struct SgdMomentum {
+    pub learning_rate: f64,
+    pub momentum: f64,
+    pub weight_decay: f64,
+    /// Momentum buffer per variable name.
+    pub buffers: HashMap<String, Tensor>,
+    /// Steps taken.
+    pub steps: u64,
+}
+
+impl SgdMomentum {
+    pub fn new(learning_rate: f64, momentum: f64, weight_decay: f64) -> Self {
+        Self { learning_rate, momentum, weight_decay, buffers: HashMap::new(), steps: 0 }
+    }
+
+    /// Updates every named variable that has a gradient (BatchNorm statistics are skipped).
+    pub fn step(&mut self, vars: &[(String, Var)], grads: &GradStore) -> Result<()> {
+        for (name, var) in vars {
+            if is_running_stat(name) {
+                continue;
+            }
+            let Some(grad) = grads.get(var.as_tensor()) else {
+                continue;
+            };
+            let w = var.as_tensor();
+            let g = if self.weight_decay != 0.0 { (grad + (w * self.weight_decay)?)? } else { grad.clone() };
+            let buf = match self.buffers.get(name) {
+                Some(b) if self.momentum != 0.0 => ((b * self.momentum)? + &g)?,
+                _ => g,
+            };
+            var.set(&(w - (&buf * self.learning_rate)?)?)?;
+            self.buffers.insert(name.clone(), buf);
+        }
+        self.steps += 1;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::Device;
+
+    #[test]
+    fn matches_hand_computed_pytorch_sgd() {
+        // f(w) = w² → ∇ = 2w. lr 0.1, μ 0.9, λ 0.01, w0 = 1.
+        let var = Var::new(&[1.0f32], &Device::Cpu).unwrap();
+        let vars = vec![("w".to_string(), var.clone())];
+        let mut opt = SgdMomentum::new(0.1, 0.9, 0.01);
+        let (mut w, mut b) = (1.0f64, 0.0f64);
+        for step in 0..3 {
+            let loss = var.as_tensor().sqr().unwrap().sum_all().unwrap();
+            opt.step(&vars, &loss.backward().unwrap()).unwrap();
+            let g = 2.0 * w + 0.01 * w;
+            b = if step == 0 { g } else { 0.9 * b + g };
+            w -= 0.1 * b;
+            let got = var.as_tensor().to_vec1::<f32>().unwrap()[0] as f64;
+            assert!((got - w).abs() < 1e-6, "step {step}: {got} vs {w}");
+        }
+        assert_eq!(opt.steps, 3);
+    }
+}

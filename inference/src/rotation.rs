@@ -1,0 +1,218 @@
+//! Rotating heightmaps into the gripper's orientations and Q-maps back.
+//!
+//! # Convention (pinned; the trained model depends on it)
+//! Heightmap pixel (row, col) has image coordinates (x, y) = (col, row), which point along the
+//! world x and y axes (`ipc_types::conventions`), so image and world share one handedness and
+//! a rotation of the image by +ψ is a counter-clockwise rotation in the world seen from above.
+//!
+//! The network always grasps with the fingers **closing along the rotated image's columns**
+//! (+x of the rotated image). For rotation `i` with yaw `ψ_i = rotation_to_yaw(i, R, span)`:
+//! * input: rotated pixel q samples the heightmap at `c + Rot(ψ_i)·(q − c)` (bilinear; outside
+//!   → 0), `c` the image centre; a step along the rotated columns is therefore a step along
+//!   `closing_axis(ψ_i)` in the world, i.e. rotation `i` scores the grasp whose fingers close
+//!   along `ipc_types::conventions::closing_axis(ψ_i)`;
+//! * output: Q at heightmap pixel p is the rotated map sampled (bilinear) at
+//!   `c + Rot(−ψ_i)·(p − c)`. Pixels whose sample point lies outside the rotated map (the
+//!   corners that the rotated 224 × 224 view cuts off) are invalid: [`INVALID_Q`].
+
+use ipc_types::conventions::rotation_to_yaw;
+
+use crate::ops::bilinear_taps;
+
+/// Q-value of pixels that a rotation cannot see (outside the rotated view).
+pub const INVALID_Q: f32 = f32::NEG_INFINITY;
+
+type Taps = Option<[(usize, f32); 4]>;
+
+/// Precomputed bilinear sampling maps of every rotation, both ways.
+#[derive(Debug, Clone)]
+pub struct Rotations {
+    pub num_rotations: usize,
+    pub span_deg: f64,
+    pub rows: usize,
+    pub cols: usize,
+    /// Per rotation, per rotated pixel: where it samples the heightmap.
+    forward: Vec<Vec<Taps>>,
+    /// Per rotation, per heightmap pixel: where it samples the rotated map (None: invalid).
+    backward: Vec<Vec<Taps>>,
+}
+
+/// Where image point (col, row) lands after rotating by `yaw` about the image centre.
+fn rotate_about_centre(rows: usize, cols: usize, r: f64, c: f64, yaw: f64) -> (f64, f64) {
+    let (cr, cc) = ((rows as f64 - 1.0) / 2.0, (cols as f64 - 1.0) / 2.0);
+    let (s, co) = yaw.sin_cos();
+    let (dx, dy) = (c - cc, r - cr);
+    (cr + s * dx + co * dy, cc + co * dx - s * dy)
+}
+
+impl Rotations {
+    pub fn new(num_rotations: usize, span_deg: f64, rows: usize, cols: usize) -> Self {
+        let mut forward = Vec::with_capacity(num_rotations);
+        let mut backward = Vec::with_capacity(num_rotations);
+        for i in 0..num_rotations {
+            let yaw = rotation_to_yaw(i, num_rotations, span_deg);
+            let mut f = Vec::with_capacity(rows * cols);
+            let mut b = Vec::with_capacity(rows * cols);
+            for r in 0..rows {
+                for c in 0..cols {
+                    let (sr, sc) = rotate_about_centre(rows, cols, r as f64, c as f64, yaw);
+                    f.push(bilinear_taps(rows, cols, sr, sc));
+                    let (br, bc) = rotate_about_centre(rows, cols, r as f64, c as f64, -yaw);
+                    b.push(bilinear_taps(rows, cols, br, bc));
+                }
+            }
+            forward.push(f);
+            backward.push(b);
+        }
+        Self {
+            num_rotations,
+            span_deg,
+            rows,
+            cols,
+            forward,
+            backward,
+        }
+    }
+
+    pub fn yaw(&self, i: usize) -> f64 {
+        rotation_to_yaw(i, self.num_rotations, self.span_deg)
+    }
+
+    /// The rotation whose grasp is the same for a parallel-jaw gripper (ψ + 180°), when the
+    /// rotations cover 360° with an even count.
+    pub fn twin(&self, i: usize) -> Option<usize> {
+        (self.span_deg == 360.0 && self.num_rotations % 2 == 0)
+            .then(|| (i + self.num_rotations / 2) % self.num_rotations)
+    }
+
+    /// Rotates `channels` planes of `rows · cols` (channel-major) into rotation `i`, writing
+    /// into `out` (same size). Points outside the heightmap read `fill[channel]`.
+    pub fn rotate_input(&self, i: usize, planes: &[f32], channels: usize, fill: &[f32], out: &mut [f32]) {
+        let n = self.rows * self.cols;
+        for ch in 0..channels {
+            let src = &planes[ch * n..(ch + 1) * n];
+            let dst = &mut out[ch * n..(ch + 1) * n];
+            for (d, taps) in dst.iter_mut().zip(&self.forward[i]) {
+                *d = match taps {
+                    Some(t) => t.iter().map(|&(k, w)| w * src[k]).sum(),
+                    None => fill[ch],
+                };
+            }
+        }
+    }
+
+    /// Maps a rotated Q-map of rotation `i` back to the heightmap frame; invalid → [`INVALID_Q`].
+    pub fn unrotate_map(&self, i: usize, rotated: &[f32], out: &mut [f32]) {
+        for (d, taps) in out.iter_mut().zip(&self.backward[i]) {
+            *d = match taps {
+                Some(t) => t.iter().map(|&(k, w)| w * rotated[k]).sum(),
+                None => INVALID_Q,
+            };
+        }
+    }
+
+    /// The bilinear taps into rotated map `i` for heightmap pixel (row, col); `None` if invalid.
+    pub fn taps_for_pixel(&self, i: usize, row: usize, col: usize) -> Option<[(usize, f32); 4]> {
+        self.backward[i][row * self.cols + col]
+    }
+
+    /// Whether heightmap pixel (row, col) is seen by rotation `i`.
+    pub fn is_valid(&self, i: usize, row: usize, col: usize) -> bool {
+        self.taps_for_pixel(i, row, col).is_some()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_types::conventions::closing_axis;
+
+    #[test]
+    fn a_step_along_rotated_columns_is_a_step_along_the_closing_axis() {
+        for span in [180.0, 360.0] {
+            for i in 0..16 {
+                let yaw = rotation_to_yaw(i, 16, span);
+                let (r0, c0) = rotate_about_centre(224, 224, 100.0, 120.0, yaw);
+                let (r1, c1) = rotate_about_centre(224, 224, 100.0, 130.0, yaw);
+                let (ax, ay) = closing_axis(yaw);
+                // Source points differ by 10 cells along (x, y) = (col, row) = closing axis.
+                assert!(((c1 - c0) - 10.0 * ax).abs() < 1e-9, "rotation {i}");
+                assert!(((r1 - r0) - 10.0 * ay).abs() < 1e-9, "rotation {i}");
+            }
+        }
+    }
+
+    #[test]
+    fn bar_along_world_y_lies_across_the_columns_at_rotation_zero_and_along_them_at_90_degrees() {
+        let (rows, cols) = (64, 64);
+        let rot = Rotations::new(16, 180.0, rows, cols);
+        // A bar 4 cells wide (x) and 40 long (y) at the centre: rows vary along world y.
+        let mut depth = vec![0f32; rows * cols];
+        for r in 12..52 {
+            for c in 30..34 {
+                depth[r * cols + c] = 1.0;
+            }
+        }
+        let extent = |img: &[f32]| {
+            let (mut rs, mut cs) = (vec![], vec![]);
+            for r in 0..rows {
+                for c in 0..cols {
+                    if img[r * cols + c] > 0.5 {
+                        rs.push(r);
+                        cs.push(c);
+                    }
+                }
+            }
+            let span = |v: &[usize]| v.iter().max().unwrap() - v.iter().min().unwrap();
+            (span(&rs), span(&cs))
+        };
+        let mut out = vec![0f32; rows * cols];
+        rot.rotate_input(0, &depth, 1, &[0.0], &mut out);
+        let (r_ext, c_ext) = extent(&out);
+        assert!(r_ext > 30 && c_ext < 6, "rotation 0: closing along x crosses the bar");
+        // Rotation 8 = 90°: closing along world y, i.e. along the bar.
+        rot.rotate_input(8, &depth, 1, &[0.0], &mut out);
+        let (r_ext, c_ext) = extent(&out);
+        assert!(c_ext > 30 && r_ext < 6, "rotation 8: the bar lies along the closing direction");
+    }
+
+    #[test]
+    fn single_bright_pixel_rotated_and_rotated_back_lands_within_one_cell() {
+        let (rows, cols) = (224, 224);
+        let rot = Rotations::new(16, 180.0, rows, cols);
+        for &(r, c) in &[(60usize, 150usize), (112, 112), (170, 40)] {
+            let mut img = vec![0f32; rows * cols];
+            img[r * cols + c] = 1.0;
+            let mut rotated = vec![0f32; rows * cols];
+            rot.rotate_input(1, &img, 1, &[0.0], &mut rotated);
+            let mut back = vec![0f32; rows * cols];
+            rot.unrotate_map(1, &rotated, &mut back);
+            let best = back
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| v.is_finite())
+                .max_by(|a, b| a.1.total_cmp(b.1))
+                .unwrap()
+                .0;
+            let (br, bc) = (best / cols, best % cols);
+            assert!(br.abs_diff(r) <= 1 && bc.abs_diff(c) <= 1, "({r},{c}) came back at ({br},{bc})");
+            // And the bright spot really moved in the rotated view (not an identity map).
+            let moved = rotated.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0;
+            if (r, c) != (112, 112) {
+                assert_ne!(moved, r * cols + c);
+            }
+        }
+    }
+
+    #[test]
+    fn corners_are_invalid_only_for_oblique_rotations_and_twins_are_half_a_turn() {
+        let rot = Rotations::new(16, 180.0, 224, 224);
+        assert!(rot.is_valid(0, 0, 0) && rot.is_valid(8, 0, 0));
+        assert!(!rot.is_valid(4, 0, 0));
+        assert!(rot.is_valid(4, 112, 112));
+        assert_eq!(rot.twin(3), None);
+        let full = Rotations::new(16, 360.0, 8, 8);
+        assert_eq!(full.twin(3), Some(11));
+        assert_eq!(full.twin(12), Some(4));
+    }
+}

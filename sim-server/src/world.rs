@@ -1,0 +1,912 @@
+//! The rapier3d cell: table, bin, UR5 links (kinematic, placed from forward kinematics every
+//! physics step), a force-limited parallel-jaw gripper and the blocks.
+
+use std::collections::HashMap;
+
+use ipc_types::config::Config;
+use ipc_types::WorkspaceBounds;
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rapier3d::prelude::*;
+
+use crate::fk::DhParams;
+use crate::objects::{ShapeKind, COLORS};
+use crate::scene::{Scene, SceneObject};
+
+/// Table top extent (m, world frame); its top face is z = 0.
+pub const TABLE_X_M: (f64, f64) = (-0.4, 1.0);
+pub const TABLE_Y_M: (f64, f64) = (-0.8, 0.8);
+const TABLE_THICKNESS_M: f32 = 0.05;
+/// A floor below the table catches blocks that fall off (they count as "elsewhere").
+const FLOOR_Z_M: f32 = -0.75;
+/// Bin wall thickness (m).
+const BIN_WALL_M: f32 = 0.01;
+/// The UR5's reach (m, shoulder axis to flange).
+pub const UR5_REACH_M: f64 = 0.85;
+
+/// Palm: flange → bottom of the palm where the fingers start (m, along tool z).
+pub const PALM_HEIGHT_M: f64 = 0.09;
+const PALM_HALF_X: f32 = 0.06;
+const PALM_HALF_Y: f32 = 0.03;
+const FINGER_THICKNESS_M: f32 = 0.012;
+const FINGER_WIDTH_M: f32 = 0.022;
+const PAD_THICKNESS_M: f32 = 0.003;
+const FINGER_DENSITY: f32 = 2700.0;
+/// Finger speed of the gripper's own controller (m/s per finger) and its position gain (1/s).
+const FINGER_SPEED_M_S: f32 = 0.1;
+const FINGER_GAIN: f32 = 20.0;
+/// Motor damping (N·s/m): large enough that a blocked finger saturates at its force limit.
+const FINGER_DAMPING: f32 = 4000.0;
+/// Most force a finger motor may be asked for (N).
+pub const GRIPPER_FORCE_MAX_N: f64 = 200.0;
+/// Penetration of a kinematic link into the table or bin that counts as a collision (m): a
+/// position-controlled rigid link pressed into a rigid table meets an unbounded force.
+const LINK_PENETRATION_TOL_M: f32 = 0.002;
+/// Capsule radii of links 1..=6.
+const LINK_RADII_M: [f32; 6] = [0.06, 0.054, 0.045, 0.04, 0.04, 0.038];
+/// Angular damping of the blocks (1/s): stands in for the rolling resistance rapier lacks, so
+/// that a cylinder on its side stops within a few centimetres as a wooden one does.
+const OBJECT_ANGULAR_DAMPING: f32 = 2.0;
+/// Total kinetic energy (J) under which the blocks count as settled.
+pub const SETTLED_KINETIC_ENERGY_J: f64 = 2e-4;
+
+const G_STATIC: Group = Group::GROUP_1;
+const G_BASE: Group = Group::GROUP_2;
+const G_ARM: Group = Group::GROUP_3;
+const G_PALM: Group = Group::GROUP_4;
+const G_FINGER: Group = Group::GROUP_5;
+const G_OBJECT: Group = Group::GROUP_6;
+
+const TABLE_COLOR: [u8; 3] = [64, 64, 68];
+const BIN_COLOR: [u8; 3] = [205, 205, 200];
+const ARM_COLOR: [u8; 3] = [175, 178, 185];
+const PALM_COLOR: [u8; 3] = [45, 45, 48];
+const FINGER_COLOR: [u8; 3] = [110, 110, 115];
+const PAD_COLOR: [u8; 3] = [25, 25, 25];
+
+/// One block in the world.
+#[derive(Debug, Clone)]
+pub struct Object {
+    pub body: RigidBodyHandle,
+    pub collider: ColliderHandle,
+    pub shape: ShapeKind,
+    pub color: [u8; 3],
+    pub scale: f64,
+}
+
+/// Where the blocks are (evaluation only).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GroundTruth {
+    pub total: u32,
+    pub in_workspace: u32,
+    pub in_bin: u32,
+    pub elsewhere: u32,
+}
+
+/// A collision of the arm or gripper with the table or bin.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Collision {
+    pub part: &'static str,
+    pub detail: String,
+}
+
+/// The gripper as its own controller reports it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GripperStatus {
+    pub width_m: f64,
+    pub object_detected: bool,
+    pub moving: bool,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct GripperCtl {
+    target_width_m: f64,
+    force_n: f64,
+    width_m: f64,
+    stall_ticks: u32,
+    object_detected: bool,
+    moving: bool,
+}
+
+/// Why the cell could not be built from a config.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WorldError {
+    #[error("workspace.bin_center_m {center:?}: {reason}")]
+    BadBin { center: [f64; 2], reason: String },
+    #[error("robot.tool_length_m {0}: must exceed the palm height {PALM_HEIGHT_M} m by at least 2 cm")]
+    BadToolLength(f64),
+}
+
+/// Checks that the bin lies inside the UR5's reach, on the table, and clear of the workspace.
+pub fn check_bin(config: &Config) -> Result<(), WorldError> {
+    let w = &config.workspace;
+    let [cx, cy] = w.bin_center_m;
+    let [sx, sy] = w.bin_inner_size_m;
+    let bad = |reason: String| WorldError::BadBin {
+        center: w.bin_center_m,
+        reason,
+    };
+    let (hx, hy) = (sx / 2.0 + BIN_WALL_M as f64, sy / 2.0 + BIN_WALL_M as f64);
+    if !(sx > 0.1 && sy > 0.1) {
+        return Err(bad(format!("inner size {sx}×{sy} m is too small")));
+    }
+    if cx - hx < TABLE_X_M.0 || cx + hx > TABLE_X_M.1 || cy - hy < TABLE_Y_M.0 || cy + hy > TABLE_Y_M.1
+    {
+        return Err(bad("the bin is not on the table".into()));
+    }
+    let b = &w.bounds;
+    let overlap = cx + hx > b.x_min_m && cx - hx < b.x_max_m && cy + hy > b.y_min_m && cy - hy < b.y_max_m;
+    if overlap {
+        return Err(bad("the bin overlaps the pick workspace".into()));
+    }
+    // Reach: the far inner corner, 0.25 m above the table, from the shoulder (z = d1).
+    let d1 = DhParams::for_model(config.robot.model).d[0];
+    let far = ((cx.abs() + sx / 2.0).powi(2) + (cy.abs() + sy / 2.0).powi(2) + (0.25 - d1).powi(2))
+        .sqrt();
+    if far > UR5_REACH_M - 0.05 {
+        return Err(bad(format!(
+            "its far corner is {far:.3} m from the shoulder, beyond the UR5's reach of {UR5_REACH_M} m"
+        )));
+    }
+    // Not under the robot base.
+    if cx.abs() < hx + 0.1 && cy.abs() < hy + 0.1 {
+        return Err(bad("the bin overlaps the robot base".into()));
+    }
+    Ok(())
+}
+
+fn iso_to_pose(iso: &Isometry3<f64>) -> Pose {
+    let t = iso.translation.vector;
+    let q = iso.rotation.quaternion();
+    Pose::from_parts(
+        Vector::new(t.x as f32, t.y as f32, t.z as f32),
+        Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize(),
+    )
+}
+
+fn groups(member: Group, filter: Group) -> InteractionGroups {
+    InteractionGroups::new(member, filter, InteractionTestMode::And)
+}
+
+/// The simulated cell.
+pub struct SimWorld {
+    pub phys: PhysicsWorld,
+    config: Config,
+    dh: DhParams,
+    statics: Vec<ColliderHandle>,
+    links: [RigidBodyHandle; 6],
+    /// Colliders of links 2..=6 (checked against the table and bin) and the palm.
+    rigid_parts: Vec<(ColliderHandle, &'static str)>,
+    palm: RigidBodyHandle,
+    fingers: [RigidBodyHandle; 2],
+    finger_colliders: Vec<ColliderHandle>,
+    finger_joints: [ImpulseJointHandle; 2],
+    objects: Vec<Object>,
+    colors: HashMap<ColliderHandle, [u8; 3]>,
+    q: [f64; 6],
+    qd: [f64; 6],
+    gripper: GripperCtl,
+    steps_per_tick: usize,
+    step_dt: f64,
+    sim_time_ns: u64,
+    tool_length_m: f64,
+}
+
+impl SimWorld {
+    /// Builds the cell with the arm at home and the gripper open, no blocks.
+    pub fn new(config: &Config) -> Result<SimWorld, WorldError> {
+        check_bin(config)?;
+        let tool_length_m = config.robot.tool_length_m;
+        if tool_length_m < PALM_HEIGHT_M + 0.02 {
+            return Err(WorldError::BadToolLength(tool_length_m));
+        }
+        let period = config.clock.servo_period_s();
+        let steps_per_tick = ((period / config.sim.physics_dt_max_s) - 1e-9).ceil().max(1.0) as usize;
+        let step_dt = period / steps_per_tick as f64;
+        let mut phys = PhysicsWorld::new();
+        phys.gravity = Vector::new(0.0, 0.0, -9.81);
+        let ip = &mut phys.integration_parameters;
+        ip.dt = step_dt as f32;
+        ip.num_solver_iterations = config.sim.substeps as usize;
+        ip.contact_softness.natural_frequency = config.sim.contact_natural_frequency_hz as f32;
+        // Contacts are read as sensors (collision forces, finger stall): no stale distances.
+        ip.contact_recycling = false;
+
+        let dh = DhParams::for_model(config.robot.model);
+        let mut colors = HashMap::new();
+        let with_kf = ActiveCollisionTypes::default() | ActiveCollisionTypes::KINEMATIC_FIXED;
+
+        // Table, floor and bin.
+        let mut statics = Vec::new();
+        let ground = phys.insert_body(RigidBodyBuilder::fixed());
+        let static_groups = groups(G_STATIC, G_ARM | G_PALM | G_FINGER | G_OBJECT);
+        let table_hx = ((TABLE_X_M.1 - TABLE_X_M.0) / 2.0) as f32;
+        let table_hy = ((TABLE_Y_M.1 - TABLE_Y_M.0) / 2.0) as f32;
+        let table = ColliderBuilder::cuboid(table_hx, table_hy, TABLE_THICKNESS_M / 2.0)
+            .translation(Vector::new(
+                ((TABLE_X_M.0 + TABLE_X_M.1) / 2.0) as f32,
+                ((TABLE_Y_M.0 + TABLE_Y_M.1) / 2.0) as f32,
+                -TABLE_THICKNESS_M / 2.0,
+            ))
+            .friction(config.sim.object_friction as f32)
+            .collision_groups(static_groups)
+            .active_collision_types(with_kf);
+        let h = phys.insert_collider(table, Some(ground));
+        colors.insert(h, TABLE_COLOR);
+        statics.push(h);
+        let floor = ColliderBuilder::cuboid(5.0, 5.0, 0.05)
+            .translation(Vector::new(0.0, 0.0, FLOOR_Z_M - 0.05))
+            .collision_groups(groups(G_STATIC, G_OBJECT));
+        phys.insert_collider(floor, Some(ground));
+        let w = &config.workspace;
+        let [bcx, bcy] = w.bin_center_m.map(|v| v as f32);
+        let [bsx, bsy] = w.bin_inner_size_m.map(|v| v as f32);
+        let bh = w.bin_wall_height_m as f32;
+        let t = BIN_WALL_M;
+        for (hx, hy, x, y) in [
+            (bsx / 2.0 + t, t / 2.0, bcx, bcy + bsy / 2.0 + t / 2.0),
+            (bsx / 2.0 + t, t / 2.0, bcx, bcy - bsy / 2.0 - t / 2.0),
+            (t / 2.0, bsy / 2.0, bcx + bsx / 2.0 + t / 2.0, bcy),
+            (t / 2.0, bsy / 2.0, bcx - bsx / 2.0 - t / 2.0, bcy),
+        ] {
+            let wall = ColliderBuilder::cuboid(hx, hy, bh / 2.0)
+                .translation(Vector::new(x, y, bh / 2.0))
+                .friction(config.sim.object_friction as f32)
+                .collision_groups(static_groups)
+                .active_collision_types(with_kf);
+            let h = phys.insert_collider(wall, Some(ground));
+            colors.insert(h, BIN_COLOR);
+            statics.push(h);
+        }
+
+        // Base (fixed on the table) and links 1..=6 (kinematic).
+        let base = ColliderBuilder::cylinder(0.045, 0.075)
+            .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0))
+            .translation(Vector::new(0.0, 0.0, 0.045))
+            .collision_groups(groups(G_BASE, G_OBJECT));
+        let h = phys.insert_collider(base, Some(ground));
+        colors.insert(h, ARM_COLOR);
+        let home = config.robot.home_joint_positions_rad;
+        let frames = dh.frames(&home);
+        let mut links = [RigidBodyHandle::invalid(); 6];
+        let mut rigid_parts = Vec::new();
+        const LINK_NAMES: [&str; 6] = [
+            "shoulder link",
+            "upper arm",
+            "forearm",
+            "wrist 1",
+            "wrist 2",
+            "wrist 3",
+        ];
+        for i in 0..6 {
+            let body = phys.insert_body(
+                RigidBodyBuilder::kinematic_position_based().pose(iso_to_pose(&frames[i])),
+            );
+            links[i] = body;
+            let p = dh.parent_origin_in_frame(i);
+            let (member, filter) = if i == 0 {
+                (G_BASE, G_OBJECT)
+            } else {
+                (G_ARM, G_STATIC | G_OBJECT)
+            };
+            let c = ColliderBuilder::capsule_from_endpoints(
+                Vector::new(p.x as f32, p.y as f32, p.z as f32),
+                Vector::ZERO,
+                LINK_RADII_M[i],
+            )
+            .collision_groups(groups(member, filter))
+            .active_collision_types(with_kf);
+            let h = phys.insert_collider(c, Some(body));
+            colors.insert(h, ARM_COLOR);
+            if i > 0 {
+                rigid_parts.push((h, LINK_NAMES[i]));
+            }
+        }
+
+        // Gripper: kinematic palm on the flange, two fingers on prismatic joints.
+        let flange = iso_to_pose(&frames[5]);
+        let palm = phys.insert_body(RigidBodyBuilder::kinematic_position_based().pose(flange));
+        let palm_h = PALM_HEIGHT_M as f32;
+        let pc = ColliderBuilder::cuboid(PALM_HALF_X, PALM_HALF_Y, palm_h / 2.0)
+            .translation(Vector::new(0.0, 0.0, palm_h / 2.0))
+            .collision_groups(groups(G_PALM, G_STATIC | G_OBJECT))
+            .active_collision_types(with_kf);
+        let h = phys.insert_collider(pc, Some(palm));
+        colors.insert(h, PALM_COLOR);
+        rigid_parts.push((h, "gripper palm"));
+        let finger_len = (tool_length_m - PALM_HEIGHT_M) as f32;
+        let anchor = Vector::new(0.0, 0.0, palm_h + finger_len / 2.0);
+        let half_open = (config.robot.gripper_max_width_m / 2.0) as f32;
+        let mut fingers = [RigidBodyHandle::invalid(); 2];
+        let mut finger_joints = [ImpulseJointHandle::invalid(); 2];
+        let mut finger_colliders = Vec::new();
+        for (k, sign) in [1.0f32, -1.0].into_iter().enumerate() {
+            let axis = Vector::new(sign, 0.0, 0.0);
+            let local = Pose::from_translation(anchor + axis * half_open);
+            let body = phys.insert_body(
+                RigidBodyBuilder::dynamic()
+                    .pose(flange * local)
+                    .can_sleep(false),
+            );
+            let pad = ColliderBuilder::cuboid(PAD_THICKNESS_M / 2.0, FINGER_WIDTH_M / 2.0, finger_len / 2.0)
+                .translation(axis * (PAD_THICKNESS_M / 2.0))
+                .friction(config.sim.finger_friction as f32)
+                .density(FINGER_DENSITY)
+                .collision_groups(groups(G_FINGER, G_STATIC | G_OBJECT));
+            let back_t = FINGER_THICKNESS_M - PAD_THICKNESS_M;
+            let back = ColliderBuilder::cuboid(back_t / 2.0, FINGER_WIDTH_M / 2.0, finger_len / 2.0)
+                .translation(axis * (PAD_THICKNESS_M + back_t / 2.0))
+                .friction(0.3)
+                .density(FINGER_DENSITY)
+                .collision_groups(groups(G_FINGER, G_STATIC | G_OBJECT));
+            let hp = phys.insert_collider(pad, Some(body));
+            let hb = phys.insert_collider(back, Some(body));
+            colors.insert(hp, PAD_COLOR);
+            colors.insert(hb, FINGER_COLOR);
+            finger_colliders.push(hp);
+            finger_colliders.push(hb);
+            let joint = PrismaticJointBuilder::new(axis)
+                .local_anchor1(anchor)
+                .local_anchor2(Vector::ZERO)
+                .limits([0.0, half_open])
+                .motor_model(MotorModel::ForceBased)
+                .motor_velocity(0.0, FINGER_DAMPING)
+                .motor_max_force(config.robot.gripper_force_n as f32)
+                .contacts_enabled(false);
+            finger_joints[k] = phys.insert_impulse_joint(palm, body, joint);
+            fingers[k] = body;
+        }
+
+        let mut world = SimWorld {
+            phys,
+            config: config.clone(),
+            dh,
+            statics,
+            links,
+            rigid_parts,
+            palm,
+            fingers,
+            finger_colliders,
+            finger_joints,
+            objects: Vec::new(),
+            colors,
+            q: home,
+            qd: [0.0; 6],
+            gripper: GripperCtl {
+                target_width_m: config.robot.gripper_max_width_m,
+                force_n: config.robot.gripper_force_n,
+                width_m: config.robot.gripper_max_width_m,
+                stall_ticks: 0,
+                object_detected: false,
+                moving: false,
+            },
+            steps_per_tick,
+            step_dt,
+            sim_time_ns: 0,
+            tool_length_m,
+        };
+        world.teleport_arm(home);
+        Ok(world)
+    }
+
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    pub fn dh(&self) -> &DhParams {
+        &self.dh
+    }
+
+    pub fn tool_length_m(&self) -> f64 {
+        self.tool_length_m
+    }
+
+    pub fn joint_positions(&self) -> [f64; 6] {
+        self.q
+    }
+
+    pub fn joint_velocities(&self) -> [f64; 6] {
+        self.qd
+    }
+
+    pub fn sim_time_ns(&self) -> u64 {
+        self.sim_time_ns
+    }
+
+    pub fn steps_per_tick(&self) -> usize {
+        self.steps_per_tick
+    }
+
+    pub fn objects(&self) -> &[Object] {
+        &self.objects
+    }
+
+    /// Render colour of a collider, if it is part of the visible scene.
+    pub fn collider_color(&self, h: ColliderHandle) -> Option<[u8; 3]> {
+        self.colors.get(&h).copied()
+    }
+
+    /// Every collider that the camera sees, with its colour.
+    pub fn visible_colliders(&self) -> impl Iterator<Item = (ColliderHandle, &Collider, [u8; 3])> {
+        self.phys
+            .colliders
+            .iter()
+            .filter_map(|(h, c)| self.colors.get(&h).map(|col| (h, c, *col)))
+    }
+
+    /// Places the arm (and the gripper with it) at `q` at once, at rest (resets only).
+    pub fn teleport_arm(&mut self, q: [f64; 6]) {
+        let frames = self.dh.frames(&q);
+        for (i, f) in frames.iter().enumerate() {
+            if let Some(b) = self.phys.bodies.get_mut(self.links[i]) {
+                b.set_position(iso_to_pose(f), true);
+            }
+        }
+        let flange = iso_to_pose(&frames[5]);
+        let old_palm = self.phys.bodies.get(self.palm).map(|b| *b.position());
+        if let Some(b) = self.phys.bodies.get_mut(self.palm) {
+            b.set_position(flange, true);
+        }
+        if let Some(old) = old_palm {
+            for f in self.fingers {
+                if let Some(b) = self.phys.bodies.get_mut(f) {
+                    let rel = old.inv_mul(b.position());
+                    b.set_position(flange * rel, true);
+                    b.set_linvel(Vector::ZERO, true);
+                    b.set_angvel(Vector::ZERO, true);
+                }
+            }
+        }
+        self.q = q;
+        self.qd = [0.0; 6];
+    }
+
+    /// Offset (m) of each finger pad from the gripper centre line.
+    fn finger_offsets(&self) -> [f64; 2] {
+        let Some(palm) = self.phys.bodies.get(self.palm) else {
+            return [0.0; 2];
+        };
+        let mut out = [0.0; 2];
+        for (k, sign) in [1.0f32, -1.0].into_iter().enumerate() {
+            if let Some(f) = self.phys.bodies.get(self.fingers[k]) {
+                let rel = palm.position().inverse_transform_point(f.translation());
+                out[k] = (rel.x * sign) as f64;
+            }
+        }
+        out
+    }
+
+    /// Distance between the pads (m).
+    pub fn gripper_width(&self) -> f64 {
+        let [a, b] = self.finger_offsets();
+        (a + b).max(0.0)
+    }
+
+    pub fn gripper_status(&self) -> GripperStatus {
+        GripperStatus {
+            width_m: self.gripper.width_m,
+            object_detected: self.gripper.object_detected,
+            moving: self.gripper.moving,
+        }
+    }
+
+    /// Sets the gripper's target width (m) and squeeze force per finger (N); both clamped.
+    pub fn set_gripper(&mut self, target_width_m: f64, force_n: f64) {
+        let max_w = self.config.robot.gripper_max_width_m;
+        self.gripper.target_width_m = if target_width_m.is_finite() {
+            target_width_m.clamp(0.0, max_w)
+        } else {
+            self.gripper.target_width_m
+        };
+        self.gripper.force_n = if force_n.is_finite() && force_n > 0.0 {
+            force_n.min(GRIPPER_FORCE_MAX_N)
+        } else {
+            self.config.robot.gripper_force_n
+        };
+    }
+
+    fn drive_fingers(&mut self) {
+        let offsets = self.finger_offsets();
+        let half_target = (self.gripper.target_width_m / 2.0) as f32;
+        let force = self.gripper.force_n as f32;
+        for k in 0..2 {
+            let err = half_target - offsets[k] as f32;
+            let v = (FINGER_GAIN * err).clamp(-FINGER_SPEED_M_S, FINGER_SPEED_M_S);
+            if let Some(j) = self.phys.impulse_joints.get_mut(self.finger_joints[k], true) {
+                j.data
+                    .set_motor_velocity(JointAxis::LinX, v, FINGER_DAMPING)
+                    .set_motor_max_force(JointAxis::LinX, force);
+            }
+        }
+    }
+
+    /// Advances one servo tick toward joint set-point `q_target` (linear within the tick).
+    /// Returns the first collision of the arm or gripper with the table or bin, if any.
+    pub fn step_tick(&mut self, q_target: [f64; 6]) -> Option<Collision> {
+        let q0 = self.q;
+        let n = self.steps_per_tick;
+        let mut collision = None;
+        for s in 1..=n {
+            let f = s as f64 / n as f64;
+            let mut q = [0.0; 6];
+            for i in 0..6 {
+                q[i] = q0[i] + (q_target[i] - q0[i]) * f;
+            }
+            self.place_arm_kinematic(&q);
+            self.drive_fingers();
+            self.phys.step();
+            self.sim_time_ns += (self.step_dt * 1e9).round() as u64;
+            if collision.is_none() {
+                collision = self.check_collisions();
+            }
+        }
+        let period = self.config.clock.servo_period_s();
+        for i in 0..6 {
+            self.qd[i] = (q_target[i] - q0[i]) / period;
+        }
+        self.q = q_target;
+        self.update_gripper_status(period);
+        collision
+    }
+
+    fn place_arm_kinematic(&mut self, q: &[f64; 6]) {
+        let frames = self.dh.frames(q);
+        for (i, f) in frames.iter().enumerate() {
+            if let Some(b) = self.phys.bodies.get_mut(self.links[i]) {
+                b.set_next_kinematic_position(iso_to_pose(f));
+            }
+        }
+        if let Some(b) = self.phys.bodies.get_mut(self.palm) {
+            b.set_next_kinematic_position(iso_to_pose(&frames[5]));
+        }
+    }
+
+    fn update_gripper_status(&mut self, period: f64) {
+        let width = self.gripper_width();
+        let speed = (width - self.gripper.width_m).abs() / period;
+        self.gripper.width_m = width;
+        let g = &mut self.gripper;
+        if speed < 0.005 {
+            g.stall_ticks = g.stall_ticks.saturating_add(1);
+        } else {
+            g.stall_ticks = 0;
+        }
+        let stalled = g.stall_ticks >= 3;
+        if g.target_width_m < width - 0.003 {
+            // Closing and not there: an object stopped the fingers once they stall.
+            if stalled {
+                g.object_detected = true;
+            }
+        } else if g.target_width_m > width + 0.003 {
+            g.object_detected = false;
+        } else if stalled {
+            // Reached the target: nothing between the fingers stopped them.
+            g.object_detected = false;
+        }
+        g.moving = !stalled;
+    }
+
+    fn is_static(&self, h: ColliderHandle) -> bool {
+        self.statics.contains(&h)
+    }
+
+    fn check_collisions(&self) -> Option<Collision> {
+        let limit = self.config.robot.collision_force_limit_n;
+        for &c in &self.finger_colliders {
+            for pair in self.phys.narrow_phase.contact_pairs_with(c) {
+                let other = if pair.collider1 == c {
+                    pair.collider2
+                } else {
+                    pair.collider1
+                };
+                if !self.is_static(other) {
+                    continue;
+                }
+                let force = pair.total_impulse_magnitude() as f64 / self.step_dt;
+                if force > limit {
+                    return Some(Collision {
+                        part: "finger",
+                        detail: format!(
+                            "finger pressed on the {} with {force:.0} N (limit {limit:.0} N)",
+                            self.static_name(other)
+                        ),
+                    });
+                }
+            }
+        }
+        for &(c, part) in &self.rigid_parts {
+            for pair in self.phys.narrow_phase.contact_pairs_with(c) {
+                let other = if pair.collider1 == c {
+                    pair.collider2
+                } else {
+                    pair.collider1
+                };
+                if !self.is_static(other) {
+                    continue;
+                }
+                let deepest = pair
+                    .manifolds()
+                    .iter()
+                    .flat_map(|m| m.points.iter())
+                    .map(|p| -p.dist)
+                    .fold(0.0f32, f32::max);
+                if deepest > LINK_PENETRATION_TOL_M {
+                    return Some(Collision {
+                        part,
+                        detail: format!(
+                            "{part} hit the {} ({:.1} mm deep: rigid contact, force above {limit:.0} N)",
+                            self.static_name(other),
+                            deepest * 1000.0
+                        ),
+                    });
+                }
+            }
+        }
+        None
+    }
+
+    fn static_name(&self, h: ColliderHandle) -> &'static str {
+        if self.statics.first() == Some(&h) {
+            "table"
+        } else {
+            "bin"
+        }
+    }
+
+    /// Removes every block.
+    pub fn clear_objects(&mut self) {
+        for o in std::mem::take(&mut self.objects) {
+            self.colors.remove(&o.collider);
+            self.phys.remove_body(o.body);
+        }
+    }
+
+    fn object_collides(&self, shape: &dyn rapier3d::parry::shape::Shape, pose: &Pose) -> bool {
+        use rapier3d::parry::query::intersection_test;
+        let hit = |other_pose: &Pose, other: &dyn rapier3d::parry::shape::Shape| {
+            intersection_test(pose, shape, other_pose, other)
+                .map(|r| r.intersecting)
+                .unwrap_or(false)
+        };
+        for &s in &self.statics {
+            if let Some(c) = self.phys.colliders.get(s) {
+                if hit(c.position(), c.shape()) {
+                    return true;
+                }
+            }
+        }
+        for o in &self.objects {
+            if let Some(c) = self.phys.colliders.get(o.collider) {
+                if hit(c.position(), c.shape()) {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// Adds a block at its pose, raised in 2 mm steps until it touches neither the table, the
+    /// bin nor a block already placed. Returns its index.
+    pub fn add_object(&mut self, obj: &SceneObject) -> usize {
+        let (shape, local) = obj.shape.collider_shape(obj.scale);
+        let rot = UnitQuaternion::from_euler_angles(
+            obj.orientation_rpy[0],
+            obj.orientation_rpy[1],
+            obj.orientation_rpy[2],
+        );
+        let mut iso = Isometry3::from_parts(
+            Vector3::new(obj.position_m[0], obj.position_m[1], obj.position_m[2]).into(),
+            rot,
+        );
+        for _ in 0..1000 {
+            if !self.object_collides(shape.as_ref(), &(iso_to_pose(&iso) * local)) {
+                break;
+            }
+            iso.translation.vector.z += 0.002;
+        }
+        let body = self
+            .phys
+            .insert_body(
+                RigidBodyBuilder::dynamic()
+                    .pose(iso_to_pose(&iso))
+                    .angular_damping(OBJECT_ANGULAR_DAMPING),
+            );
+        let c = ColliderBuilder::new(shape)
+            .position(local)
+            .density(self.config.sim.object_density_kg_m3 as f32)
+            .friction(self.config.sim.object_friction as f32)
+            .collision_groups(groups(
+                G_OBJECT,
+                G_STATIC | G_BASE | G_ARM | G_PALM | G_FINGER | G_OBJECT,
+            ));
+        let collider = self.phys.insert_collider(c, Some(body));
+        self.colors.insert(collider, obj.color);
+        self.objects.push(Object {
+            body,
+            collider,
+            shape: obj.shape,
+            color: obj.color,
+            scale: obj.scale,
+        });
+        self.objects.len() - 1
+    }
+
+    /// Steps physics with the arm held still for `seconds` of simulated time.
+    pub fn run_for(&mut self, seconds: f64) {
+        let ticks = (seconds / self.config.clock.servo_period_s()).ceil() as usize;
+        let q = self.q;
+        for _ in 0..ticks {
+            let _ = self.step_tick(q);
+        }
+    }
+
+    /// Total kinetic energy of the blocks (J).
+    pub fn kinetic_energy(&self) -> f64 {
+        self.objects
+            .iter()
+            .filter_map(|o| self.phys.bodies.get(o.body))
+            .map(|b| b.kinetic_energy() as f64)
+            .sum()
+    }
+
+    /// Steps until the blocks' kinetic energy stays under [`SETTLED_KINETIC_ENERGY_J`] for
+    /// 0.1 s, at most `max_s` seconds. Returns the simulated seconds it took, or `None`.
+    pub fn settle(&mut self, max_s: f64) -> Option<f64> {
+        let period = self.config.clock.servo_period_s();
+        let need = (0.1 / period).ceil() as usize;
+        let mut calm = 0;
+        let q = self.q;
+        let mut t = 0.0;
+        while t < max_s {
+            let _ = self.step_tick(q);
+            t += period;
+            if self.kinetic_energy() < SETTLED_KINETIC_ENERGY_J {
+                calm += 1;
+                if calm >= need {
+                    return Some(t);
+                }
+            } else {
+                calm = 0;
+            }
+        }
+        None
+    }
+
+    /// Clears the table and bin, puts the arm home, drops `count` random blocks one at a time
+    /// above the workspace with random orientations, and lets them settle.
+    pub fn reset_random(&mut self, seed: u64, count: usize) {
+        self.reset_arm();
+        let mut rng = StdRng::seed_from_u64(seed);
+        let ws: WorkspaceBounds = self.config.workspace.bounds;
+        let margin = 0.1;
+        let tau = std::f64::consts::TAU;
+        for _ in 0..count {
+            let shape = ShapeKind::ALL[rng.random_range(0..ShapeKind::ALL.len())];
+            let color = COLORS[rng.random_range(0..COLORS.len())];
+            let obj = SceneObject {
+                shape,
+                position_m: [
+                    rng.random_range(ws.x_min_m + margin..ws.x_max_m - margin),
+                    rng.random_range(ws.y_min_m + margin..ws.y_max_m - margin),
+                    0.12,
+                ],
+                orientation_rpy: [
+                    rng.random_range(0.0..tau),
+                    rng.random_range(0.0..tau),
+                    rng.random_range(0.0..tau),
+                ],
+                color,
+                scale: 1.0,
+            };
+            self.add_object(&obj);
+            self.run_for(0.12);
+        }
+        self.settle(3.0);
+    }
+
+    /// Clears, then places the scene's blocks in file order and lets them settle.
+    pub fn load_scene(&mut self, scene: &Scene) {
+        self.reset_arm();
+        for obj in &scene.objects {
+            self.add_object(obj);
+        }
+        self.settle(3.0);
+    }
+
+    fn reset_arm(&mut self) {
+        self.clear_objects();
+        let max_w = self.config.robot.gripper_max_width_m;
+        let force = self.config.robot.gripper_force_n;
+        self.set_gripper(max_w, force);
+        self.teleport_arm(self.config.robot.home_joint_positions_rad);
+        // Open the fingers fully, at rest.
+        if let Some(palm) = self.phys.bodies.get(self.palm).map(|b| *b.position()) {
+            let finger_len = (self.tool_length_m - PALM_HEIGHT_M) as f32;
+            let anchor = Vector::new(0.0, 0.0, PALM_HEIGHT_M as f32 + finger_len / 2.0);
+            for (k, sign) in [1.0f32, -1.0].into_iter().enumerate() {
+                let local = Pose::from_translation(
+                    anchor + Vector::new(sign, 0.0, 0.0) * (max_w / 2.0) as f32,
+                );
+                if let Some(b) = self.phys.bodies.get_mut(self.fingers[k]) {
+                    b.set_position(palm * local, true);
+                    b.set_linvel(Vector::ZERO, true);
+                    b.set_angvel(Vector::ZERO, true);
+                }
+            }
+        }
+        self.gripper.width_m = max_w;
+        self.gripper.object_detected = false;
+        self.gripper.stall_ticks = 0;
+    }
+
+    /// Where the blocks are: inside the workspace volume, inside the bin, or elsewhere.
+    pub fn ground_truth(&self) -> GroundTruth {
+        let ws = self.config.workspace.bounds;
+        let w = &self.config.workspace;
+        let mut gt = GroundTruth::default();
+        for o in &self.objects {
+            let Some(b) = self.phys.bodies.get(o.body) else {
+                continue;
+            };
+            let p = b.translation();
+            let (x, y, z) = (p.x as f64, p.y as f64, p.z as f64);
+            gt.total += 1;
+            let in_bin = (x - w.bin_center_m[0]).abs() < w.bin_inner_size_m[0] / 2.0
+                && (y - w.bin_center_m[1]).abs() < w.bin_inner_size_m[1] / 2.0
+                && (-0.01..w.bin_wall_height_m + 0.05).contains(&z);
+            if in_bin {
+                gt.in_bin += 1;
+            } else if ws.contains_xy(x, y) && z >= ws.z_min_m && z <= ws.z_max_m {
+                gt.in_workspace += 1;
+            } else {
+                gt.elsewhere += 1;
+            }
+        }
+        gt
+    }
+
+    /// World pose of a block's body.
+    pub fn object_pose(&self, index: usize) -> Option<Pose> {
+        let o = self.objects.get(index)?;
+        self.phys.bodies.get(o.body).map(|b| *b.position())
+    }
+
+    /// World pose of the tool frame (see `fk`).
+    pub fn tool_pose(&self) -> Isometry3<f64> {
+        crate::fk::tool_from_flange(&self.dh.flange(&self.q), self.tool_length_m)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_bin_is_valid_and_bad_bins_are_refused() {
+        let config = Config::default();
+        check_bin(&config).unwrap();
+        let mut c = config.clone();
+        c.workspace.bin_center_m = [0.5, 0.0];
+        assert!(check_bin(&c).unwrap_err().to_string().contains("workspace"));
+        c.workspace.bin_center_m = [0.0, -0.75];
+        assert!(check_bin(&c).is_err());
+    }
+
+    #[test]
+    fn empty_close_reports_zero_width_and_no_object() {
+        let config = Config::default();
+        let mut w = SimWorld::new(&config).unwrap();
+        let q = w.joint_positions();
+        w.run_for(0.2);
+        assert!((w.gripper_width() - 0.085).abs() < 1e-3, "{}", w.gripper_width());
+        w.set_gripper(0.0, 20.0);
+        for _ in 0..200 {
+            assert!(w.step_tick(q).is_none());
+        }
+        let s = w.gripper_status();
+        assert!(s.width_m < 1e-3, "width {}", s.width_m);
+        assert!(!s.object_detected);
+        assert!(!s.moving);
+    }
+}

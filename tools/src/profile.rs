@@ -1,0 +1,347 @@
+//! `qpick profile`: attaches to a running deployment as a passive subscriber and reports the
+//! latency of every pipeline stage and of the servo loop, from the stamps the messages carry.
+//! Histograms are fixed-size HDR histograms: recording never allocates.
+
+use std::collections::{HashMap, VecDeque};
+use std::io::Write;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use hdrhistogram::Histogram;
+use iceoryx2::prelude::CallbackProgression;
+use ipc_types::messages::{FrameHeader, HeightmapHeader, ProposalHeader, RobotState, ServoCommand, StageStamps};
+use ipc_types::services;
+use ipc_types::transport::Bus;
+use serde::Serialize;
+
+/// Latency histogram in nanoseconds, 1 µs to 1 h at 3 significant digits.
+struct Hist {
+    h: Histogram<u64>,
+}
+
+impl Hist {
+    fn new() -> Result<Hist> {
+        Ok(Hist {
+            h: Histogram::new_with_bounds(1_000, 3_600_000_000_000, 3).context("histogram bounds")?,
+        })
+    }
+
+    fn record(&mut self, ns: u64) {
+        self.h.saturating_record(ns.max(1_000));
+    }
+
+    fn summary(&self, name: &str, dropped: u64, late: u64) -> StageReport {
+        let ms = |ns: u64| ns as f64 / 1e6;
+        let count = self.h.len();
+        let q = |p: f64| if count == 0 { 0.0 } else { ms(self.h.value_at_quantile(p)) };
+        StageReport {
+            stage: name.to_string(),
+            count,
+            p50_ms: q(0.5),
+            p90_ms: q(0.9),
+            p99_ms: q(0.99),
+            max_ms: if count == 0 { 0.0 } else { ms(self.h.max()) },
+            dropped,
+            late,
+        }
+    }
+}
+
+/// One row of the report.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct StageReport {
+    pub stage: String,
+    pub count: u64,
+    pub p50_ms: f64,
+    pub p90_ms: f64,
+    pub p99_ms: f64,
+    pub max_ms: f64,
+    /// Upstream messages that never reached this stage during the window (or that the
+    /// profiler itself missed: gaps in the sequence it observed).
+    pub dropped: u64,
+    /// Servo ticks without a fresh command in time (servo rows only).
+    pub late: u64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ProfileReport {
+    pub prefix: String,
+    pub duration_s: f64,
+    pub stages: Vec<StageReport>,
+    pub servo: Vec<StageReport>,
+}
+
+/// The pipeline stages, in order: (name, from stamp, to stamp).
+pub const STAGES: [(&str, fn(&StageStamps) -> u64, fn(&StageStamps) -> u64); 6] = [
+    ("capture_to_frame_published", |s| s.capture_ns, |s| s.frame_published_ns),
+    ("frame_to_heightmap", |s| s.frame_published_ns, |s| s.heightmap_published_ns),
+    ("heightmap_to_qmaps", |s| s.heightmap_published_ns, |s| s.qmaps_published_ns),
+    ("qmaps_to_proposal_received", |s| s.qmaps_published_ns, |s| s.proposal_received_ns),
+    ("proposal_to_first_setpoint", |s| s.proposal_received_ns, |s| s.first_setpoint_ns),
+    ("capture_to_first_setpoint", |s| s.capture_ns, |s| s.first_setpoint_ns),
+];
+
+/// Recent frames' stamps, for the Chrome-trace export.
+const TRACE_FRAMES: usize = 64;
+
+/// Attaches to `prefix` for `duration` and reports. `trace` receives a Chrome trace
+/// (chrome://tracing, Perfetto) of the most recent frames.
+pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result<ProfileReport> {
+    let bus = Bus::open(prefix, "profiler")?;
+    let frames = bus.slice_inbox::<FrameHeader>(&services::CAMERA_FRAME)?;
+    let heightmaps = bus.slice_inbox::<HeightmapHeader>(&services::HEIGHTMAP)?;
+    let proposals = bus.slice_inbox::<ProposalHeader>(&services::PROPOSAL)?;
+    let commands = bus.inbox::<ServoCommand>(&services::SERVO_COMMAND)?;
+    let states = bus.inbox::<RobotState>(&services::ROBOT_STATE)?;
+
+    let mut stage_hists: Vec<Hist> = STAGES.iter().map(|_| Hist::new()).collect::<Result<_>>()?;
+    let mut tick_period = Hist::new()?;
+    let mut cmd_to_state = Hist::new()?;
+    let mut jitter = Hist::new()?;
+    let mut servo_dropped = 0u64;
+    let mut late_first: Option<u32> = None;
+    let mut late_last = 0u32;
+
+    // Frame ids seen per stage (bounded), for drop counting.
+    let mut seen: [HashMap<u64, Instant>; 4] = Default::default();
+    let mut recent: VecDeque<(u64, StageStamps)> = VecDeque::with_capacity(TRACE_FRAMES);
+    let mut last_state: Option<RobotState> = None;
+    let mut nominal_period_ns = 0u64;
+    let mut first_setpoint_done: HashMap<u64, ()> = HashMap::new();
+
+    let waitset = bus.waitset()?;
+    let guards = [
+        waitset.attach_notification(frames.listener())?,
+        waitset.attach_notification(heightmaps.listener())?,
+        waitset.attach_notification(proposals.listener())?,
+        waitset.attach_notification(commands.listener())?,
+        waitset.attach_notification(states.listener())?,
+    ];
+    let _tick = waitset.attach_interval(Duration::from_millis(100))?;
+    let start = Instant::now();
+    let mut error: Option<anyhow::Error> = None;
+    let mut interrupted = false;
+    while start.elapsed() < duration && error.is_none() && !interrupted {
+        let run = waitset.wait_and_process_once_with_timeout(
+            |_| CallbackProgression::Continue,
+            Duration::from_millis(100),
+        )?;
+        use iceoryx2::waitset::WaitSetRunResult;
+        interrupted = matches!(run, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt);
+        let _ = &guards;
+        let mut step = || -> Result<()> {
+            frames.drain_events();
+            while let Some(s) = frames.receive()? {
+                let h = s.user_header();
+                stage_hists[0].record(h.stamps.frame_published_ns.saturating_sub(h.stamps.capture_ns));
+                seen[0].insert(h.frame_id, Instant::now());
+            }
+            heightmaps.drain_events();
+            while let Some(s) = heightmaps.receive()? {
+                let h = s.user_header();
+                stage_hists[1].record(h.stamps.heightmap_published_ns.saturating_sub(h.stamps.frame_published_ns));
+                seen[1].insert(h.source_frame_id, Instant::now());
+            }
+            proposals.drain_events();
+            while let Some(s) = proposals.receive()? {
+                let h = s.user_header();
+                stage_hists[2].record(h.stamps.qmaps_published_ns.saturating_sub(h.stamps.heightmap_published_ns));
+                seen[2].insert(h.source_frame_id, Instant::now());
+            }
+            commands.drain_events();
+            while let Some(c) = commands.receive()? {
+                if c.source_frame_id != 0 && c.stamps.first_setpoint_ns != 0 && first_setpoint_done.insert(c.source_frame_id, ()).is_none() {
+                    let s = c.stamps;
+                    for (i, (_, from, to)) in STAGES.iter().enumerate().skip(3) {
+                        stage_hists[i].record(to(&s).saturating_sub(from(&s)));
+                    }
+                    seen[3].insert(c.source_frame_id, Instant::now());
+                    if recent.len() == TRACE_FRAMES {
+                        recent.pop_front();
+                    }
+                    recent.push_back((c.source_frame_id, s));
+                }
+            }
+            states.drain_events();
+            while let Some(st) = states.receive()? {
+                if st.servo_period_ns > 0 {
+                    nominal_period_ns = st.servo_period_ns;
+                }
+                late_first.get_or_insert(st.late_commands);
+                late_last = st.late_commands;
+                if let Some(prev) = last_state {
+                    if st.tick == prev.tick + 1 {
+                        let dt = st.stamp_ns.saturating_sub(prev.stamp_ns);
+                        tick_period.record(dt);
+                        if nominal_period_ns > 0 {
+                            jitter.record(dt.abs_diff(nominal_period_ns));
+                        }
+                    } else if st.tick > prev.tick + 1 {
+                        servo_dropped += st.tick - prev.tick - 1;
+                    }
+                }
+                if st.applied_command_stamp_ns != 0 && st.tick != last_state.map_or(u64::MAX, |p| p.tick) {
+                    cmd_to_state.record(st.stamp_ns.saturating_sub(st.applied_command_stamp_ns));
+                }
+                last_state = Some(st);
+            }
+            Ok(())
+        };
+        if let Err(e) = step() {
+            error = Some(e);
+        }
+    }
+    if let Some(e) = error {
+        return Err(e);
+    }
+
+    // A message counts as dropped by a stage when its upstream saw it more than 2 s before the
+    // end and the stage never did.
+    let settle = Duration::from_secs(2);
+    let dropped_between = |up: &HashMap<u64, Instant>, down: &HashMap<u64, Instant>| {
+        up.iter()
+            .filter(|(id, t)| t.elapsed() > settle && !down.contains_key(id))
+            .count() as u64
+    };
+    let drops = [
+        0,
+        dropped_between(&seen[0], &seen[1]),
+        dropped_between(&seen[1], &seen[2]),
+        0,
+        0,
+        0,
+    ];
+    let stages = STAGES
+        .iter()
+        .enumerate()
+        .map(|(i, (name, _, _))| stage_hists[i].summary(name, drops[i], 0))
+        .collect();
+    let late = late_last.saturating_sub(late_first.unwrap_or(late_last)) as u64;
+    let servo = vec![
+        tick_period.summary("servo_tick_period", servo_dropped, late),
+        jitter.summary("servo_tick_jitter", 0, 0),
+        cmd_to_state.summary("servo_command_to_state", 0, late),
+    ];
+    if let Some(path) = trace {
+        write_chrome_trace(path, &recent)?;
+    }
+    Ok(ProfileReport {
+        prefix: prefix.to_string(),
+        duration_s: start.elapsed().as_secs_f64(),
+        stages,
+        servo,
+    })
+}
+
+/// Chrome trace-event JSON: one complete event per stage per frame, one track per stage.
+fn write_chrome_trace(path: &Path, frames: &VecDeque<(u64, StageStamps)>) -> Result<()> {
+    #[derive(Serialize)]
+    struct Event<'a> {
+        name: &'a str,
+        cat: &'a str,
+        ph: &'a str,
+        ts: f64,
+        dur: f64,
+        pid: u32,
+        tid: usize,
+        args: serde_json::Value,
+    }
+    let mut events = Vec::new();
+    for (frame_id, s) in frames {
+        for (tid, (name, from, to)) in STAGES.iter().enumerate().take(5) {
+            let (a, b) = (from(s), to(s));
+            if a == 0 || b < a {
+                continue;
+            }
+            events.push(Event {
+                name,
+                cat: "stage",
+                ph: "X",
+                ts: a as f64 / 1e3,
+                dur: (b - a) as f64 / 1e3,
+                pid: 1,
+                tid,
+                args: serde_json::json!({ "frame_id": frame_id }),
+            });
+        }
+    }
+    let file = std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
+    serde_json::to_writer(file, &serde_json::json!({ "traceEvents": events }))?;
+    Ok(())
+}
+
+pub fn format_report(r: &ProfileReport) -> String {
+    let mut out = format!(
+        "qpick profile of {:?} over {:.1} s\n| {:<30} | {:>7} | {:>9} | {:>9} | {:>9} | {:>9} | {:>7} | {:>6} |\n",
+        r.prefix, r.duration_s, "stage", "count", "p50 ms", "p90 ms", "p99 ms", "max ms", "dropped", "late"
+    );
+    out.push_str(&format!("|{}|\n", "-".repeat(112)));
+    for s in r.stages.iter().chain(&r.servo) {
+        out.push_str(&format!(
+            "| {:<30} | {:>7} | {:>9.3} | {:>9.3} | {:>9.3} | {:>9.3} | {:>7} | {:>6} |\n",
+            s.stage, s.count, s.p50_ms, s.p90_ms, s.p99_ms, s.max_ms, s.dropped, s.late
+        ));
+    }
+    out
+}
+
+pub fn write_csv(r: &ProfileReport, path: &Path) -> Result<()> {
+    let mut f = std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
+    writeln!(f, "stage,count,p50_ms,p90_ms,p99_ms,max_ms,dropped,late")?;
+    for s in r.stages.iter().chain(&r.servo) {
+        writeln!(f, "{},{},{},{},{},{},{},{}", s.stage, s.count, s.p50_ms, s.p90_ms, s.p99_ms, s.max_ms, s.dropped, s.late)?;
+    }
+    Ok(())
+}
+
+/// Parses durations such as `60s`, `500ms`, `2m`, or plain seconds.
+pub fn parse_duration(text: &str) -> Result<Duration, String> {
+    let t = text.trim();
+    let (num, scale) = if let Some(v) = t.strip_suffix("ms") {
+        (v, 1e-3)
+    } else if let Some(v) = t.strip_suffix('s') {
+        (v, 1.0)
+    } else if let Some(v) = t.strip_suffix('m') {
+        (v, 60.0)
+    } else {
+        (t, 1.0)
+    };
+    let value: f64 = num
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?} is not a duration: expected e.g. 60s, 500ms or 2m"))?;
+    if !(value.is_finite() && value > 0.0) {
+        return Err(format!("{text:?}: a duration must be > 0"));
+    }
+    Ok(Duration::from_secs_f64(value * scale))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn durations_parse_with_units_and_reject_garbage() {
+        assert_eq!(parse_duration("60s").unwrap(), Duration::from_secs(60));
+        assert_eq!(parse_duration("250ms").unwrap(), Duration::from_millis(250));
+        assert_eq!(parse_duration("2m").unwrap(), Duration::from_secs(120));
+        assert_eq!(parse_duration("3").unwrap(), Duration::from_secs(3));
+        assert!(parse_duration("soon").is_err());
+        assert!(parse_duration("-1s").is_err());
+    }
+
+    #[test]
+    fn histogram_summary_reports_percentiles_in_ms() {
+        let mut h = Hist::new().unwrap();
+        for i in 1..=100u64 {
+            h.record(i * 1_000_000);
+        }
+        let s = h.summary("x", 2, 1);
+        assert_eq!(s.count, 100);
+        assert!((s.p50_ms - 50.0).abs() < 0.2, "{s:?}");
+        assert!((s.p99_ms - 99.0).abs() < 0.2, "{s:?}");
+        assert!((s.max_ms - 100.0).abs() < 0.2, "{s:?}");
+        assert_eq!((s.dropped, s.late), (2, 1));
+    }
+}
