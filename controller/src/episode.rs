@@ -100,7 +100,11 @@ pub fn grasp_target(
     }
     let (x, y) = pixel_to_world(&hm.workspace, hm.cell_m, r, c);
     let d = hm.at(r, c);
-    let d = if d.is_finite() { d.max(0.0) as f64 } else { 0.0 };
+    let d = if d.is_finite() {
+        d.max(0.0) as f64
+    } else {
+        0.0
+    };
     let yaw = rotation_to_yaw(
         action.rotation_index as usize,
         num_rotations as usize,
@@ -144,7 +148,10 @@ pub fn choose(obs: &Observation, eps: f64, rng: &mut impl Rng) -> Choice {
         objects[rng.random_range(0..objects.len())]
     };
     let rot = rng.random_range(0..p.num_rotations.max(1));
-    let (row, col) = ((cell / hm.cols.max(1)) as u32, (cell % hm.cols.max(1)) as u32);
+    let (row, col) = (
+        (cell / hm.cols.max(1)) as u32,
+        (cell % hm.cols.max(1)) as u32,
+    );
     let idx = (rot as usize * hm.rows + row as usize) * hm.cols + col as usize;
     Choice {
         action: Action {
@@ -564,7 +571,10 @@ mod tests {
         for v in b.iter_mut().take(300) {
             *v = 0.02;
         }
-        assert!(!heightmap_changed(&a, &b, 0.01, 300), "exactly 300 is not more");
+        assert!(
+            !heightmap_changed(&a, &b, 0.01, 300),
+            "exactly 300 is not more"
+        );
         b[300] = 0.02;
         assert!(heightmap_changed(&a, &b, 0.01, 300));
         let small: Vec<f32> = a.iter().map(|_| 0.009).collect();

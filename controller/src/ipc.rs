@@ -111,7 +111,11 @@ pub struct IpcEnv<'b> {
 }
 
 impl<'b> IpcEnv<'b> {
-    pub fn open(bus: &'b Bus, config: &Config, heartbeat: &'b HeartbeatHandle) -> anyhow::Result<Self> {
+    pub fn open(
+        bus: &'b Bus,
+        config: &Config,
+        heartbeat: &'b HeartbeatHandle,
+    ) -> anyhow::Result<Self> {
         Ok(Self {
             bus,
             config: config.clone(),
@@ -151,9 +155,7 @@ impl<'b> IpcEnv<'b> {
             .any(|(_, sent)| sent.is_none_or(|t| t.elapsed() >= timeout));
         if overdue {
             for (rec, sent) in &mut self.unacked {
-                self.transitions
-                    .send(rec.to_message())
-                    .map_err(link_err)?;
+                self.transitions.send(rec.to_message()).map_err(link_err)?;
                 *sent = Some(Instant::now());
             }
         }
@@ -241,9 +243,15 @@ impl Environment for IpcEnv<'_> {
                 let left = deadline.saturating_duration_since(Instant::now());
                 // Block on the proposal (it comes after the heightmap).
                 if heightmap.is_some() {
-                    self.proposals.listener().timed_wait(|_| {}, left.min(SLICE)).map_err(link_err)?;
+                    self.proposals
+                        .listener()
+                        .timed_wait(|_| {}, left.min(SLICE))
+                        .map_err(link_err)?;
                 } else {
-                    self.heightmaps.listener().timed_wait(|_| {}, left.min(SLICE)).map_err(link_err)?;
+                    self.heightmaps
+                        .listener()
+                        .timed_wait(|_| {}, left.min(SLICE))
+                        .map_err(link_err)?;
                 }
             }
             tracing::warn!(
@@ -255,9 +263,7 @@ impl Environment for IpcEnv<'_> {
     }
 
     fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
-        self.transitions
-            .send(rec.to_message())
-            .map_err(link_err)?;
+        self.transitions.send(rec.to_message()).map_err(link_err)?;
         self.unacked.push((rec.clone(), Some(Instant::now())));
         self.service_acks()
     }
@@ -301,7 +307,11 @@ impl Environment for IpcEnv<'_> {
         let deadline = Instant::now() + Duration::from_secs(5);
         while Instant::now() < deadline {
             self.check_term()?;
-            if let Some(r) = self.robot_response.receive_timeout(SLICE).map_err(link_err)? {
+            if let Some(r) = self
+                .robot_response
+                .receive_timeout(SLICE)
+                .map_err(link_err)?
+            {
                 if r.request_id == request_id {
                     return Ok(r.ok != 0);
                 }
@@ -359,7 +369,8 @@ pub fn run(config: &Config) -> anyhow::Result<()> {
         Ok(stats) => {
             tracing::info!(?stats, "episode finished");
             // Give the learner a moment to acknowledge the last transitions.
-            let deadline = Instant::now() + Duration::from_secs_f64(config.controller.ack_timeout_s);
+            let deadline =
+                Instant::now() + Duration::from_secs_f64(config.controller.ack_timeout_s);
             while !env.unacked.is_empty() && Instant::now() < deadline {
                 if env.service_acks().is_err() || bus.termination_requested() {
                     break;

@@ -461,6 +461,21 @@ mod tests {
     }
 
     #[test]
+    fn yaw_matches_sim_server_convention() {
+        // sim-server/src/fk.rs: on the pointing-down family yaw = q1 − q6 + π/2.
+        let cfg = RobotConfig::default();
+        let kin = Kinematics::from_config(&cfg);
+        for (q1, q6) in [(0.0, 0.0), (0.3, -0.4), (-0.7, 1.1)] {
+            let mut q = cfg.home_joint_positions_rad;
+            q[0] = q1;
+            q[5] = q6;
+            let yaw = GraspPose::yaw_of(&kin.fk(&q));
+            let want = q1 - q6 + std::f64::consts::FRAC_PI_2;
+            assert!(wrap_pi(yaw - want).abs() < 1e-9, "{yaw} vs {want}");
+        }
+    }
+
+    #[test]
     fn joint_limits_are_respected() {
         let mut kin = Kinematics::new(DhParams::UR5, 0.16);
         let home = RobotConfig::default().home_joint_positions_rad;

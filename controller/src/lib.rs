@@ -1,8 +1,14 @@
+// Index loops over the six joints read more plainly than zipped iterators here.
+#![allow(clippy::needless_range_loop)]
+
 //! The qpick robot program: UR5 kinematics, jerk-limited trajectories, the servo loop, the
 //! grasp and place primitives, rewards and the episode loop.
 
-pub mod kinematics;
-pub mod trajectory;
-pub mod servo;
-pub mod primitives;
 pub mod episode;
+pub mod ipc;
+pub mod kinematics;
+pub mod primitives;
+pub mod servo;
+pub mod trajectory;
+
+pub use ipc::run;

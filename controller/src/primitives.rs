@@ -59,10 +59,7 @@ pub enum InvalidAction {
     #[error("target is not finite")]
     NotFinite,
     #[error("{what} pose unreachable: {source}")]
-    Unreachable {
-        what: &'static str,
-        source: IkError,
-    },
+    Unreachable { what: &'static str, source: IkError },
     #[error("{what} motion cannot be planned: {source}")]
     Plan {
         what: &'static str,
@@ -257,8 +254,8 @@ impl<L: RobotLink> Arm<L> {
         z: f64,
         yaw: f64,
     ) -> Result<(GraspPose, [Segment; 3]), InvalidAction> {
-        let yaw = (yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-            - std::f64::consts::PI;
+        let yaw =
+            (yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
         let above = GraspPose::new(x, y, z + self.cfg.approach_height_m, yaw);
         let grasp = GraspPose::new(x, y, z, yaw);
         let lift = GraspPose::new(x, y, z + self.cfg.lift_height_m, yaw);
@@ -270,21 +267,21 @@ impl<L: RobotLink> Arm<L> {
                 what: "pre-grasp",
                 source,
             })?;
-        let to_above = self
-            .planner
-            .joint_move(start, &q_above)
-            .map_err(|source| InvalidAction::Plan {
-                what: "approach",
-                source,
-            })?;
+        let to_above =
+            self.planner
+                .joint_move(start, &q_above)
+                .map_err(|source| InvalidAction::Plan {
+                    what: "approach",
+                    source,
+                })?;
         let a = JointSample::at_rest(q_above);
-        let descend = self
-            .planner
-            .cartesian_move(&a, &grasp)
-            .map_err(|source| InvalidAction::Plan {
-                what: "descent",
-                source,
-            })?;
+        let descend =
+            self.planner
+                .cartesian_move(&a, &grasp)
+                .map_err(|source| InvalidAction::Plan {
+                    what: "descent",
+                    source,
+                })?;
         let b = descend.end().unwrap_or(a);
         let up = self
             .planner
@@ -361,9 +358,8 @@ impl<L: RobotLink> Arm<L> {
         let here = self.planner.kin.fk(&start.q);
         let (dx, dy) = self.drop_point(index);
         let p = here.translation.vector;
-        let carry_z = p
-            .z
-            .max(self.cfg.table_height_m + self.cfg.bin_wall_height_m + 0.12);
+        let carry_z =
+            p.z.max(self.cfg.table_height_m + self.cfg.bin_wall_height_m + 0.12);
         // Keep the wrist still relative to the base: the yaw turns with the base angle.
         let yaw = GraspPose::yaw_of(&here) + dy.atan2(dx) - p.y.atan2(p.x);
         let pose = GraspPose::new(dx, dy, carry_z, yaw);
@@ -385,11 +381,14 @@ impl<L: RobotLink> Arm<L> {
             tracing::warn!("bin drop pose at ({dx:.3}, {dy:.3}) unreachable; releasing here");
         }
         let state = self.servo.sync()?;
-        let held = state.gripper_object_detected != 0
-            && state.gripper_width_m > self.cfg.empty_width_m;
+        let held =
+            state.gripper_object_detected != 0 && state.gripper_width_m > self.cfg.empty_width_m;
         out.slipped = !held;
         if out.slipped {
-            tracing::info!(width = state.gripper_width_m, "object slipped before the bin");
+            tracing::info!(
+                width = state.gripper_width_m,
+                "object slipped before the bin"
+            );
         }
         if self.gripper_to(self.cfg.open_width_m, |_| {})?.stopped() {
             out.protective_stop = true;
@@ -522,7 +521,10 @@ mod tests {
         arm.cfg.workspace.x_max_m = 3.0;
         let out = arm.grasp(1.5, 0.0, 0.02, 0.0).unwrap();
         assert!(
-            matches!(out, GraspOutcome::Invalid(InvalidAction::Unreachable { .. })),
+            matches!(
+                out,
+                GraspOutcome::Invalid(InvalidAction::Unreachable { .. })
+            ),
             "{out:?}"
         );
         assert!(arm.servo.link.commands.is_empty());

@@ -123,7 +123,8 @@ impl<L: RobotLink> Servo<L> {
                 .ok_or(ServoError::RobotSilent(self.state_timeout))?;
             self.observe(&s);
         }
-        self.state.ok_or(ServoError::RobotSilent(self.state_timeout))
+        self.state
+            .ok_or(ServoError::RobotSilent(self.state_timeout))
     }
 
     fn observe(&mut self, s: &RobotState) {
@@ -327,8 +328,10 @@ pub mod fake {
             };
             s.gripper_width_m = next;
             s.gripper_moving = u8::from((next - stop_at).abs() > 1e-12);
-            s.gripper_object_detected =
-                u8::from(self.object_width_m.is_some_and(|o| target < o && (next - o).abs() < 1e-9));
+            s.gripper_object_detected = u8::from(
+                self.object_width_m
+                    .is_some_and(|o| target < o && (next - o).abs() < 1e-9),
+            );
         }
     }
 
@@ -378,7 +381,7 @@ mod tests {
     fn setup() -> (Servo<FakeRobot>, Planner, RobotConfig) {
         let cfg = RobotConfig::default();
         let dt = 1.0 / 125.0;
-        let robot = FakeRobot::new(cfg.home_joint_positions_rad, dt, 3.14, 5.0);
+        let robot = FakeRobot::new(cfg.home_joint_positions_rad, dt, std::f64::consts::PI, 5.0);
         let servo = Servo::new(
             robot,
             dt,
@@ -388,7 +391,7 @@ mod tests {
             },
         );
         let limits = JointLimits {
-            velocity: 3.14,
+            velocity: std::f64::consts::PI,
             acceleration: 5.0,
             jerk: 50.0,
         };

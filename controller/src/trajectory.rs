@@ -215,7 +215,11 @@ impl Planner {
     }
 
     /// A jerk-limited joint-space move from `start` to rest at `target`.
-    pub fn joint_move(&mut self, start: &JointSample, target: &Joints) -> Result<Segment, PlanError> {
+    pub fn joint_move(
+        &mut self,
+        start: &JointSample,
+        target: &Joints,
+    ) -> Result<Segment, PlanError> {
         let duration = self.plan_joint(start, target)?;
         let n = ((duration / self.dt_s) - 1e-9).ceil().max(1.0) as usize;
         let mut samples = Vec::with_capacity(n);
@@ -288,10 +292,8 @@ impl Planner {
                 dt_s: self.dt_s,
             });
         }
-        let (acc_per_speed, jerk_per_speed) = (
-            c.acceleration_m_s2 / c.speed_m_s,
-            c.jerk_m_s3 / c.speed_m_s,
-        );
+        let (acc_per_speed, jerk_per_speed) =
+            (c.acceleration_m_s2 / c.speed_m_s, c.jerk_m_s3 / c.speed_m_s);
         let mut scale = 1.0;
         let mut last_err = None;
         for _ in 0..8 {
@@ -304,7 +306,11 @@ impl Planner {
             let mut prev = *start;
             for k in 1..=n {
                 let t = (k as f64 * self.dt_s).min(duration);
-                let u = if k == n { 1.0 } else { self.traj1.at_time(t).0[0] };
+                let u = if k == n {
+                    1.0
+                } else {
+                    self.traj1.at_time(t).0[0]
+                };
                 let p = p0 + (p1 - p0) * u;
                 let pose = GraspPose::new(p.x, p.y, p.z, yaw0 + dyaw * u).isometry();
                 let q = self
@@ -373,10 +379,16 @@ mod tests {
         let q_above = p.kin.ik_nearest(&above.isometry(), &home.q).unwrap();
         let mut segments = vec![p.joint_move(&home, &q_above).unwrap()];
         let s = segments[0].end().unwrap();
-        segments.push(p.cartesian_move(&s, &GraspPose::new(0.55, 0.1, 0.02, 0.8)).unwrap());
+        segments.push(
+            p.cartesian_move(&s, &GraspPose::new(0.55, 0.1, 0.02, 0.8))
+                .unwrap(),
+        );
         let s = segments[1].end().unwrap();
         segments.push(Segment::hold(s.q, 20, p.dt_s));
-        segments.push(p.cartesian_move(&s, &GraspPose::new(0.55, 0.1, 0.22, 0.8)).unwrap());
+        segments.push(
+            p.cartesian_move(&s, &GraspPose::new(0.55, 0.1, 0.22, 0.8))
+                .unwrap(),
+        );
         let s = segments[3].end().unwrap();
         let bin = GraspPose::new(0.0, -0.5, 0.25, -0.5);
         let q_bin = p.kin.ik_nearest(&bin.isometry(), &s.q).unwrap();

@@ -1,15 +1,19 @@
 //! The inference process: the fully convolutional Q-network over rotated heightmaps and the learner.
 
 pub mod backbone;
+pub mod checkpoint;
 pub mod densenet;
+pub mod learner;
 pub mod light;
 pub mod model;
 pub mod ops;
 pub mod optim;
 pub mod rotation;
+pub mod server;
 
 pub use backbone::QNetwork;
 pub use model::{HeightmapData, HeightmapRef, QMaps, QModel};
+pub use server::{run, serve, Args, InferenceNode};
 
 /// The `densenet121` backbone behind the pinned interface.
 pub(crate) fn densenet_backbone(

@@ -509,6 +509,8 @@ impl Config {
         Ok(config)
     }
 
+    // Negated comparisons are deliberate: they reject NaN as well as out-of-range values.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     fn validate(&self, text: &str, origin: &str) -> Result<(), ConfigError> {
         let range = |key: &str, found: String, expected: &str| ConfigError::Range {
             path: origin.to_string(),

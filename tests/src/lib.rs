@@ -76,11 +76,13 @@ fn merge(base: &mut toml::Value, extra: toml::Value) {
 /// Writes `configs/sim.toml` with `overrides` (TOML text) merged in and the prefix set.
 pub fn write_config(dir: &Path, prefix: &str, overrides: &str) -> Result<PathBuf> {
     let shipped = workspace_root().join("configs/sim.toml");
-    let text = std::fs::read_to_string(&shipped).with_context(|| format!("cannot read {}", shipped.display()))?;
+    let text = std::fs::read_to_string(&shipped)
+        .with_context(|| format!("cannot read {}", shipped.display()))?;
     let mut base: toml::Value = toml::from_str(&text).context("shipped config")?;
     let extra: toml::Value = toml::from_str(overrides).context("test overrides")?;
     merge(&mut base, extra);
-    let prefix_toml: toml::Value = toml::from_str(&format!("[deployment]\nprefix = \"{prefix}\"\n"))?;
+    let prefix_toml: toml::Value =
+        toml::from_str(&format!("[deployment]\nprefix = \"{prefix}\"\n"))?;
     merge(&mut base, prefix_toml);
     let path = dir.join("config.toml");
     std::fs::write(&path, toml::to_string(&base)?)?;
@@ -93,7 +95,9 @@ pub fn ipc_residue(prefix: &str) -> Vec<String> {
     let mut found = Vec::new();
     let mut stack = vec![PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")];
     while let Some(dir) = stack.pop() {
-        let Ok(entries) = std::fs::read_dir(&dir) else { continue };
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
         for e in entries.flatten() {
             let path = e.path();
             if path.is_dir() {
@@ -178,7 +182,12 @@ impl Deployment {
 
     /// Waits for a supervisor line containing `needle` (after any already seen with it, counting
     /// from `skip` matches).
-    pub fn wait_for_nth_line(&mut self, needle: &str, nth: usize, timeout: Duration) -> Result<String> {
+    pub fn wait_for_nth_line(
+        &mut self,
+        needle: &str,
+        nth: usize,
+        timeout: Duration,
+    ) -> Result<String> {
         let deadline = Instant::now() + timeout;
         loop {
             let lines = self.supervisor_output();
@@ -195,7 +204,11 @@ impl Deployment {
                 }
             }
             if Instant::now() > deadline {
-                bail!("no {needle:?} from qpick run within {timeout:?}:\n{}\n{}", lines.join("\n"), self.logs());
+                bail!(
+                    "no {needle:?} from qpick run within {timeout:?}:\n{}\n{}",
+                    lines.join("\n"),
+                    self.logs()
+                );
             }
             std::thread::sleep(Duration::from_millis(50));
         }

@@ -12,7 +12,11 @@ fn shipped_config_is_accepted() {
 fn unknown_key_is_rejected_with_its_name_and_line() {
     let dir = scratch_dir(&unique_prefix("chkunknown")).unwrap();
     let path = dir.join("bad.toml");
-    std::fs::write(&path, "[clock]\nservo_rate_hz = 125.0\nservo_rte_hz = 500.0\n").unwrap();
+    std::fs::write(
+        &path,
+        "[clock]\nservo_rate_hz = 125.0\nservo_rte_hz = 500.0\n",
+    )
+    .unwrap();
     let (status, _, err) = qpick(&["check", "--config", path.to_str().unwrap()]).unwrap();
     assert!(!status.success());
     assert!(err.contains("servo_rte_hz"), "{err}");

@@ -12,7 +12,9 @@ use qpick_system_tests::{ipc_residue, pid_alive, Deployment};
 /// proposal header seen for the same frame.
 fn follow_one_frame(bus: &Bus, timeout: Duration) -> (ServoCommand, ProposalHeader) {
     let commands = bus.inbox::<ServoCommand>(&services::SERVO_COMMAND).unwrap();
-    let proposals = bus.slice_inbox::<ProposalHeader>(&services::PROPOSAL).unwrap();
+    let proposals = bus
+        .slice_inbox::<ProposalHeader>(&services::PROPOSAL)
+        .unwrap();
     let mut seen = Vec::new();
     let deadline = Instant::now() + timeout;
     while Instant::now() < deadline {
@@ -21,14 +23,20 @@ fn follow_one_frame(bus: &Bus, timeout: Duration) -> (ServoCommand, ProposalHead
         }
         while let Some(cmd) = commands.receive().unwrap() {
             if cmd.source_frame_id != 0 && cmd.stamps.first_setpoint_ns != 0 {
-                if let Some(p) = seen.iter().find(|p| p.source_frame_id == cmd.source_frame_id) {
+                if let Some(p) = seen
+                    .iter()
+                    .find(|p| p.source_frame_id == cmd.source_frame_id)
+                {
                     return (cmd, *p);
                 }
             }
         }
         std::thread::sleep(Duration::from_millis(2));
     }
-    panic!("no servo command following a proposal within {timeout:?} (proposals seen: {})", seen.len());
+    panic!(
+        "no servo command following a proposal within {timeout:?} (proposals seen: {})",
+        seen.len()
+    );
 }
 
 fn assert_stamps_in_order(cmd: &ServoCommand, proposal: &ProposalHeader) {
@@ -37,12 +45,24 @@ fn assert_stamps_in_order(cmd: &ServoCommand, proposal: &ProposalHeader) {
         assert!(stamp > 0, "stage {name} has no stamp: {:?}", cmd.stamps);
     }
     for pair in stages.windows(2) {
-        assert!(pair[0].1 <= pair[1].1, "{} after {}: {:?}", pair[0].0, pair[1].0, cmd.stamps);
+        assert!(
+            pair[0].1 <= pair[1].1,
+            "{} after {}: {:?}",
+            pair[0].0,
+            pair[1].0,
+            cmd.stamps
+        );
     }
     // The proposal carries the same upstream stamps as the command derived from it.
     assert_eq!(proposal.stamps.capture_ns, cmd.stamps.capture_ns);
-    assert_eq!(proposal.stamps.heightmap_published_ns, cmd.stamps.heightmap_published_ns);
-    assert_eq!(proposal.stamps.qmaps_published_ns, cmd.stamps.qmaps_published_ns);
+    assert_eq!(
+        proposal.stamps.heightmap_published_ns,
+        cmd.stamps.heightmap_published_ns
+    );
+    assert_eq!(
+        proposal.stamps.qmaps_published_ns,
+        cmd.stamps.qmaps_published_ns
+    );
 }
 
 #[test]
@@ -76,12 +96,14 @@ fn sigkilled_process_is_restarted_and_frames_flow_again() {
     }
     // SAFETY: kill(2) on a pid the supervisor reported as its child.
     unsafe { libc::kill(victim as libc::pid_t, libc::SIGKILL) };
-    d.wait_for_line("perception died", Duration::from_secs(20)).unwrap();
+    d.wait_for_line("perception died", Duration::from_secs(20))
+        .unwrap();
     d.wait_for_line("restarting", Duration::from_secs(20)).ok();
     // Frames flow again through the new perception process.
     let deadline = Instant::now() + Duration::from_secs(60);
     let bus = Bus::open(&prefix, "test-observer-2").unwrap();
-    let (cmd, proposal) = follow_one_frame(&bus, deadline.saturating_duration_since(Instant::now()));
+    let (cmd, proposal) =
+        follow_one_frame(&bus, deadline.saturating_duration_since(Instant::now()));
     assert_stamps_in_order(&cmd, &proposal);
     drop(bus);
     assert!(!pid_alive(victim));

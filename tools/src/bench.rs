@@ -76,8 +76,18 @@ pub fn row(name: &str, stats: Stats, unit: &str, baseline: Option<(&str, Stats)>
 pub fn format_table(rows: &[BenchRow]) -> String {
     let mut out = format!(
         "| {:<34} | {:>12} | {:>12} | {:<6} | {:<26} | {:>8} |\n|{}|{}|{}|{}|{}|{}|\n",
-        "name", "median", "p90", "unit", "baseline", "ratio",
-        "-".repeat(36), "-".repeat(14), "-".repeat(14), "-".repeat(8), "-".repeat(28), "-".repeat(10)
+        "name",
+        "median",
+        "p90",
+        "unit",
+        "baseline",
+        "ratio",
+        "-".repeat(36),
+        "-".repeat(14),
+        "-".repeat(14),
+        "-".repeat(8),
+        "-".repeat(28),
+        "-".repeat(10)
     );
     for r in rows {
         out.push_str(&format!(
@@ -113,9 +123,24 @@ pub fn ipc_rows(samples: usize) -> Result<Vec<BenchRow>> {
     let ipc = iceoryx_frame_us(layout, samples)?;
     let mb = bytes as f64 / 1e6;
     Ok(vec![
-        row(&format!("ipc_frame_{mb:.2}MB_send_to_receive"), ipc, "us", Some(("unix_socket_same_bytes", unix))),
-        row(&format!("ipc_frame_{mb:.2}MB_vs_memcpy"), ipc, "us", Some(("memcpy_same_bytes", memcpy))),
-        row("unix_socket_same_bytes", unix, "us", Some(("memcpy_same_bytes", memcpy))),
+        row(
+            &format!("ipc_frame_{mb:.2}MB_send_to_receive"),
+            ipc,
+            "us",
+            Some(("unix_socket_same_bytes", unix)),
+        ),
+        row(
+            &format!("ipc_frame_{mb:.2}MB_vs_memcpy"),
+            ipc,
+            "us",
+            Some(("memcpy_same_bytes", memcpy)),
+        ),
+        row(
+            "unix_socket_same_bytes",
+            unix,
+            "us",
+            Some(("memcpy_same_bytes", memcpy)),
+        ),
         row("memcpy_same_bytes", memcpy, "us", None),
     ])
 }
@@ -167,14 +192,20 @@ fn iceoryx_frame_us(layout: FrameLayout, samples: usize) -> Result<Stats> {
         loop {
             id += 1;
             send_frame(&frames, &fill, id)?;
-            if replies.receive_timeout(Duration::from_millis(100))?.is_some() {
+            if replies
+                .receive_timeout(Duration::from_millis(100))?
+                .is_some()
+            {
                 break;
             }
             if Instant::now() > deadline {
                 bail!("IPC echo process did not answer within 10 s");
             }
         }
-        while replies.receive_timeout(Duration::from_millis(50))?.is_some() {}
+        while replies
+            .receive_timeout(Duration::from_millis(50))?
+            .is_some()
+        {}
         let mut lat = Vec::with_capacity(samples);
         for _ in 0..samples + 5 {
             id += 1;
@@ -191,15 +222,10 @@ fn iceoryx_frame_us(layout: FrameLayout, samples: usize) -> Result<Stats> {
     drop(frames);
     drop(replies);
     drop(bus);
-    let _ = transport::remove_deployment_residue(&prefix);
     result
 }
 
-fn send_frame(
-    frames: &transport::SliceOutbox<FrameHeader>,
-    fill: &[u8],
-    id: u64,
-) -> Result<()> {
+fn send_frame(frames: &transport::SliceOutbox<FrameHeader>, fill: &[u8], id: u64) -> Result<()> {
     let header = FrameHeader {
         frame_id: id,
         ..Default::default()
@@ -223,7 +249,8 @@ pub fn bench_echo(prefix: &str) -> Result<()> {
         if id.has_event_from(&guard) {
             frames.drain_events();
             while let Ok(Some(sample)) = frames.receive() {
-                let latency = monotonic_ns().saturating_sub(sample.user_header().stamps.frame_published_ns);
+                let latency =
+                    monotonic_ns().saturating_sub(sample.user_header().stamps.frame_published_ns);
                 // Touch the payload like a consumer would read its first row.
                 std::hint::black_box(sample.payload().first());
                 let _ = replies.send(CameraTrigger {
@@ -251,8 +278,10 @@ pub fn write_json(rows: &[BenchRow], out: &mut impl Write) -> Result<()> {
 
 /// Reads a JSON bench output (for comparisons against BENCHMARKS.md).
 pub fn read_json(path: &Path) -> Result<Vec<BenchRow>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{}: not a qpick bench JSON array", path.display()))
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a qpick bench JSON array", path.display()))
 }
 
 #[cfg(test)]
@@ -269,8 +298,14 @@ mod tests {
 
     #[test]
     fn table_has_stable_columns_and_ratio() {
-        let a = Stats { median: 2.0, p90: 3.0 };
-        let b = Stats { median: 4.0, p90: 5.0 };
+        let a = Stats {
+            median: 2.0,
+            p90: 3.0,
+        };
+        let b = Stats {
+            median: 4.0,
+            p90: 5.0,
+        };
         let rows = vec![row("x", a, "us", Some(("y", b))), row("y", b, "us", None)];
         let t = format_table(&rows);
         assert!(t.starts_with("| name"));

@@ -12,7 +12,11 @@ use crate::bench;
 use crate::supervisor::{self, SupervisorOptions};
 
 #[derive(Parser, Debug)]
-#[command(name = "qpick", version, about = "Self-supervised UR5 pick-and-place: supervisor and tools")]
+#[command(
+    name = "qpick",
+    version,
+    about = "Self-supervised UR5 pick-and-place: supervisor and tools"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Cmd,
@@ -163,7 +167,8 @@ pub fn run(cli: Cli) -> Result<()> {
             log_dir,
         } => {
             let cfg = load_config(&config, prefix.as_deref())?;
-            let log_dir = log_dir.unwrap_or_else(|| PathBuf::from("runs/logs").join(&cfg.deployment.prefix));
+            let log_dir =
+                log_dir.unwrap_or_else(|| PathBuf::from("runs/logs").join(&cfg.deployment.prefix));
             let opts = SupervisorOptions {
                 config_path: config,
                 external: parse_processes(&external, "external")?,
@@ -175,7 +180,10 @@ pub fn run(cli: Cli) -> Result<()> {
             };
             supervisor::run(&opts)
         }
-        Cmd::Check { print_defaults: true, .. } => {
+        Cmd::Check {
+            print_defaults: true,
+            ..
+        } => {
             print!("{}", toml::to_string(&Config::default())?);
             Ok(())
         }
@@ -202,7 +210,8 @@ pub fn run(cli: Cli) -> Result<()> {
             trace,
         } => {
             let cfg = load_config(&config, prefix.as_deref())?;
-            let report = crate::profile::profile(&cfg.deployment.prefix, duration, trace.as_deref())?;
+            let report =
+                crate::profile::profile(&cfg.deployment.prefix, duration, trace.as_deref())?;
             if let Some(path) = csv {
                 crate::profile::write_csv(&report, &path)?;
             }
@@ -213,7 +222,11 @@ pub fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Conformance { config, prefix, json } => {
+        Cmd::Conformance {
+            config,
+            prefix,
+            json,
+        } => {
             let cfg = load_config(&config, prefix.as_deref())?;
             let results = crate::conformance::run(&cfg)?;
             if json {
@@ -227,7 +240,12 @@ pub fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::RecordFrames { config, prefix, count, out } => {
+        Cmd::RecordFrames {
+            config,
+            prefix,
+            count,
+            out,
+        } => {
             let cfg = load_config(&config, prefix.as_deref())?;
             crate::replay_driver::record_frames(&cfg, count, &out)?;
             println!("recorded {count} frames in {}", out.display());

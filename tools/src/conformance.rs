@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use ipc_types::config::Config;
 use ipc_types::messages::{
-    CameraTrigger, FrameHeader, ProtectiveStopReason, RobotRequest, RobotRequestKind, RobotResponse, RobotState,
-    ServoCommand,
+    CameraTrigger, FrameHeader, ProtectiveStopReason, RobotRequest, RobotRequestKind,
+    RobotResponse, RobotState, ServoCommand,
 };
 use ipc_types::services;
 use ipc_types::time::monotonic_ns;
@@ -37,9 +37,13 @@ struct Robot {
 
 impl Robot {
     fn next_state(&self) -> Result<RobotState> {
-        self.states
-            .receive_timeout(self.timeout)?
-            .with_context(|| format!("no robot state on {} within {:?}", self.states.service(), self.timeout))
+        self.states.receive_timeout(self.timeout)?.with_context(|| {
+            format!(
+                "no robot state on {} within {:?}",
+                self.states.service(),
+                self.timeout
+            )
+        })
     }
 
     /// Waits for a state newer than `tick`.
@@ -84,7 +88,8 @@ pub fn run(config: &Config) -> Result<Vec<CheckResult>> {
         max_width_m: config.robot.gripper_max_width_m,
         timeout: Duration::from_secs(5),
     };
-    let checks: [(&str, fn(&Robot, &Config) -> Result<String>); 5] = [
+    type Check = fn(&Robot, &Config) -> Result<String>;
+    let checks: [(&str, Check); 5] = [
         ("state_stream", check_state_stream),
         ("follows_commands", check_follows_commands),
         ("gripper", check_gripper),
@@ -124,7 +129,11 @@ fn check_state_stream(robot: &Robot, config: &Config) -> Result<String> {
     }
     let expected_period = (1e9 / config.clock.servo_rate_hz).round() as u64;
     if s.servo_period_ns.abs_diff(expected_period) > expected_period / 50 {
-        bail!("servo_period_ns {} does not match the configured {} Hz ({expected_period} ns)", s.servo_period_ns, config.clock.servo_rate_hz);
+        bail!(
+            "servo_period_ns {} does not match the configured {} Hz ({expected_period} ns)",
+            s.servo_period_ns,
+            config.clock.servo_rate_hz
+        );
     }
     if s.tick < first.tick + n {
         bail!("tick advanced {} over {n} commands", s.tick - first.tick);
@@ -153,10 +162,15 @@ fn check_follows_commands(robot: &Robot, config: &Config) -> Result<String> {
         q[0] += amplitude * 0.5 * (1.0 - phase.cos());
         s = robot.step(&s, q, robot.max_width_m)?;
         if s.protective_stop != 0 {
-            bail!("protective stop ({:?}) during a move within limits", ProtectiveStopReason::from_code(s.protective_stop_reason));
+            bail!(
+                "protective stop ({:?}) during a move within limits",
+                ProtectiveStopReason::from_code(s.protective_stop_reason)
+            );
         }
         // The state reports the set-point it applied, or trails it by one tick on hardware.
-        let err = (s.joint_positions_rad[0] - q[0]).abs().min((s.joint_positions_rad[0] - prev_target[0]).abs());
+        let err = (s.joint_positions_rad[0] - q[0])
+            .abs()
+            .min((s.joint_positions_rad[0] - prev_target[0]).abs());
         worst = worst.max(err);
         prev_target = q;
     }
@@ -167,10 +181,18 @@ fn check_follows_commands(robot: &Robot, config: &Config) -> Result<String> {
     if worst > 0.01 || final_err > 1e-3 {
         bail!("tracking error {worst:.4} rad (tolerance 0.01), final error {final_err:.5} rad (tolerance 0.001)");
     }
-    Ok(format!("0.1 rad base move: worst tracking error {worst:.5} rad, final {final_err:.6} rad"))
+    Ok(format!(
+        "0.1 rad base move: worst tracking error {worst:.5} rad, final {final_err:.6} rad"
+    ))
 }
 
-fn settle_gripper(robot: &Robot, mut s: RobotState, width: f64, max_s: f64, rate: f64) -> Result<RobotState> {
+fn settle_gripper(
+    robot: &Robot,
+    mut s: RobotState,
+    width: f64,
+    max_s: f64,
+    rate: f64,
+) -> Result<RobotState> {
     let hold = s.joint_positions_rad;
     let mut moving_ticks = 0;
     for _ in 0..(max_s * rate) as usize {
@@ -192,11 +214,19 @@ fn check_gripper(robot: &Robot, config: &Config) -> Result<String> {
     let s = robot.next_state()?;
     let open = settle_gripper(robot, s, robot.max_width_m, 3.0, rate)?;
     if (open.gripper_width_m - robot.max_width_m).abs() > 0.003 {
-        bail!("opened to {:.4} m, expected {:.4} m ± 3 mm", open.gripper_width_m, robot.max_width_m);
+        bail!(
+            "opened to {:.4} m, expected {:.4} m ± 3 mm",
+            open.gripper_width_m,
+            robot.max_width_m
+        );
     }
     let closed = settle_gripper(robot, open, 0.0, 3.0, rate)?;
     if closed.gripper_width_m > 0.005 || closed.gripper_object_detected != 0 {
-        bail!("empty close: width {:.4} m (expected < 5 mm), object_detected {}", closed.gripper_width_m, closed.gripper_object_detected);
+        bail!(
+            "empty close: width {:.4} m (expected < 5 mm), object_detected {}",
+            closed.gripper_width_m,
+            closed.gripper_object_detected
+        );
     }
     settle_gripper(robot, closed, robot.max_width_m, 3.0, rate)?;
     Ok(format!(
@@ -222,7 +252,12 @@ fn check_protective_stop(robot: &Robot, config: &Config) -> Result<String> {
         bail!("a command at 3× the joint velocity limit did not trigger protective stop");
     }
     let reason = ProtectiveStopReason::from_code(s.protective_stop_reason);
-    if !matches!(reason, Some(ProtectiveStopReason::JointVelocityLimit | ProtectiveStopReason::JointAccelerationLimit)) {
+    if !matches!(
+        reason,
+        Some(
+            ProtectiveStopReason::JointVelocityLimit | ProtectiveStopReason::JointAccelerationLimit
+        )
+    ) {
         bail!("protective stop reason {reason:?}, expected a velocity or acceleration limit");
     }
     let stopped_at = s.joint_positions_rad;
@@ -243,13 +278,19 @@ fn check_protective_stop(robot: &Robot, config: &Config) -> Result<String> {
     })?;
     let deadline = Instant::now() + robot.timeout;
     let response = loop {
-        if let Some(r) = robot.responses.receive_timeout(Duration::from_millis(100))? {
+        if let Some(r) = robot
+            .responses
+            .receive_timeout(Duration::from_millis(100))?
+        {
             if r.request_id == request_id {
                 break r;
             }
         }
         if Instant::now() > deadline {
-            bail!("no response to ClearProtectiveStop within {:?}", robot.timeout);
+            bail!(
+                "no response to ClearProtectiveStop within {:?}",
+                robot.timeout
+            );
         }
     };
     if response.ok == 0 {
@@ -264,7 +305,9 @@ fn check_protective_stop(robot: &Robot, config: &Config) -> Result<String> {
     if s.protective_stop != 0 {
         bail!("still in protective stop after it was cleared");
     }
-    Ok(format!("stopped with {reason:?}, commands ignored while stopped, cleared on request"))
+    Ok(format!(
+        "stopped with {reason:?}, commands ignored while stopped, cleared on request"
+    ))
 }
 
 fn check_camera(robot: &Robot, _config: &Config) -> Result<String> {
@@ -274,7 +317,10 @@ fn check_camera(robot: &Robot, _config: &Config) -> Result<String> {
     for k in 0..3u64 {
         let trigger_id = monotonic_ns() + k;
         let sent = monotonic_ns();
-        robot.triggers.send(CameraTrigger { trigger_id, stamp_ns: sent })?;
+        robot.triggers.send(CameraTrigger {
+            trigger_id,
+            stamp_ns: sent,
+        })?;
         let deadline = Instant::now() + robot.timeout;
         let frame = loop {
             if let Some(f) = robot.frames.receive_timeout(Duration::from_millis(100))? {
@@ -283,13 +329,22 @@ fn check_camera(robot: &Robot, _config: &Config) -> Result<String> {
                 }
             }
             if Instant::now() > deadline {
-                bail!("no frame answered trigger {trigger_id} within {:?}", robot.timeout);
+                bail!(
+                    "no frame answered trigger {trigger_id} within {:?}",
+                    robot.timeout
+                );
             }
         };
         let h = *frame.user_header();
-        let layout = h.validate(frame.payload().len()).context("frame header inconsistent with its payload")?;
+        let layout = h
+            .validate(frame.payload().len())
+            .context("frame header inconsistent with its payload")?;
         if h.stamps.capture_ns == 0 || h.stamps.frame_published_ns < h.stamps.capture_ns {
-            bail!("frame stamps out of order: capture {} published {}", h.stamps.capture_ns, h.stamps.frame_published_ns);
+            bail!(
+                "frame stamps out of order: capture {} published {}",
+                h.stamps.capture_ns,
+                h.stamps.frame_published_ns
+            );
         }
         if let Some(prev) = last_id {
             if h.frame_id <= prev {
@@ -311,7 +366,12 @@ fn check_camera(robot: &Robot, _config: &Config) -> Result<String> {
 pub fn format_results(results: &[CheckResult]) -> String {
     let mut out = String::new();
     for r in results {
-        out.push_str(&format!("{} {:<18} {}\n", if r.passed { "PASS" } else { "FAIL" }, r.check, r.detail));
+        out.push_str(&format!(
+            "{} {:<18} {}\n",
+            if r.passed { "PASS" } else { "FAIL" },
+            r.check,
+            r.detail
+        ));
     }
     out
 }

@@ -10,7 +10,9 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::CallbackProgression;
-use ipc_types::messages::{FrameHeader, HeightmapHeader, ProposalHeader, RobotState, ServoCommand, StageStamps};
+use ipc_types::messages::{
+    FrameHeader, HeightmapHeader, ProposalHeader, RobotState, ServoCommand, StageStamps,
+};
 use ipc_types::services;
 use ipc_types::transport::Bus;
 use serde::Serialize;
@@ -23,7 +25,8 @@ struct Hist {
 impl Hist {
     fn new() -> Result<Hist> {
         Ok(Hist {
-            h: Histogram::new_with_bounds(1_000, 3_600_000_000_000, 3).context("histogram bounds")?,
+            h: Histogram::new_with_bounds(1_000, 3_600_000_000_000, 3)
+                .context("histogram bounds")?,
         })
     }
 
@@ -34,7 +37,13 @@ impl Hist {
     fn summary(&self, name: &str, dropped: u64, late: u64) -> StageReport {
         let ms = |ns: u64| ns as f64 / 1e6;
         let count = self.h.len();
-        let q = |p: f64| if count == 0 { 0.0 } else { ms(self.h.value_at_quantile(p)) };
+        let q = |p: f64| {
+            if count == 0 {
+                0.0
+            } else {
+                ms(self.h.value_at_quantile(p))
+            }
+        };
         StageReport {
             stage: name.to_string(),
             count,
@@ -73,13 +82,39 @@ pub struct ProfileReport {
 }
 
 /// The pipeline stages, in order: (name, from stamp, to stamp).
-pub const STAGES: [(&str, fn(&StageStamps) -> u64, fn(&StageStamps) -> u64); 6] = [
-    ("capture_to_frame_published", |s| s.capture_ns, |s| s.frame_published_ns),
-    ("frame_to_heightmap", |s| s.frame_published_ns, |s| s.heightmap_published_ns),
-    ("heightmap_to_qmaps", |s| s.heightmap_published_ns, |s| s.qmaps_published_ns),
-    ("qmaps_to_proposal_received", |s| s.qmaps_published_ns, |s| s.proposal_received_ns),
-    ("proposal_to_first_setpoint", |s| s.proposal_received_ns, |s| s.first_setpoint_ns),
-    ("capture_to_first_setpoint", |s| s.capture_ns, |s| s.first_setpoint_ns),
+pub type StampOf = fn(&StageStamps) -> u64;
+
+pub const STAGES: [(&str, StampOf, StampOf); 6] = [
+    (
+        "capture_to_frame_published",
+        |s| s.capture_ns,
+        |s| s.frame_published_ns,
+    ),
+    (
+        "frame_to_heightmap",
+        |s| s.frame_published_ns,
+        |s| s.heightmap_published_ns,
+    ),
+    (
+        "heightmap_to_qmaps",
+        |s| s.heightmap_published_ns,
+        |s| s.qmaps_published_ns,
+    ),
+    (
+        "qmaps_to_proposal_received",
+        |s| s.qmaps_published_ns,
+        |s| s.proposal_received_ns,
+    ),
+    (
+        "proposal_to_first_setpoint",
+        |s| s.proposal_received_ns,
+        |s| s.first_setpoint_ns,
+    ),
+    (
+        "capture_to_first_setpoint",
+        |s| s.capture_ns,
+        |s| s.first_setpoint_ns,
+    ),
 ];
 
 /// Recent frames' stamps, for the Chrome-trace export.
@@ -128,30 +163,48 @@ pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result
             Duration::from_millis(100),
         )?;
         use iceoryx2::waitset::WaitSetRunResult;
-        interrupted = matches!(run, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt);
+        interrupted = matches!(
+            run,
+            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+        );
         let _ = &guards;
         let mut step = || -> Result<()> {
             frames.drain_events();
             while let Some(s) = frames.receive()? {
                 let h = s.user_header();
-                stage_hists[0].record(h.stamps.frame_published_ns.saturating_sub(h.stamps.capture_ns));
+                stage_hists[0].record(
+                    h.stamps
+                        .frame_published_ns
+                        .saturating_sub(h.stamps.capture_ns),
+                );
                 seen[0].insert(h.frame_id, Instant::now());
             }
             heightmaps.drain_events();
             while let Some(s) = heightmaps.receive()? {
                 let h = s.user_header();
-                stage_hists[1].record(h.stamps.heightmap_published_ns.saturating_sub(h.stamps.frame_published_ns));
+                stage_hists[1].record(
+                    h.stamps
+                        .heightmap_published_ns
+                        .saturating_sub(h.stamps.frame_published_ns),
+                );
                 seen[1].insert(h.source_frame_id, Instant::now());
             }
             proposals.drain_events();
             while let Some(s) = proposals.receive()? {
                 let h = s.user_header();
-                stage_hists[2].record(h.stamps.qmaps_published_ns.saturating_sub(h.stamps.heightmap_published_ns));
+                stage_hists[2].record(
+                    h.stamps
+                        .qmaps_published_ns
+                        .saturating_sub(h.stamps.heightmap_published_ns),
+                );
                 seen[2].insert(h.source_frame_id, Instant::now());
             }
             commands.drain_events();
             while let Some(c) = commands.receive()? {
-                if c.source_frame_id != 0 && c.stamps.first_setpoint_ns != 0 && first_setpoint_done.insert(c.source_frame_id, ()).is_none() {
+                if c.source_frame_id != 0
+                    && c.stamps.first_setpoint_ns != 0
+                    && first_setpoint_done.insert(c.source_frame_id, ()).is_none()
+                {
                     let s = c.stamps;
                     for (i, (_, from, to)) in STAGES.iter().enumerate().skip(3) {
                         stage_hists[i].record(to(&s).saturating_sub(from(&s)));
@@ -181,7 +234,9 @@ pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result
                         servo_dropped += st.tick - prev.tick - 1;
                     }
                 }
-                if st.applied_command_stamp_ns != 0 && st.tick != last_state.map_or(u64::MAX, |p| p.tick) {
+                if st.applied_command_stamp_ns != 0
+                    && st.tick != last_state.map_or(u64::MAX, |p| p.tick)
+                {
                     cmd_to_state.record(st.stamp_ns.saturating_sub(st.applied_command_stamp_ns));
                 }
                 last_state = Some(st);
@@ -266,7 +321,8 @@ fn write_chrome_trace(path: &Path, frames: &VecDeque<(u64, StageStamps)>) -> Res
             });
         }
     }
-    let file = std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
+    let file =
+        std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
     serde_json::to_writer(file, &serde_json::json!({ "traceEvents": events }))?;
     Ok(())
 }
@@ -287,10 +343,15 @@ pub fn format_report(r: &ProfileReport) -> String {
 }
 
 pub fn write_csv(r: &ProfileReport, path: &Path) -> Result<()> {
-    let mut f = std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
+    let mut f =
+        std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
     writeln!(f, "stage,count,p50_ms,p90_ms,p99_ms,max_ms,dropped,late")?;
     for s in r.stages.iter().chain(&r.servo) {
-        writeln!(f, "{},{},{},{},{},{},{},{}", s.stage, s.count, s.p50_ms, s.p90_ms, s.p99_ms, s.max_ms, s.dropped, s.late)?;
+        writeln!(
+            f,
+            "{},{},{},{},{},{},{},{}",
+            s.stage, s.count, s.p50_ms, s.p90_ms, s.p99_ms, s.max_ms, s.dropped, s.late
+        )?;
     }
     Ok(())
 }

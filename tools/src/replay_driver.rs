@@ -10,8 +10,9 @@ use anyhow::{bail, Context, Result};
 use iceoryx2::prelude::CallbackProgression;
 use ipc_types::config::Config;
 use ipc_types::messages::{
-    CameraTrigger, FixedText, FrameHeader, FrameLayout, ProcessKind, ProtectiveStopReason, RobotRequest,
-    RobotRequestKind, RobotResponse, RobotState, ServoCommand, COLOR_ENCODING_RGB8, DEPTH_ENCODING_F32_M,
+    CameraTrigger, FixedText, FrameHeader, FrameLayout, ProcessKind, ProtectiveStopReason,
+    RobotRequest, RobotRequestKind, RobotResponse, RobotState, ServoCommand, COLOR_ENCODING_RGB8,
+    DEPTH_ENCODING_F32_M,
 };
 use ipc_types::services;
 use ipc_types::time::monotonic_ns;
@@ -44,17 +45,31 @@ pub struct RecordedFrame {
 
 /// Writes a frame into a recording directory as `frame_NNNN_color.png` and a 16-bit
 /// `frame_NNNN_depth.png` (units of `depth_scale_m`).
-pub fn write_frame(dir: &Path, index: usize, cam: &RecordedCamera, color: &[u8], depth_m: &[f32]) -> Result<()> {
+pub fn write_frame(
+    dir: &Path,
+    index: usize,
+    cam: &RecordedCamera,
+    color: &[u8],
+    depth_m: &[f32],
+) -> Result<()> {
     let (w, h) = (cam.width, cam.height);
-    let color_img = image::RgbImage::from_raw(w, h, color.to_vec()).context("colour buffer size does not match the camera")?;
+    let color_img = image::RgbImage::from_raw(w, h, color.to_vec())
+        .context("colour buffer size does not match the camera")?;
     color_img
         .save(dir.join(format!("frame_{index:04}_color.png")))
         .with_context(|| format!("cannot write colour frame {index} in {}", dir.display()))?;
     let depth_u16: Vec<u16> = depth_m
         .iter()
-        .map(|d| if d.is_finite() && *d > 0.0 { (*d as f64 / cam.depth_scale_m).round().clamp(0.0, 65535.0) as u16 } else { 0 })
+        .map(|d| {
+            if d.is_finite() && *d > 0.0 {
+                (*d as f64 / cam.depth_scale_m).round().clamp(0.0, 65535.0) as u16
+            } else {
+                0
+            }
+        })
         .collect();
-    let depth_img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, depth_u16).context("depth buffer size does not match the camera")?;
+    let depth_img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, depth_u16)
+        .context("depth buffer size does not match the camera")?;
     depth_img
         .save(dir.join(format!("frame_{index:04}_depth.png")))
         .with_context(|| format!("cannot write depth frame {index} in {}", dir.display()))?;
@@ -64,10 +79,15 @@ pub fn write_frame(dir: &Path, index: usize, cam: &RecordedCamera, color: &[u8],
 /// Loads a recording directory, naming the file and what is wrong with it.
 pub fn load_recording(dir: &Path) -> Result<(RecordedCamera, Vec<RecordedFrame>)> {
     let cam_path = dir.join("camera.json");
-    let text = std::fs::read_to_string(&cam_path).with_context(|| format!("cannot read {}", cam_path.display()))?;
-    let cam: RecordedCamera = serde_json::from_str(&text).with_context(|| format!("{}: not a camera description", cam_path.display()))?;
-    if cam.width == 0 || cam.height == 0 || !(cam.depth_scale_m > 0.0) {
-        bail!("{}: width, height and depth_scale_m must be > 0", cam_path.display());
+    let text = std::fs::read_to_string(&cam_path)
+        .with_context(|| format!("cannot read {}", cam_path.display()))?;
+    let cam: RecordedCamera = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a camera description", cam_path.display()))?;
+    if cam.width == 0 || cam.height == 0 || cam.depth_scale_m.is_nan() || cam.depth_scale_m <= 0.0 {
+        bail!(
+            "{}: width, height and depth_scale_m must be > 0",
+            cam_path.display()
+        );
     }
     let mut frames = Vec::new();
     for index in 0.. {
@@ -82,7 +102,9 @@ pub fn load_recording(dir: &Path) -> Result<(RecordedCamera, Vec<RecordedFrame>)
         let depth = image::open(&depth_path)
             .with_context(|| format!("cannot decode {}", depth_path.display()))?
             .to_luma16();
-        if color.dimensions() != (cam.width, cam.height) || depth.dimensions() != (cam.width, cam.height) {
+        if color.dimensions() != (cam.width, cam.height)
+            || depth.dimensions() != (cam.width, cam.height)
+        {
             bail!(
                 "{}: frame {index} is {:?}/{:?}, camera.json says {}×{}",
                 dir.display(),
@@ -94,11 +116,18 @@ pub fn load_recording(dir: &Path) -> Result<(RecordedCamera, Vec<RecordedFrame>)
         }
         frames.push(RecordedFrame {
             color: color.into_raw(),
-            depth_m: depth.into_raw().into_iter().map(|v| (v as f64 * cam.depth_scale_m) as f32).collect(),
+            depth_m: depth
+                .into_raw()
+                .into_iter()
+                .map(|v| (v as f64 * cam.depth_scale_m) as f32)
+                .collect(),
         });
     }
     if frames.is_empty() {
-        bail!("{}: no frame_0000_color.png: not a recording (make one with `qpick record-frames`)", dir.display());
+        bail!(
+            "{}: no frame_0000_color.png: not a recording (make one with `qpick record-frames`)",
+            dir.display()
+        );
     }
     Ok((cam, frames))
 }
@@ -112,7 +141,10 @@ pub fn record_frames(config: &Config, count: usize, out: &Path) -> Result<()> {
     std::thread::sleep(Duration::from_millis(200));
     for index in 0..count {
         let trigger_id = monotonic_ns();
-        triggers.send(CameraTrigger { trigger_id, stamp_ns: trigger_id })?;
+        triggers.send(CameraTrigger {
+            trigger_id,
+            stamp_ns: trigger_id,
+        })?;
         let deadline = Instant::now() + Duration::from_secs(10);
         let sample = loop {
             if let Some(s) = frames.receive_timeout(Duration::from_millis(200))? {
@@ -121,7 +153,10 @@ pub fn record_frames(config: &Config, count: usize, out: &Path) -> Result<()> {
                 }
             }
             if Instant::now() > deadline {
-                bail!("no frame answered trigger {index} within 10 s on prefix {:?}", config.deployment.prefix);
+                bail!(
+                    "no frame answered trigger {index} within 10 s on prefix {:?}",
+                    config.deployment.prefix
+                );
             }
         };
         let h = *sample.user_header();
@@ -203,9 +238,13 @@ pub fn run(config: &Config, opts: &ReplayOptions) -> Result<()> {
     let mut failure: Option<anyhow::Error> = None;
     loop {
         let wait = next_tick.saturating_duration_since(Instant::now());
-        let run = waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, wait)?;
+        let run =
+            waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, wait)?;
         use iceoryx2::waitset::WaitSetRunResult;
-        if matches!(run, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
+        if matches!(
+            run,
+            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+        ) {
             break;
         }
         let mut handle = || -> Result<()> {
@@ -233,7 +272,10 @@ pub fn run(config: &Config, opts: &ReplayOptions) -> Result<()> {
             triggers.drain_events();
             while let Some(t) = triggers.receive()? {
                 if rng.random::<f64>() < opts.frame_drop_rate {
-                    tracing::info!(trigger_id = t.trigger_id, "dropping a frame, as a real camera may");
+                    tracing::info!(
+                        trigger_id = t.trigger_id,
+                        "dropping a frame, as a real camera may"
+                    );
                     continue;
                 }
                 frame_id += 1;
@@ -264,7 +306,9 @@ pub fn run(config: &Config, opts: &ReplayOptions) -> Result<()> {
                 return Ok(());
             }
             // One servo tick.
-            let jitter = Duration::from_secs_f64((rng.random::<f64>() * opts.jitter_ms.max(0.0) / 1e3).max(0.0));
+            let jitter = Duration::from_secs_f64(
+                (rng.random::<f64>() * opts.jitter_ms.max(0.0) / 1e3).max(0.0),
+            );
             next_tick += period;
             std::thread::sleep(jitter);
             tick += 1;
@@ -285,11 +329,15 @@ pub fn run(config: &Config, opts: &ReplayOptions) -> Result<()> {
                         next_qd[j] = (target[j] - q[j]) / dt;
                         if !target[j].is_finite() {
                             stop_reason = ProtectiveStopReason::InvalidCommand;
-                        } else if target[j] < robot.joint_position_min_rad[j] || target[j] > robot.joint_position_max_rad[j] {
+                        } else if target[j] < robot.joint_position_min_rad[j]
+                            || target[j] > robot.joint_position_max_rad[j]
+                        {
                             stop_reason = ProtectiveStopReason::JointPositionLimit;
                         } else if next_qd[j].abs() > robot.joint_velocity_limit_rad_s * 1.05 {
                             stop_reason = ProtectiveStopReason::JointVelocityLimit;
-                        } else if ((next_qd[j] - qd[j]) / dt).abs() > robot.joint_acceleration_limit_rad_s2 * 4.0 {
+                        } else if ((next_qd[j] - qd[j]) / dt).abs()
+                            > robot.joint_acceleration_limit_rad_s2 * 4.0
+                        {
                             // Generous: a real controller filters set-points; only gross jumps stop it.
                             stop_reason = ProtectiveStopReason::JointAccelerationLimit;
                         }
@@ -297,7 +345,9 @@ pub fn run(config: &Config, opts: &ReplayOptions) -> Result<()> {
                     if stop_reason == ProtectiveStopReason::None {
                         q = target;
                         qd = next_qd;
-                        width_target = c.gripper_target_width_m.clamp(0.0, robot.gripper_max_width_m);
+                        width_target = c
+                            .gripper_target_width_m
+                            .clamp(0.0, robot.gripper_max_width_m);
                     } else {
                         qd = [0.0; 6];
                         tracing::warn!(?stop_reason, tick, "protective stop");
@@ -363,7 +413,11 @@ mod tests {
             camera_to_world: ipc_types::look_at([0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
             depth_scale_m: 0.0001,
         };
-        std::fs::write(dir.join("camera.json"), serde_json::to_string(&cam).unwrap()).unwrap();
+        std::fs::write(
+            dir.join("camera.json"),
+            serde_json::to_string(&cam).unwrap(),
+        )
+        .unwrap();
         let err = load_recording(&dir).unwrap_err().to_string();
         assert!(err.contains("no frame_0000"), "{err}");
         let color: Vec<u8> = (0..24).collect();
@@ -374,8 +428,10 @@ mod tests {
         assert_eq!(frames[0].color, color);
         assert!((frames[0].depth_m[0] - 0.7).abs() < 1e-4);
         assert_eq!(frames[0].depth_m[1], 0.0);
-        assert_eq!(frames[0].depth_m[2], 0.0, "NaN depth is recorded as no return");
+        assert_eq!(
+            frames[0].depth_m[2], 0.0,
+            "NaN depth is recorded as no return"
+        );
         assert!((frames[0].depth_m[3] - 1.2345).abs() < 1e-4);
     }
-
 }

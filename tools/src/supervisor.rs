@@ -59,7 +59,19 @@ struct Managed {
 /// Runs a deployment until Ctrl-C / SIGTERM, a fatal process death, or the primary finishing.
 pub fn run(opts: &SupervisorOptions) -> Result<()> {
     let prefix = opts.config.deployment.prefix.clone();
-    let in_use = transport::alive_nodes(&prefix)?;
+    // Live nodes named like a process we would start (or another supervisor) mean a second
+    // deployment on this prefix; an external driver (e.g. `--external sim-server`) may be up.
+    let ours: Vec<&str> = ProcessKind::ALL
+        .into_iter()
+        .filter(|k| !opts.external.contains(k))
+        .filter(|k| opts.only.is_empty() || opts.only.contains(k))
+        .map(ProcessKind::name)
+        .chain(["supervisor"])
+        .collect();
+    let in_use: Vec<String> = transport::alive_nodes(&prefix)?
+        .into_iter()
+        .filter(|n| ours.contains(&n.as_str()))
+        .collect();
     if !in_use.is_empty() {
         bail!(
             "deployment prefix {prefix:?} is already in use by live processes ({}); stop them or choose another deployment.prefix",
@@ -67,7 +79,9 @@ pub fn run(opts: &SupervisorOptions) -> Result<()> {
         );
     }
     // Residue of an earlier deployment that was SIGKILLed.
-    transport::remove_deployment_residue(&prefix)?;
+    if transport::alive_nodes(&prefix)?.is_empty() {
+        transport::remove_deployment_residue(&prefix)?;
+    }
     std::fs::create_dir_all(&opts.log_dir)
         .with_context(|| format!("cannot create log directory {}", opts.log_dir.display()))?;
 
@@ -93,10 +107,8 @@ pub fn run(opts: &SupervisorOptions) -> Result<()> {
         stop_all(opts, &mut procs);
         outcome
     };
-    // Every port and node of ours is dropped now; clear what iceoryx2 keeps per domain.
-    if let Err(e) = transport::remove_deployment_residue(&prefix) {
-        tracing::warn!("could not remove residue of {prefix}: {e}");
-    }
+    // Every port and node of ours is dropped now (the Bus removes the per-domain residue when
+    // it was the last one out).
     result
 }
 
@@ -178,7 +190,10 @@ fn absorb_heartbeats(heartbeats: &Inbox<Heartbeat>, procs: &mut [Managed]) -> Re
     heartbeats.drain_events();
     while let Some(beat) = heartbeats.receive()? {
         let Some(kind) = ProcessKind::from_code(beat.process) else {
-            tracing::warn!(code = beat.process, "heartbeat from an unknown process kind dropped");
+            tracing::warn!(
+                code = beat.process,
+                "heartbeat from an unknown process kind dropped"
+            );
             continue;
         };
         for p in procs.iter_mut().filter(|p| p.kind == kind) {
@@ -195,7 +210,13 @@ fn absorb_heartbeats(heartbeats: &Inbox<Heartbeat>, procs: &mut [Managed]) -> Re
     Ok(())
 }
 
-fn start_one(opts: &SupervisorOptions, bus: &Bus, heartbeats: &Inbox<Heartbeat>, procs: &mut [Managed], index: usize) -> Result<()> {
+fn start_one(
+    opts: &SupervisorOptions,
+    bus: &Bus,
+    heartbeats: &Inbox<Heartbeat>,
+    procs: &mut [Managed],
+    index: usize,
+) -> Result<()> {
     let kind = procs[index].kind;
     bus.cleanup_dead_nodes();
     procs[index].child = Some(spawn(opts, kind)?);
@@ -205,7 +226,10 @@ fn start_one(opts: &SupervisorOptions, bus: &Bus, heartbeats: &Inbox<Heartbeat>,
     let deadline = Instant::now() + timeout;
     loop {
         if termination_requested(bus) {
-            bail!("interrupted while waiting for {} to become ready", kind.name());
+            bail!(
+                "interrupted while waiting for {} to become ready",
+                kind.name()
+            );
         }
         let _ = heartbeats.receive_timeout(Duration::ZERO);
         absorb_heartbeats(heartbeats, procs)?;
@@ -237,7 +261,12 @@ fn start_one(opts: &SupervisorOptions, bus: &Bus, heartbeats: &Inbox<Heartbeat>,
     }
 }
 
-fn start_all(opts: &SupervisorOptions, bus: &Bus, heartbeats: &Inbox<Heartbeat>, procs: &mut [Managed]) -> Result<()> {
+fn start_all(
+    opts: &SupervisorOptions,
+    bus: &Bus,
+    heartbeats: &Inbox<Heartbeat>,
+    procs: &mut [Managed],
+) -> Result<()> {
     for i in 0..procs.len() {
         start_one(opts, bus, heartbeats, procs, i)?;
     }
@@ -246,28 +275,47 @@ fn start_all(opts: &SupervisorOptions, bus: &Bus, heartbeats: &Inbox<Heartbeat>,
         opts.config.deployment.prefix,
         procs
             .iter()
-            .map(|p| format!("{} (pid {})", p.kind.name(), p.child.as_ref().map_or(0, |c| c.id())))
+            .map(|p| format!(
+                "{} (pid {})",
+                p.kind.name(),
+                p.child.as_ref().map_or(0, |c| c.id())
+            ))
             .collect::<Vec<_>>()
             .join(", ")
     );
     Ok(())
 }
 
-fn watch(opts: &SupervisorOptions, bus: &Bus, heartbeats: &Inbox<Heartbeat>, procs: &mut [Managed]) -> Result<()> {
+fn watch(
+    opts: &SupervisorOptions,
+    bus: &Bus,
+    heartbeats: &Inbox<Heartbeat>,
+    procs: &mut [Managed],
+) -> Result<()> {
     let sup = &opts.config.supervisor;
     let hang_timeout = Duration::from_secs_f64(sup.heartbeat_timeout_s);
     let waitset = bus.waitset()?;
     let _beats = waitset.attach_notification(heartbeats.listener())?;
     let _tick = waitset.attach_interval(Duration::from_millis(50))?;
     loop {
-        let run = waitset.wait_and_process_once(|_| iceoryx2::prelude::CallbackProgression::Continue)?;
+        let run =
+            waitset.wait_and_process_once(|_| iceoryx2::prelude::CallbackProgression::Continue)?;
         use iceoryx2::waitset::WaitSetRunResult;
-        if matches!(run, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
-            eprintln!("qpick: stopping deployment {:?}", opts.config.deployment.prefix);
+        if matches!(
+            run,
+            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+        ) {
+            eprintln!(
+                "qpick: stopping deployment {:?}",
+                opts.config.deployment.prefix
+            );
             return Ok(());
         }
         if termination_requested(bus) {
-            eprintln!("qpick: stopping deployment {:?}", opts.config.deployment.prefix);
+            eprintln!(
+                "qpick: stopping deployment {:?}",
+                opts.config.deployment.prefix
+            );
             return Ok(());
         }
         absorb_heartbeats(heartbeats, procs)?;
@@ -277,15 +325,25 @@ fn watch(opts: &SupervisorOptions, bus: &Bus, heartbeats: &Inbox<Heartbeat>, pro
             if let Some(at) = procs[i].restart_at {
                 if Instant::now() >= at {
                     procs[i].restart_at = None;
-                    tracing::warn!(process = kind.name(), restart = procs[i].restarts, "restarting");
+                    tracing::warn!(
+                        process = kind.name(),
+                        restart = procs[i].restarts,
+                        "restarting"
+                    );
                     start_one(opts, bus, heartbeats, procs, i)?;
                 }
                 continue;
             }
-            let Some(child) = procs[i].child.as_mut() else { continue };
+            let Some(child) = procs[i].child.as_mut() else {
+                continue;
+            };
             let mut status = child.try_wait()?;
             if status.is_none() && procs[i].ready && procs[i].last_beat.elapsed() > hang_timeout {
-                tracing::error!(process = kind.name(), "heartbeat silent for {:.1} s: killing it", hang_timeout.as_secs_f64());
+                tracing::error!(
+                    process = kind.name(),
+                    "heartbeat silent for {:.1} s: killing it",
+                    hang_timeout.as_secs_f64()
+                );
                 let _ = child.kill();
                 status = Some(child.wait()?);
             }
@@ -333,7 +391,9 @@ fn watch(opts: &SupervisorOptions, bus: &Bus, heartbeats: &Inbox<Heartbeat>, pro
 fn stop_all(opts: &SupervisorOptions, procs: &mut [Managed]) {
     let grace = Duration::from_secs_f64(opts.config.supervisor.stop_timeout_s);
     for p in procs.iter_mut().rev() {
-        let Some(child) = p.child.as_mut() else { continue };
+        let Some(child) = p.child.as_mut() else {
+            continue;
+        };
         // SAFETY: plain kill(2) on our own child's pid.
         unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
         let deadline = Instant::now() + grace;
@@ -343,7 +403,9 @@ fn stop_all(opts: &SupervisorOptions, procs: &mut [Managed]) {
                     tracing::info!(process = p.kind.name(), status = %describe(status), "stopped");
                     break;
                 }
-                Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(10)),
+                Ok(None) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(10))
+                }
                 _ => {
                     tracing::warn!(process = p.kind.name(), "did not stop in time: SIGKILL");
                     let _ = child.kill();

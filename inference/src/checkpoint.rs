@@ -1,0 +1,130 @@
+//! Checkpoints: `<stem>.safetensors` holds every variable of the model (weights and BatchNorm
+//! running statistics, under their VarMap names) and the optimiser's momentum buffers (under
+//! `optimizer.momentum.<name>`); `<stem>.json` is the sidecar: backbone, rotations, iteration,
+//! optimiser hyper-parameters and step count, free-form config and metrics, and the learner's
+//! own state. f32 values are stored raw, so a round trip is bit-exact and training resumes
+//! exactly.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use candle_core::{Device, Tensor};
+use ipc_types::config::Backbone;
+use serde::{Deserialize, Serialize};
+
+use crate::model::QModel;
+use crate::optim::SgdMomentum;
+
+const MOMENTUM_PREFIX: &str = "optimizer.momentum.";
+
+/// The JSON sidecar of a checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointMeta {
+    pub backbone: Backbone,
+    pub num_rotations: usize,
+    pub rotation_span_deg: f64,
+    pub use_depth: bool,
+    pub rows: usize,
+    pub cols: usize,
+    /// Training iterations the weights have learned from.
+    pub iteration: u64,
+    pub optimizer_steps: u64,
+    pub learning_rate: f64,
+    pub momentum: f64,
+    pub weight_decay: f64,
+    /// Anything the caller wants to keep (config, command, metrics, learner state).
+    #[serde(default)]
+    pub config: serde_json::Value,
+    #[serde(default)]
+    pub metrics: serde_json::Value,
+    #[serde(default)]
+    pub learner: serde_json::Value,
+}
+
+/// The two file paths of a checkpoint stem (`dir/name` → `dir/name.safetensors`, `dir/name.json`).
+pub fn paths(stem: &Path) -> (PathBuf, PathBuf) {
+    let s = stem.as_os_str().to_string_lossy();
+    let s = s.strip_suffix(".safetensors").unwrap_or(&s).to_string();
+    (PathBuf::from(format!("{s}.safetensors")), PathBuf::from(format!("{s}.json")))
+}
+
+/// Writes a checkpoint atomically (temporary files renamed into place, sidecar last).
+pub fn save(stem: &Path, model: &QModel, opt: &SgdMomentum, mut meta: CheckpointMeta) -> anyhow::Result<()> {
+    let (st, js) = paths(stem);
+    if let Some(dir) = st.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let mut tensors: HashMap<String, Tensor> = model.tensors();
+    for (k, v) in &opt.buffers {
+        tensors.insert(format!("{MOMENTUM_PREFIX}{k}"), v.clone());
+    }
+    meta.optimizer_steps = opt.steps;
+    meta.learning_rate = opt.learning_rate;
+    meta.momentum = opt.momentum;
+    meta.weight_decay = opt.weight_decay;
+    let tmp_st = st.with_extension("safetensors.tmp");
+    candle_core::safetensors::save(&tensors, &tmp_st).with_context(|| format!("writing {}", tmp_st.display()))?;
+    std::fs::rename(&tmp_st, &st)?;
+    let tmp_js = js.with_extension("json.tmp");
+    std::fs::write(&tmp_js, serde_json::to_vec_pretty(&meta)?).with_context(|| format!("writing {}", tmp_js.display()))?;
+    std::fs::rename(&tmp_js, &js)?;
+    Ok(())
+}
+
+/// Reads the sidecar only.
+pub fn read_meta(stem: &Path) -> anyhow::Result<CheckpointMeta> {
+    let (_, js) = paths(stem);
+    let text = std::fs::read(&js).with_context(|| format!("reading {}", js.display()))?;
+    serde_json::from_slice(&text).with_context(|| format!("parsing {}", js.display()))
+}
+
+/// Loads weights, BatchNorm statistics and momentum buffers into `model` and `opt`; checks
+/// that the file matches the model (every variable present with its shape).
+pub fn load(stem: &Path, model: &QModel, opt: &mut SgdMomentum) -> anyhow::Result<CheckpointMeta> {
+    let meta = read_meta(stem)?;
+    anyhow::ensure!(
+        meta.backbone == model.backbone && meta.num_rotations == model.num_rotations() && meta.use_depth == model.use_depth,
+        "checkpoint {} is {:?} with {} rotations (depth {}); the model is {:?} with {} (depth {})",
+        stem.display(),
+        meta.backbone,
+        meta.num_rotations,
+        meta.use_depth,
+        model.backbone,
+        model.num_rotations(),
+        model.use_depth
+    );
+    let (st, _) = paths(stem);
+    let tensors = candle_core::safetensors::load(&st, &Device::Cpu).with_context(|| format!("reading {}", st.display()))?;
+    for (name, var) in model.named_vars() {
+        let t = tensors.get(&name).with_context(|| format!("{}: no tensor `{name}`", st.display()))?;
+        anyhow::ensure!(t.dims() == var.dims(), "{}: `{name}` is {:?}, the model has {:?}", st.display(), t.dims(), var.dims());
+        var.set(t)?;
+    }
+    opt.buffers = tensors
+        .iter()
+        .filter_map(|(k, v)| k.strip_prefix(MOMENTUM_PREFIX).map(|n| (n.to_string(), v.clone())))
+        .collect();
+    opt.steps = meta.optimizer_steps;
+    Ok(meta)
+}
+
+/// A sidecar describing `model` at `iteration` (config, metrics and learner left empty).
+pub fn meta_for(model: &QModel, iteration: u64) -> CheckpointMeta {
+    CheckpointMeta {
+        backbone: model.backbone,
+        num_rotations: model.num_rotations(),
+        rotation_span_deg: model.rotations.span_deg,
+        use_depth: model.use_depth,
+        rows: model.rotations.rows,
+        cols: model.rotations.cols,
+        iteration,
+        optimizer_steps: 0,
+        learning_rate: 0.0,
+        momentum: 0.0,
+        weight_decay: 0.0,
+        config: serde_json::Value::Null,
+        metrics: serde_json::Value::Null,
+        learner: serde_json::Value::Null,
+    }
+}

@@ -1,0 +1,421 @@
+//! The learner: persists transitions and heightmaps into the session, acknowledges what is
+//! durable, and trains the Q-network (the new transition, then surprise-biased replay).
+//!
+//! # Session layout (under `learning.session_dir`)
+//! * `heightmaps/<frame_id:010>.color.png` (RGB8) and `.depth.png` (16-bit, 10 µm units, as VPG);
+//! * `learner/transitions.jsonl`: one [`ReplayEntry`] per line, appended and synced before
+//!   the acknowledgement that covers it;
+//! * `checkpoints/latest.{safetensors,json}` after every trained iteration and
+//!   `checkpoints/iter_<n:06>.*` every `learning.checkpoint_every` iterations. The sidecar's
+//!   `learner` field holds the replay surprises, the RNG state and `trained_through`, so a
+//!   restart continues exactly; transitions persisted but not yet trained are trained then.
+//!
+//! # Target
+//! `y = r + γ · max Q(s′)` where `max Q(s′)` is the transition's `next_max_q` (the max of the
+//! Q-maps proposed for s′). As in VPG, the future value counts only when the action achieved
+//! something (`r > 0`): a grasp that changed nothing learns toward 0 rather than toward the
+//! value of the unchanged scene.
+
+use std::collections::{BTreeSet, HashMap, VecDeque};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use ipc_types::config::LearningConfig;
+use ipc_types::messages::{Transition, TransitionAck};
+use ipc_types::time::monotonic_ns;
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint;
+use crate::model::{HeightmapData, QModel, SplitMix64};
+use crate::optim::SgdMomentum;
+
+/// One remembered transition (a line of `transitions.jsonl`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplayEntry {
+    pub iteration: u64,
+    pub frame_id_s: u64,
+    pub frame_id_s_next: u64,
+    pub rotation: u32,
+    pub row: u32,
+    pub col: u32,
+    pub reward: f32,
+    pub next_max_q: f32,
+    pub predicted_q: f32,
+    pub label: f32,
+    pub outcome: u32,
+    pub epsilon: f32,
+    /// |Q predicted at the last update − label|; the replay's priority.
+    #[serde(default)]
+    pub surprise: f32,
+}
+
+/// The training target of a transition (see the module docs).
+pub fn target_value(reward: f32, next_max_q: f32, gamma: f64) -> f32 {
+    let future = if reward > 0.0 && next_max_q.is_finite() { next_max_q } else { 0.0 };
+    reward + gamma as f32 * future
+}
+
+/// Index into a list sorted by ascending surprise drawn with VPG's power law: `u^(1/a)` is
+/// distributed with density `a·x^(a−1)` on [0, 1] (numpy's `random.power(a)`), scaled to
+/// `[0, n − 1]` and rounded, so the most surprising entries are the most likely.
+pub fn power_law_rank(n: usize, u: f64, exponent: f64) -> usize {
+    if n <= 1 {
+        return 0;
+    }
+    let x = u.clamp(0.0, 1.0).powf(1.0 / exponent.max(1e-6));
+    ((x * (n - 1) as f64).round() as usize).min(n - 1)
+}
+
+/// Replay memory in arrival order.
+#[derive(Debug, Clone, Default)]
+pub struct ReplayMemory {
+    pub entries: Vec<ReplayEntry>,
+    by_iteration: HashMap<u64, usize>,
+}
+
+impl ReplayMemory {
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    pub fn contains(&self, iteration: u64) -> bool {
+        self.by_iteration.contains_key(&iteration)
+    }
+
+    pub fn push(&mut self, e: ReplayEntry) {
+        self.by_iteration.insert(e.iteration, self.entries.len());
+        self.entries.push(e);
+    }
+
+    pub fn get_mut(&mut self, iteration: u64) -> Option<&mut ReplayEntry> {
+        let i = *self.by_iteration.get(&iteration)?;
+        self.entries.get_mut(i)
+    }
+
+    /// The entries a replay may draw from: not `exclude`, and — as VPG — of a different reward
+    /// than `latest_reward` when there are any (else all the others). Sorted by ascending
+    /// surprise (ties by iteration), so rank `n − 1` is the most surprising. Returns
+    /// positions in `entries` (never iterations or positions in a sub-slice: VPG's off-by-one).
+    pub fn ranked_candidates(&self, exclude: Option<u64>, latest_reward: Option<f32>) -> Vec<usize> {
+        let others: Vec<usize> = (0..self.entries.len()).filter(|&i| Some(self.entries[i].iteration) != exclude).collect();
+        let mut pool: Vec<usize> = match latest_reward {
+            Some(r) => others.iter().copied().filter(|&i| self.entries[i].reward != r).collect(),
+            None => Vec::new(),
+        };
+        if pool.is_empty() {
+            pool = others;
+        }
+        pool.sort_by(|&a, &b| {
+            let (ea, eb) = (&self.entries[a], &self.entries[b]);
+            ea.surprise.total_cmp(&eb.surprise).then(ea.iteration.cmp(&eb.iteration))
+        });
+        pool
+    }
+
+    /// Draws one entry (its iteration) for replay; `None` when there is nothing else.
+    pub fn sample(&self, rng: &mut SplitMix64, exponent: f64, exclude: Option<u64>, latest_reward: Option<f32>) -> Option<u64> {
+        let ranked = self.ranked_candidates(exclude, latest_reward);
+        if ranked.is_empty() {
+            return None;
+        }
+        let rank = power_law_rank(ranked.len(), rng.next_f64(), exponent);
+        Some(self.entries[ranked[rank]].iteration)
+    }
+}
+
+/// Learner state kept in the checkpoint sidecar.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LearnerState {
+    pub rng: u64,
+    /// Every iteration below this has been trained on.
+    pub trained_through: u64,
+    pub trained_updates: u64,
+    pub last_loss: f32,
+    /// (iteration, surprise) of the replay memory.
+    pub surprise: Vec<(u64, f32)>,
+}
+
+/// Depth heightmap PNG unit (m per level), as VPG (`depth × 100000` in 16 bits).
+pub const DEPTH_PNG_UNIT_M: f32 = 1e-5;
+
+/// Rounds depths to what the 16-bit PNG stores, so live and reloaded heightmaps agree.
+pub fn quantise_depth(hm: &mut HeightmapData) {
+    for d in &mut hm.depth {
+        let v = if d.is_finite() { *d } else { 0.0 };
+        *d = (v / DEPTH_PNG_UNIT_M).round().clamp(0.0, u16::MAX as f32) * DEPTH_PNG_UNIT_M;
+    }
+}
+
+fn heightmap_paths(dir: &Path, frame_id: u64) -> (PathBuf, PathBuf) {
+    (dir.join(format!("{frame_id:010}.color.png")), dir.join(format!("{frame_id:010}.depth.png")))
+}
+
+/// Writes colour and depth PNGs of a (quantised) heightmap.
+pub fn save_heightmap_png(dir: &Path, frame_id: u64, hm: &HeightmapData) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let (cp, dp) = heightmap_paths(dir, frame_id);
+    let color = image::RgbImage::from_raw(hm.cols as u32, hm.rows as u32, hm.color.clone())
+        .context("colour heightmap size")?;
+    color.save(&cp).with_context(|| format!("writing {}", cp.display()))?;
+    let levels: Vec<u16> = hm
+        .depth
+        .iter()
+        .map(|d| (d / DEPTH_PNG_UNIT_M).round().clamp(0.0, u16::MAX as f32) as u16)
+        .collect();
+    let depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(hm.cols as u32, hm.rows as u32, levels)
+        .context("depth heightmap size")?;
+    depth.save(&dp).with_context(|| format!("writing {}", dp.display()))?;
+    Ok(())
+}
+
+/// Reads a heightmap written by [`save_heightmap_png`].
+pub fn load_heightmap_png(dir: &Path, frame_id: u64) -> anyhow::Result<HeightmapData> {
+    let (cp, dp) = heightmap_paths(dir, frame_id);
+    let color = image::open(&cp).with_context(|| format!("reading {}", cp.display()))?.to_rgb8();
+    let depth = image::open(&dp).with_context(|| format!("reading {}", dp.display()))?.to_luma16();
+    anyhow::ensure!(color.dimensions() == depth.dimensions(), "{}: colour and depth sizes differ", cp.display());
+    let (cols, rows) = (color.width() as usize, color.height() as usize);
+    Ok(HeightmapData {
+        rows,
+        cols,
+        color: color.into_raw(),
+        depth: depth.into_raw().into_iter().map(|l| l as f32 * DEPTH_PNG_UNIT_M).collect(),
+    })
+}
+
+/// Recent heightmaps kept in memory (by frame id).
+const CACHE_LEN: usize = 64;
+
+/// What the learner did with one transition message.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Received {
+    /// Persisted and queued for training.
+    Persisted,
+    /// Already known (a resend after a restart): ignored.
+    Duplicate,
+}
+
+pub struct Learner {
+    config: LearningConfig,
+    pub optimizer: SgdMomentum,
+    pub memory: ReplayMemory,
+    rng: SplitMix64,
+    session: Option<PathBuf>,
+    log: Option<std::fs::File>,
+    cache: HashMap<u64, HeightmapData>,
+    cache_order: VecDeque<u64>,
+    /// Persisted iterations at or above `watermark`.
+    above: BTreeSet<u64>,
+    /// Every iteration below this is persisted.
+    watermark: u64,
+    /// Persisted, not yet trained, in arrival order.
+    pending: VecDeque<u64>,
+    pub state: LearnerState,
+    /// Free-form config stored in checkpoint sidecars.
+    pub run_config: serde_json::Value,
+}
+
+impl Learner {
+    /// Opens the learner; with a session directory, resumes from its latest checkpoint and
+    /// transitions log (loading the weights into `model`).
+    pub fn open(config: &LearningConfig, model: &QModel, run_config: serde_json::Value) -> anyhow::Result<Learner> {
+        let mut learner = Learner {
+            config: config.clone(),
+            optimizer: SgdMomentum::new(config.learning_rate, config.momentum, config.weight_decay),
+            memory: ReplayMemory::default(),
+            rng: SplitMix64(0x5EED_0F_1EA2),
+            session: (!config.session_dir.is_empty()).then(|| PathBuf::from(&config.session_dir)),
+            log: None,
+            cache: HashMap::new(),
+            cache_order: VecDeque::new(),
+            above: BTreeSet::new(),
+            watermark: 0,
+            pending: VecDeque::new(),
+            state: LearnerState::default(),
+            run_config,
+        };
+        learner.state.rng = learner.rng.0;
+        if let Some(dir) = learner.session.clone() {
+            std::fs::create_dir_all(dir.join("learner"))?;
+            let latest = dir.join("checkpoints").join("latest");
+            if checkpoint::paths(&latest).1.exists() {
+                let meta = checkpoint::load(&latest, model, &mut learner.optimizer)?;
+                learner.state = serde_json::from_value(meta.learner).context("learner state in the latest checkpoint")?;
+                learner.rng = SplitMix64(learner.state.rng);
+                tracing::info!(iteration = meta.iteration, "learner resumed from {}", latest.display());
+            }
+            let log_path = dir.join("learner").join("transitions.jsonl");
+            if log_path.exists() {
+                let text = std::fs::read_to_string(&log_path)?;
+                for (n, line) in text.lines().enumerate() {
+                    if line.trim().is_empty() {
+                        continue;
+                    }
+                    match serde_json::from_str::<ReplayEntry>(line) {
+                        Ok(e) if !learner.memory.contains(e.iteration) => learner.remember(e),
+                        Ok(_) => {}
+                        // A torn last line after a crash: that transition was never acknowledged.
+                        Err(e) => tracing::warn!("{}:{}: skipped: {e}", log_path.display(), n + 1),
+                    }
+                }
+            }
+            let surprise: HashMap<u64, f32> = learner.state.surprise.iter().copied().collect();
+            let trained_through = learner.state.trained_through;
+            for e in &mut learner.memory.entries {
+                if let Some(s) = surprise.get(&e.iteration) {
+                    e.surprise = *s;
+                }
+                if e.iteration >= trained_through {
+                    learner.pending.push_back(e.iteration);
+                }
+            }
+            learner.log = Some(std::fs::OpenOptions::new().create(true).append(true).open(&log_path)?);
+        }
+        Ok(learner)
+    }
+
+    fn remember(&mut self, e: ReplayEntry) {
+        let it = e.iteration;
+        self.memory.push(e);
+        if it >= self.watermark {
+            self.above.insert(it);
+        }
+        while self.above.remove(&self.watermark) {
+            self.watermark += 1;
+        }
+    }
+
+    /// Keeps a heightmap (quantised as its PNG) for the transitions that will refer to it,
+    /// writing it into the session.
+    pub fn observe_heightmap(&mut self, frame_id: u64, mut hm: HeightmapData) -> anyhow::Result<()> {
+        quantise_depth(&mut hm);
+        if let Some(dir) = &self.session {
+            save_heightmap_png(&dir.join("heightmaps"), frame_id, &hm)?;
+        }
+        if self.cache.insert(frame_id, hm).is_none() {
+            self.cache_order.push_back(frame_id);
+        }
+        while self.cache_order.len() > CACHE_LEN {
+            if let Some(old) = self.cache_order.pop_front() {
+                self.cache.remove(&old);
+            }
+        }
+        Ok(())
+    }
+
+    fn heightmap(&self, frame_id: u64) -> Option<HeightmapData> {
+        if let Some(h) = self.cache.get(&frame_id) {
+            return Some(h.clone());
+        }
+        let dir = self.session.as_ref()?.join("heightmaps");
+        load_heightmap_png(&dir, frame_id).ok()
+    }
+
+    /// Persists a transition (append + sync) unless it is a duplicate by iteration.
+    pub fn receive(&mut self, t: &Transition) -> anyhow::Result<Received> {
+        if self.memory.contains(t.iteration) {
+            return Ok(Received::Duplicate);
+        }
+        let e = ReplayEntry {
+            iteration: t.iteration,
+            frame_id_s: t.frame_id_s,
+            frame_id_s_next: t.frame_id_s_next,
+            rotation: t.action.rotation_index,
+            row: t.action.row,
+            col: t.action.col,
+            reward: t.reward,
+            next_max_q: t.next_max_q,
+            predicted_q: t.predicted_q,
+            label: target_value(t.reward, t.next_max_q, self.config.gamma),
+            outcome: t.outcome,
+            epsilon: t.epsilon,
+            surprise: (t.predicted_q - target_value(t.reward, t.next_max_q, self.config.gamma)).abs(),
+        };
+        if let Some(log) = &mut self.log {
+            let mut line = serde_json::to_vec(&e)?;
+            line.push(b'\n');
+            log.write_all(&line)?;
+            log.sync_data()?;
+        }
+        self.remember(e);
+        self.pending.push_back(t.iteration);
+        Ok(Received::Persisted)
+    }
+
+    /// The acknowledgement of what is persisted and trained.
+    pub fn ack(&self) -> TransitionAck {
+        TransitionAck {
+            persisted_through: self.watermark,
+            trained_updates: self.state.trained_updates,
+            last_loss: self.state.last_loss,
+            stamp_ns: monotonic_ns(),
+            ..Default::default()
+        }
+    }
+
+    pub fn has_pending(&self) -> bool {
+        !self.pending.is_empty()
+    }
+
+    fn update(&mut self, model: &QModel, iteration: u64) -> anyhow::Result<Option<f32>> {
+        let Some(e) = self.memory.get_mut(iteration).cloned() else {
+            return Ok(None);
+        };
+        let Some(hm) = self.heightmap(e.frame_id_s) else {
+            tracing::warn!(iteration, frame = e.frame_id_s, "no heightmap for the transition; not trained");
+            return Ok(None);
+        };
+        let step = model.train_step(&mut self.optimizer, hm.view(), e.rotation as usize, e.row as usize, e.col as usize, e.label)?;
+        if let Some(m) = self.memory.get_mut(iteration) {
+            m.surprise = (step.predicted - e.label).abs();
+        }
+        self.state.trained_updates += 1;
+        self.state.last_loss = step.loss;
+        Ok(Some(step.loss))
+    }
+
+    /// Trains on the oldest pending transition, then `replay_updates_per_iteration` replayed
+    /// ones, and writes the checkpoints. Returns the iteration trained, if any.
+    pub fn train_next(&mut self, model: &QModel) -> anyhow::Result<Option<u64>> {
+        let Some(iteration) = self.pending.pop_front() else {
+            return Ok(None);
+        };
+        self.update(model, iteration)?;
+        let latest_reward = self.memory.get_mut(iteration).map(|e| e.reward);
+        for _ in 0..self.config.replay_updates_per_iteration {
+            if let Some(it) = self.memory.sample(&mut self.rng, self.config.replay_bias_exponent, Some(iteration), latest_reward) {
+                self.update(model, it)?;
+            }
+        }
+        self.state.trained_through = self.state.trained_through.max(iteration + 1);
+        self.state.rng = self.rng.0;
+        self.save_checkpoints(model, iteration)?;
+        Ok(Some(iteration))
+    }
+
+    fn save_checkpoints(&mut self, model: &QModel, iteration: u64) -> anyhow::Result<()> {
+        let Some(dir) = &self.session else {
+            return Ok(());
+        };
+        self.state.surprise = self.memory.entries.iter().map(|e| (e.iteration, e.surprise)).collect();
+        let mut meta = checkpoint::meta_for(model, iteration + 1);
+        meta.config = self.run_config.clone();
+        meta.learner = serde_json::to_value(&self.state)?;
+        meta.metrics = serde_json::json!({
+            "trained_updates": self.state.trained_updates,
+            "last_loss": self.state.last_loss,
+            "replay_size": self.memory.len(),
+        });
+        let ck = dir.join("checkpoints");
+        checkpoint::save(&ck.join("latest"), model, &self.optimizer, meta.clone())?;
+        if (iteration + 1) % self.config.checkpoint_every.max(1) as u64 == 0 {
+            checkpoint::save(&ck.join(format!("iter_{:06}", iteration + 1)), model, &self.optimizer, meta)?;
+        }
+        Ok(())
+    }
+}

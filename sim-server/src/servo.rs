@@ -1,0 +1,289 @@
+//! The robot controller box: servo ticks, independent limit checks and protective stop.
+
+use ipc_types::time::monotonic_ns;
+use ipc_types::{ProtectiveStopReason, RobotState, ServoCommand};
+
+use crate::world::SimWorld;
+
+/// Margins over the configured limits before a protective stop: finite differences of a
+/// limit-respecting trajectory sampled at the servo rate may read slightly above it.
+pub const VELOCITY_MARGIN: f64 = 1.02;
+pub const ACCELERATION_MARGIN: f64 = 1.10;
+
+/// A limit violation found in a command.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Violation {
+    pub reason: ProtectiveStopReason,
+    pub detail: String,
+}
+
+/// The simulated UR5 with its gripper, ticking at the servo rate.
+pub struct Robot {
+    pub world: SimWorld,
+    tick: u64,
+    applied_command_tick: u64,
+    applied_command_stamp_ns: u64,
+    stop: Option<Violation>,
+    late_commands: u32,
+    /// Commanded joint velocity of the last applied tick (for the acceleration check).
+    last_velocity: [f64; 6],
+}
+
+impl Robot {
+    pub fn new(world: SimWorld) -> Robot {
+        Robot {
+            world,
+            tick: 0,
+            applied_command_tick: 0,
+            applied_command_stamp_ns: 0,
+            stop: None,
+            late_commands: 0,
+            last_velocity: [0.0; 6],
+        }
+    }
+
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    pub fn protective_stop(&self) -> Option<&Violation> {
+        self.stop.as_ref()
+    }
+
+    /// Checks a command against the robot's own limits (position, velocity, acceleration).
+    pub fn check_command(&self, cmd: &ServoCommand) -> Result<(), Violation> {
+        let r = &self.world.config().robot;
+        let dt = self.world.config().clock.servo_period_s();
+        let q0 = self.world.joint_positions();
+        let names = ["base", "shoulder", "elbow", "wrist 1", "wrist 2", "wrist 3"];
+        let values = cmd
+            .joint_positions_rad
+            .iter()
+            .chain([&cmd.gripper_target_width_m, &cmd.gripper_force_n]);
+        if values.clone().any(|v| !v.is_finite()) {
+            return Err(Violation {
+                reason: ProtectiveStopReason::InvalidCommand,
+                detail: format!("non-finite value in servo command tick {}", cmd.tick),
+            });
+        }
+        for i in 0..6 {
+            let q = cmd.joint_positions_rad[i];
+            if q < r.joint_position_min_rad[i] || q > r.joint_position_max_rad[i] {
+                return Err(Violation {
+                    reason: ProtectiveStopReason::JointPositionLimit,
+                    detail: format!(
+                        "{} joint set-point {q:.4} rad outside [{:.4}, {:.4}]",
+                        names[i], r.joint_position_min_rad[i], r.joint_position_max_rad[i]
+                    ),
+                });
+            }
+        }
+        for i in 0..6 {
+            let v = (cmd.joint_positions_rad[i] - q0[i]) / dt;
+            if v.abs() > r.joint_velocity_limit_rad_s * VELOCITY_MARGIN {
+                return Err(Violation {
+                    reason: ProtectiveStopReason::JointVelocityLimit,
+                    detail: format!(
+                        "{} joint velocity {v:.3} rad/s over the limit {:.3}",
+                        names[i], r.joint_velocity_limit_rad_s
+                    ),
+                });
+            }
+            let a = (v - self.last_velocity[i]) / dt;
+            if a.abs() > r.joint_acceleration_limit_rad_s2 * ACCELERATION_MARGIN {
+                return Err(Violation {
+                    reason: ProtectiveStopReason::JointAccelerationLimit,
+                    detail: format!(
+                        "{} joint acceleration {a:.2} rad/s² over the limit {:.2}",
+                        names[i], r.joint_acceleration_limit_rad_s2
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn enter_stop(&mut self, v: Violation) {
+        tracing::warn!(reason = ?v.reason, "protective stop: {}", v.detail);
+        self.stop = Some(v);
+        self.last_velocity = [0.0; 6];
+    }
+
+    /// Steps one servo tick. `cmd` is applied unless in protective stop or it violates a limit
+    /// (which starts a protective stop); `None` holds the last set-point (a late command when
+    /// `late` is set).
+    pub fn servo(&mut self, cmd: Option<&ServoCommand>, late: bool) -> RobotState {
+        let mut target = self.world.joint_positions();
+        let mut moved = false;
+        match cmd {
+            Some(c) if self.stop.is_none() => match self.check_command(c) {
+                Ok(()) => {
+                    target = c.joint_positions_rad;
+                    self.world
+                        .set_gripper(c.gripper_target_width_m, c.gripper_force_n);
+                    self.applied_command_tick = c.tick;
+                    self.applied_command_stamp_ns = c.stamp_ns;
+                    moved = true;
+                }
+                Err(v) => self.enter_stop(v),
+            },
+            Some(_) => {}
+            None => {
+                if late {
+                    self.late_commands = self.late_commands.saturating_add(1);
+                }
+            }
+        }
+        let q0 = self.world.joint_positions();
+        let collision = self.world.step_tick(target);
+        let dt = self.world.config().clock.servo_period_s();
+        self.last_velocity = if moved && self.stop.is_none() {
+            std::array::from_fn(|i| (target[i] - q0[i]) / dt)
+        } else {
+            [0.0; 6]
+        };
+        if let Some(c) = collision {
+            if self.stop.is_none() {
+                self.enter_stop(Violation {
+                    reason: ProtectiveStopReason::Collision,
+                    detail: c.detail,
+                });
+            }
+        }
+        self.tick += 1;
+        self.state()
+    }
+
+    /// Robot-side "clear protective stop" (the UR dashboard's `unlock protective stop`).
+    pub fn clear_protective_stop(&mut self) -> Result<(), String> {
+        if self.stop.take().is_none() {
+            return Err("not in protective stop".into());
+        }
+        self.last_velocity = [0.0; 6];
+        Ok(())
+    }
+
+    /// After a scene reset (the arm is home, at rest): forget the motion history.
+    pub fn after_reset(&mut self) {
+        self.last_velocity = [0.0; 6];
+    }
+
+    /// The current state, stamped now.
+    pub fn state(&self) -> RobotState {
+        let g = self.world.gripper_status();
+        let (stop, reason) = match &self.stop {
+            Some(v) => (1, v.reason as u32),
+            None => (0, ProtectiveStopReason::None as u32),
+        };
+        RobotState {
+            tick: self.tick,
+            stamp_ns: monotonic_ns(),
+            sim_time_ns: self.world.sim_time_ns(),
+            applied_command_tick: self.applied_command_tick,
+            applied_command_stamp_ns: self.applied_command_stamp_ns,
+            joint_positions_rad: self.world.joint_positions(),
+            joint_velocities_rad_s: self.world.joint_velocities(),
+            gripper_width_m: g.width_m,
+            gripper_object_detected: g.object_detected as u8,
+            gripper_moving: g.moving as u8,
+            protective_stop: stop,
+            _pad: [0; 5],
+            protective_stop_reason: reason,
+            late_commands: self.late_commands,
+            servo_period_ns: (self.world.config().clock.servo_period_s() * 1e9).round() as u64,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_types::Config;
+
+    fn robot() -> Robot {
+        Robot::new(SimWorld::new(&Config::default()).unwrap())
+    }
+
+    fn command(r: &Robot, dq: [f64; 6]) -> ServoCommand {
+        let q = r.world.joint_positions();
+        ServoCommand {
+            tick: r.tick() + 1,
+            joint_positions_rad: std::array::from_fn(|i| q[i] + dq[i]),
+            gripper_target_width_m: 0.085,
+            gripper_force_n: 20.0,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn over_velocity_command_stops_and_is_ignored_until_cleared() {
+        let mut r = robot();
+        let dt = r.world.config().clock.servo_period_s();
+        // Accelerate gently within the limits.
+        let mut v = 0.0;
+        for _ in 0..20 {
+            v += 2.0 * dt;
+            let c = command(&r, [v * dt, 0.0, 0.0, 0.0, 0.0, 0.0]);
+            let s = r.servo(Some(&c), false);
+            assert_eq!(s.protective_stop, 0, "{:?}", r.protective_stop());
+        }
+        // One jump of 2 × the velocity limit for one tick.
+        let jump = 2.0 * r.world.config().robot.joint_velocity_limit_rad_s * dt;
+        let c = command(&r, [0.0, jump, 0.0, 0.0, 0.0, 0.0]);
+        let before = r.world.joint_positions();
+        let s = r.servo(Some(&c), false);
+        assert_eq!(s.protective_stop, 1);
+        assert_eq!(
+            s.protective_stop_reason,
+            ProtectiveStopReason::JointVelocityLimit as u32
+        );
+        assert_eq!(r.world.joint_positions(), before, "the violating command was not applied");
+        // Ignored while stopped, even if valid.
+        let c = command(&r, [0.001, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let s = r.servo(Some(&c), false);
+        assert_eq!(s.protective_stop, 1);
+        assert_eq!(r.world.joint_positions(), before);
+        r.clear_protective_stop().unwrap();
+        let c = command(&r, [0.0001, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let s = r.servo(Some(&c), false);
+        assert_eq!(s.protective_stop, 0);
+        assert_ne!(r.world.joint_positions(), before);
+        assert!(r.clear_protective_stop().is_err());
+    }
+
+    #[test]
+    fn position_and_acceleration_limits_are_checked() {
+        let mut r = robot();
+        let mut c = command(&r, [0.0; 6]);
+        c.joint_positions_rad[2] = 7.0;
+        assert_eq!(
+            r.check_command(&c).unwrap_err().reason,
+            ProtectiveStopReason::JointPositionLimit
+        );
+        // From rest, a step that is within the velocity limit but needs 10× the acceleration.
+        let dt = r.world.config().clock.servo_period_s();
+        let a = 10.0 * r.world.config().robot.joint_acceleration_limit_rad_s2;
+        let c = command(&r, [a * dt * dt, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            r.check_command(&c).unwrap_err().reason,
+            ProtectiveStopReason::JointAccelerationLimit
+        );
+        let mut c = command(&r, [0.0; 6]);
+        c.gripper_force_n = f64::NAN;
+        let s = r.servo(Some(&c), false);
+        assert_eq!(
+            s.protective_stop_reason,
+            ProtectiveStopReason::InvalidCommand as u32
+        );
+    }
+
+    #[test]
+    fn holding_counts_late_commands_in_realtime() {
+        let mut r = robot();
+        let s = r.servo(None, true);
+        assert_eq!(s.late_commands, 1);
+        assert_eq!(s.tick, 1);
+        let s = r.servo(None, false);
+        assert_eq!(s.late_commands, 1);
+    }
+}
