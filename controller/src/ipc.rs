@@ -21,7 +21,13 @@ use crate::servo::{RobotLink, ServoError};
 const SLICE: Duration = Duration::from_millis(50);
 
 fn link_err(e: impl std::fmt::Display) -> ServoError {
-    ServoError::Link(e.to_string())
+    let text = e.to_string();
+    // A wait interrupted by SIGINT/SIGTERM is a termination request, not a link failure.
+    if text.contains("InterruptSignal") || text.contains("TerminationRequest") {
+        ServoError::Terminated
+    } else {
+        ServoError::Link(text)
+    }
 }
 
 /// The robot-state and servo-command services.
@@ -355,7 +361,12 @@ pub fn run(config: &Config) -> anyhow::Result<()> {
         "controller running"
     );
     let mut arm = Arm::new(robot, config);
-    let result = episode.run(&mut arm, &mut env);
+    // The robot may still be starting: wait for its first state as long as a process may
+    // take to become ready, then hold the servo loop to a short timeout.
+    arm.servo.state_timeout = Duration::from_secs_f64(config.supervisor.ready_timeout_s);
+    let first = arm.servo.sync();
+    arm.servo.state_timeout = Duration::from_secs(3);
+    let result = first.and_then(|_| episode.run(&mut arm, &mut env));
     let s = arm.servo.stats;
     tracing::info!(
         commands = s.commands,

@@ -132,8 +132,11 @@ impl ReplayMemory {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct LearnerState {
     pub rng: u64,
-    /// Every iteration below this has been trained on.
+    /// The highest trained iteration + 1 (informational).
     pub trained_through: u64,
+    /// Persisted but not yet trained when the checkpoint was written.
+    #[serde(default)]
+    pub untrained: Vec<u64>,
     pub trained_updates: u64,
     pub last_loss: f32,
     /// (iteration, surprise) of the replay memory.
@@ -264,14 +267,19 @@ impl Learner {
                     }
                 }
             }
+            // Pending after a restart: what the checkpoint had not trained yet, and whatever
+            // was persisted after it was written.
             let surprise: HashMap<u64, f32> = learner.state.surprise.iter().copied().collect();
-            let trained_through = learner.state.trained_through;
+            let untrained: BTreeSet<u64> = learner.state.untrained.iter().copied().collect();
             for e in &mut learner.memory.entries {
-                if let Some(s) = surprise.get(&e.iteration) {
-                    e.surprise = *s;
-                }
-                if e.iteration >= trained_through {
-                    learner.pending.push_back(e.iteration);
+                match surprise.get(&e.iteration) {
+                    Some(s) => {
+                        e.surprise = *s;
+                        if untrained.contains(&e.iteration) {
+                            learner.pending.push_back(e.iteration);
+                        }
+                    }
+                    None => learner.pending.push_back(e.iteration),
                 }
             }
             learner.log = Some(std::fs::OpenOptions::new().create(true).append(true).open(&log_path)?);
@@ -403,6 +411,7 @@ impl Learner {
             return Ok(());
         };
         self.state.surprise = self.memory.entries.iter().map(|e| (e.iteration, e.surprise)).collect();
+        self.state.untrained = self.pending.iter().copied().collect();
         let mut meta = checkpoint::meta_for(model, iteration + 1);
         meta.config = self.run_config.clone();
         meta.learner = serde_json::to_value(&self.state)?;

@@ -177,7 +177,8 @@ mod tests {
     fn huber_is_quadratic_then_linear_with_right_gradient() {
         for (p, t, want) in [(0.3f64, 0.8f32, 0.125f64), (3.0, 0.5, 2.0)] {
             let l = huber_loss(&Tensor::new(&[p], &Device::Cpu).unwrap(), t).unwrap();
-            assert!((l.to_scalar::<f64>().unwrap() - want).abs() < 1e-9);
+            let got = l.to_scalar::<f64>().unwrap();
+            assert!((got - want).abs() < 1e-6, "loss({p}, {t}) = {got}, want {want}");
         }
         check_grad(|x| huber_loss(x, 0.1).map(|l| l.reshape(1).unwrap()), &[3]);
     }

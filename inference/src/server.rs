@@ -148,7 +148,7 @@ pub fn serve(bus: &Bus, config: &Config, stop: &AtomicBool) -> anyhow::Result<()
     tracing::info!("inference ready");
 
     let mut fatal: Option<anyhow::Error> = None;
-    let mut step = |node: &mut InferenceNode| -> anyhow::Result<()> {
+    let step = |node: &mut InferenceNode| -> anyhow::Result<()> {
         // Heightmaps first: a proposal is on the arm's critical path, training is not.
         while let Some(sample) = heightmaps.receive()? {
             let h = *sample.user_header();

@@ -89,6 +89,9 @@ impl Robot {
                     ),
                 });
             }
+        }
+        for i in 0..6 {
+            let v = (cmd.joint_positions_rad[i] - q0[i]) / dt;
             let a = (v - self.last_velocity[i]) / dt;
             if a.abs() > r.joint_acceleration_limit_rad_s2 * ACCELERATION_MARGIN {
                 return Err(Violation {

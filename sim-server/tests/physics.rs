@@ -123,3 +123,27 @@ fn thirty_object_pile_settles_above_the_table() {
     assert_eq!(gt.total, 30);
     assert!(gt.in_workspace >= 25, "{gt:?}");
 }
+
+#[test]
+fn fingers_driven_into_the_table_trigger_a_collision() {
+    let config = Config::default();
+    let mut w = SimWorld::new(&config).unwrap();
+    let q = ik_near(w.dh(), w.tool_length_m(), &tool_pose_down(0.5, 0.0, 0.05, 0.0), ELBOW_UP_SEED).unwrap();
+    w.teleport_arm(q);
+    w.run_for(0.1);
+    let period = config.clock.servo_period_s();
+    let mut q = w.joint_positions();
+    let mut hit = None;
+    // Descend at 5 cm/s to 3 cm below the table top.
+    for k in 1..=(1.6 / period) as usize {
+        let z = 0.05 - 0.05 * k as f64 * period;
+        q = ik_near(w.dh(), w.tool_length_m(), &tool_pose_down(0.5, 0.0, z, 0.0), q).unwrap();
+        if let Some(c) = w.step_tick(q) {
+            hit = Some((z, c));
+            break;
+        }
+    }
+    let (z, c) = hit.expect("a collision");
+    assert!(z < 0.0 && z > -0.01, "fingertips at {z}");
+    assert!(c.detail.contains("table"), "{c:?}");
+}

@@ -103,6 +103,36 @@ pub enum Cmd {
         #[command(subcommand)]
         driver: DriverCmd,
     },
+    /// Train the grasp Q-network by self-supervised trial and error through the real processes.
+    Train {
+        /// Session directory: holds config, transitions, heightmaps, checkpoints, metrics, logs.
+        #[arg(long)]
+        session: PathBuf,
+        /// Base config of a new session (a resumed session keeps its own).
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
+        /// Total iterations of the session (on --resume: the new total).
+        #[arg(long, default_value_t = 3000)]
+        iterations: u64,
+        /// Continue the session exactly where it stopped.
+        #[arg(long)]
+        resume: bool,
+        /// Ablation: colour only.
+        #[arg(long)]
+        no_depth: bool,
+        /// Ablation: no experience replay.
+        #[arg(long)]
+        no_replay: bool,
+        /// Ablation: densenet121 backbone from fresh weights.
+        #[arg(long)]
+        no_pretrain: bool,
+        /// densenet121 with ImageNet weights (model.pretrained_weights must exist).
+        #[arg(long, conflicts_with = "no_pretrain")]
+        pretrained: bool,
+        /// No progress bar (logs only).
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Internal: the echo process of the IPC benchmark.
     #[command(name = "__bench-echo", hide = true)]
     BenchEcho {
@@ -278,6 +308,27 @@ pub fn run(cli: Cli) -> Result<()> {
                 },
             )
         }
+        Cmd::Train {
+            session,
+            config,
+            iterations,
+            resume,
+            no_depth,
+            no_replay,
+            no_pretrain,
+            pretrained,
+            quiet,
+        } => crate::train::train(&crate::train::TrainOptions {
+            session,
+            base_config: config,
+            iterations,
+            resume,
+            no_depth,
+            no_replay,
+            no_pretrain,
+            pretrained,
+            progress: !quiet,
+        }),
         Cmd::BenchEcho { prefix } => bench::bench_echo(&prefix),
     }
 }

@@ -7,3 +7,4 @@ pub mod conformance;
 pub mod profile;
 pub mod replay_driver;
 pub mod supervisor;
+pub mod train;

@@ -1,0 +1,178 @@
+use inference::learner::{
+    load_heightmap_png, power_law_rank, quantise_depth, save_heightmap_png, target_value, Learner, ReplayEntry,
+    ReplayMemory,
+};
+use inference::model::SplitMix64;
+use inference::{HeightmapData, QModel};
+use ipc_types::config::{LearningConfig, ModelConfig};
+use ipc_types::messages::{outcome, Action, Transition};
+
+fn entry(iteration: u64, reward: f32, surprise: f32) -> ReplayEntry {
+    ReplayEntry {
+        iteration,
+        frame_id_s: iteration + 1000,
+        frame_id_s_next: iteration + 1001,
+        rotation: 0,
+        row: 0,
+        col: 0,
+        reward,
+        next_max_q: 0.0,
+        predicted_q: 0.0,
+        label: reward,
+        outcome: 0,
+        epsilon: 0.0,
+        surprise,
+    }
+}
+
+fn temp_dir(tag: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("qpick-learner-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn power_law_rank_covers_the_range_and_prefers_the_top() {
+    assert_eq!(power_law_rank(1, 0.7, 2.0), 0);
+    assert_eq!(power_law_rank(10, 0.0, 2.0), 0);
+    assert_eq!(power_law_rank(10, 1.0, 2.0), 9);
+    // Density a·x^(a−1) with a = 2: P(x > ½) = 3/4.
+    let mut rng = SplitMix64(1);
+    let n = 20_000;
+    let top_half = (0..n).filter(|_| power_law_rank(101, rng.next_f64(), 2.0) > 50).count();
+    let frac = top_half as f64 / n as f64;
+    assert!((frac - 0.75).abs() < 0.02, "{frac}");
+}
+
+#[test]
+fn replay_returns_the_ranked_entry_itself_not_its_neighbour() {
+    // Iterations start at 7 and the memory is not in surprise order: an index into a
+    // sub-slice or an iteration/position mix-up (VPG's off-by-one) picks the wrong one.
+    let mut m = ReplayMemory::default();
+    let surprises = [0.3f32, 0.9, 0.1, 0.5, 0.7];
+    for (k, s) in surprises.iter().enumerate() {
+        m.push(entry(7 + k as u64, 0.0, *s));
+    }
+    let ranked: Vec<u64> = m.ranked_candidates(None, None).iter().map(|&i| m.entries[i].iteration).collect();
+    assert_eq!(ranked, vec![9, 7, 10, 11, 8], "ascending surprise");
+    // Rank k of 5 is drawn when round(4·x) = k with x = u^(1/2): P = F((k+½)/4) − F((k−½)/4),
+    // F(x) = x², so each iteration must come up with its own rank's probability.
+    let n = 20_000;
+    let mut hits = std::collections::HashMap::new();
+    let mut rng = SplitMix64(3);
+    for _ in 0..n {
+        *hits.entry(m.sample(&mut rng, 2.0, None, None).unwrap()).or_insert(0usize) += 1;
+    }
+    let f = |x: f64| x.clamp(0.0, 1.0).powi(2);
+    for (rank, it) in ranked.iter().enumerate() {
+        let want = f((rank as f64 + 0.5) / 4.0) - f((rank as f64 - 0.5) / 4.0);
+        let got = hits.get(it).copied().unwrap_or(0) as f64 / n as f64;
+        assert!((got - want).abs() < 0.015, "iteration {it} (rank {rank}): {got} vs {want}; {hits:?}");
+    }
+    assert_eq!(hits.len(), 5);
+    // Excluding the newest iteration and preferring the other reward class, as VPG.
+    m.push(entry(12, 1.0, 0.0));
+    let mut rng = SplitMix64(4);
+    for _ in 0..100 {
+        let s = m.sample(&mut rng, 2.0, Some(8), Some(0.0)).unwrap();
+        assert_eq!(s, 12, "only iteration 12 has a reward other than 0");
+        let s = m.sample(&mut rng, 2.0, Some(12), Some(1.0)).unwrap();
+        assert_ne!(s, 12);
+    }
+}
+
+#[test]
+fn target_counts_the_future_only_after_progress() {
+    assert_eq!(target_value(1.0, 0.8, 0.5), 1.4);
+    assert_eq!(target_value(0.5, 0.8, 0.5), 0.9);
+    assert_eq!(target_value(0.0, 0.8, 0.5), 0.0);
+    assert_eq!(target_value(1.0, f32::NAN, 0.5), 1.0);
+}
+
+#[test]
+fn heightmap_png_round_trip_keeps_quantised_depth_exactly() {
+    let dir = temp_dir("png");
+    let mut hm = HeightmapData { rows: 5, cols: 7, color: (0..105).map(|v| v as u8).collect(), depth: vec![0.0; 35] };
+    for (k, d) in hm.depth.iter_mut().enumerate() {
+        *d = k as f32 * 0.0123456;
+    }
+    quantise_depth(&mut hm);
+    save_heightmap_png(&dir, 42, &hm).unwrap();
+    let back = load_heightmap_png(&dir, 42).unwrap();
+    assert_eq!(back.color, hm.color);
+    for (a, b) in back.depth.iter().zip(&hm.depth) {
+        assert!((a - b).abs() < 1e-7, "{a} vs {b}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn transition(iteration: u64, frame: u64, reward: f32) -> Transition {
+    Transition {
+        iteration,
+        frame_id_s: frame,
+        frame_id_s_next: frame + 1,
+        action: Action { rotation_index: 2, row: 20, col: 18, _pad: 0 },
+        reward,
+        predicted_q: 0.1,
+        next_max_q: 0.4,
+        epsilon: 0.5,
+        outcome: if reward > 0.0 { outcome::CONTACT } else { 0 },
+        ..Default::default()
+    }
+}
+
+fn heightmap(k: u64) -> HeightmapData {
+    let (rows, cols) = (40, 40);
+    let mut hm = HeightmapData { rows, cols, color: vec![60; rows * cols * 3], depth: vec![0.0; rows * cols] };
+    for r in 15..25 {
+        for c in (10 + k as usize % 5)..(22 + k as usize % 5) {
+            hm.depth[r * cols + c] = 0.03;
+        }
+    }
+    hm
+}
+
+#[test]
+fn session_persists_acks_watermark_ignores_duplicates_and_resumes() {
+    let dir = temp_dir("session");
+    let cfg = LearningConfig { session_dir: dir.display().to_string(), checkpoint_every: 2, ..Default::default() };
+    let model = QModel::new(&ModelConfig::default(), 40, 40).unwrap();
+    let mut l = Learner::open(&cfg, &model, serde_json::json!({"test": true})).unwrap();
+    for f in 0..4 {
+        l.observe_heightmap(100 + f, heightmap(f)).unwrap();
+    }
+    assert!(dir.join("heightmaps/0000000100.depth.png").exists());
+    for it in [0u64, 1] {
+        l.receive(&transition(it, 100 + it, 0.5)).unwrap();
+    }
+    assert_eq!(l.ack().persisted_through, 2);
+    // A gap: 3 arrives before 2; the watermark waits for 2.
+    l.receive(&transition(3, 103, 0.0)).unwrap();
+    assert_eq!(l.ack().persisted_through, 2);
+    assert_eq!(l.receive(&transition(1, 101, 0.5)).unwrap(), inference::learner::Received::Duplicate);
+    l.receive(&transition(2, 102, 1.0)).unwrap();
+    assert_eq!(l.ack().persisted_through, 4);
+    // Train two of the four; the other two stay pending across the restart.
+    assert_eq!(l.train_next(&model).unwrap(), Some(0));
+    assert_eq!(l.train_next(&model).unwrap(), Some(1));
+    assert_eq!(l.ack().trained_updates, 4, "each: the transition + 1 replayed");
+    assert!(dir.join("checkpoints/latest.safetensors").exists());
+    assert!(dir.join("checkpoints/iter_000002.json").exists());
+    let weights = model.tensors()["head2.weight"].flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    drop(l);
+
+    let fresh = QModel::new(&ModelConfig { seed: 5, ..ModelConfig::default() }, 40, 40).unwrap();
+    let mut r = Learner::open(&cfg, &fresh, serde_json::Value::Null).unwrap();
+    let resumed = fresh.tensors()["head2.weight"].flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    assert_eq!(weights, resumed, "weights restored from the latest checkpoint");
+    assert_eq!(r.memory.len(), 4);
+    assert_eq!(r.ack().persisted_through, 4);
+    assert_eq!(r.ack().trained_updates, 4);
+    assert_eq!(r.receive(&transition(2, 102, 1.0)).unwrap(), inference::learner::Received::Duplicate);
+    // The untrained ones are trained after the restart, heightmaps read back from the PNGs.
+    assert_eq!(r.train_next(&fresh).unwrap(), Some(3));
+    assert_eq!(r.train_next(&fresh).unwrap(), Some(2));
+    assert_eq!(r.train_next(&fresh).unwrap(), None);
+    assert_eq!(r.ack().trained_updates, 8);
+    let _ = std::fs::remove_dir_all(&dir);
+}

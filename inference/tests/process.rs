@@ -1,0 +1,122 @@
+//! The inference server in-process over a private bus: a heightmap is answered with a proposal
+//! inside the workspace carrying every Q-map, and a transition with an acknowledgement.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use inference::InferenceNode;
+use ipc_types::config::Config;
+use ipc_types::messages::{HeightmapHeader, HeightmapLayout, ProposalHeader, Transition, TransitionAck, WorkspaceBounds};
+use ipc_types::services;
+use ipc_types::transport::{bytes_as_f32, f32_as_bytes, Bus};
+
+fn heightmap_message(config: &Config, frame_id: u64) -> (HeightmapHeader, Vec<u8>) {
+    let ws = config.workspace.bounds;
+    let cell = config.workspace.cell_m;
+    let (rows, cols) = (ws.rows(cell), ws.cols(cell));
+    let layout = HeightmapLayout::new(rows, cols);
+    let mut payload = vec![0u8; layout.total_len];
+    let mut depth = vec![0f32; rows * cols];
+    for r in 20..40 {
+        for c in 30..44 {
+            depth[r * cols + c] = 0.04;
+            payload[(r * cols + c) * 3] = 200;
+        }
+    }
+    payload[layout.depth_offset..].copy_from_slice(f32_as_bytes(&depth));
+    let header = HeightmapHeader {
+        source_frame_id: frame_id,
+        trigger_id: frame_id + 50,
+        workspace: ws,
+        cell_m: cell,
+        rows: rows as u32,
+        cols: cols as u32,
+        ..Default::default()
+    };
+    (header, payload)
+}
+
+fn small_config(tag: &str) -> Config {
+    let mut config = Config::default();
+    config.deployment.prefix = format!("it{tag}{}", std::process::id());
+    // A 64 × 64-cell workspace keeps the test fast; the shipped one is 224 × 224.
+    config.workspace.bounds = WorkspaceBounds { x_max_m: 0.276 + 0.128, y_max_m: -0.224 + 0.128, ..WorkspaceBounds::DEFAULT };
+    config
+}
+
+#[test]
+fn handler_answers_a_heightmap_with_a_proposal_inside_the_workspace() {
+    let mut config = small_config("h");
+    config.learning.enabled = false;
+    let mut node = InferenceNode::new(&config).unwrap();
+    let (mut header, payload) = heightmap_message(&config, 7);
+    header.stamps.capture_ns = 5;
+    let (p, q) = node.handle_heightmap(&header, &payload).unwrap();
+    let ws = config.workspace.bounds;
+    assert_eq!((p.source_frame_id, p.trigger_id, p.stamps.capture_ns), (7, 57, 5));
+    assert!(ws.contains_xy(p.position_m[0], p.position_m[1]), "{:?}", p.position_m);
+    assert_eq!((p.rows, p.cols, p.num_rotations), (64, 64, 16));
+    assert_eq!(q.get(p.rotation_index as usize, p.row as usize, p.col as usize), p.q);
+    assert_eq!(p.qmaps_len(), q.values.len() * 4);
+    // A corrupt message is an error, not a panic.
+    assert!(node.handle_heightmap(&header, &payload[1..]).is_err());
+}
+
+#[test]
+fn server_answers_heightmaps_and_acknowledges_transitions_over_the_bus() {
+    let config = small_config("b");
+    let prefix = config.deployment.prefix.clone();
+    let stop = AtomicBool::new(false);
+    std::thread::scope(|s| {
+        let server = s.spawn(|| {
+            let bus = Bus::open(&prefix, "inference").unwrap();
+            inference::serve(&bus, &config, &stop)
+        });
+        let bus = Bus::open(&prefix, "test-controller").unwrap();
+        let proposals = bus.slice_inbox::<ProposalHeader>(&services::PROPOSAL).unwrap();
+        let acks = bus.inbox::<TransitionAck>(&services::TRANSITION_ACK).unwrap();
+        let (header, payload) = heightmap_message(&config, 1);
+        let maps = bus.slice_outbox::<HeightmapHeader>(&services::HEIGHTMAP, payload.len()).unwrap();
+        let transitions = bus.outbox::<Transition>(&services::TRANSITION).unwrap();
+        let mut got = None;
+        for _ in 0..100 {
+            maps.send_parts(header, &[&payload[..64 * 64 * 3], &payload[HeightmapLayout::new(64, 64).depth_offset..]]).unwrap();
+            if let Some(p) = proposals.receive_timeout(Duration::from_millis(300)).unwrap() {
+                got = Some(p);
+                break;
+            }
+        }
+        let sample = got.expect("a proposal comes back");
+        let p = *sample.user_header();
+        assert_eq!(p.source_frame_id, 1);
+        assert!(p.stamps.qmaps_published_ns > 0);
+        assert!(config.workspace.bounds.contains_xy(p.position_m[0], p.position_m[1]));
+        let q = bytes_as_f32(sample.payload()).unwrap();
+        assert_eq!(q.len(), 16 * 64 * 64);
+        assert_eq!(q[((p.rotation_index * 64 + p.row) * 64 + p.col) as usize], p.q);
+        drop(sample);
+        while proposals.receive_timeout(Duration::from_millis(200)).unwrap().is_some() {}
+
+        // Learning is on by default (no session: in memory only).
+        let t = Transition { iteration: 0, frame_id_s: 1, frame_id_s_next: 1, reward: 1.0, next_max_q: 0.2, ..Default::default() };
+        let mut acked = None;
+        for _ in 0..50 {
+            transitions.send(t).unwrap();
+            if let Some(a) = acks.receive_timeout(Duration::from_millis(300)).unwrap() {
+                acked = Some(a);
+                break;
+            }
+        }
+        assert_eq!(acked.expect("an acknowledgement").persisted_through, 1);
+        // Resends of iteration 0 are duplicates; training happens once.
+        let mut last = None;
+        while let Some(a) = acks.receive_timeout(Duration::from_millis(1500)).unwrap() {
+            last = Some(a);
+        }
+        let last = last.expect("an acknowledgement after training");
+        assert_eq!(last.persisted_through, 1);
+        assert_eq!(last.trained_updates, 1, "one update: the transition (nothing else to replay)");
+        stop.store(true, Ordering::Relaxed);
+        server.join().unwrap().unwrap();
+    });
+}

@@ -1,0 +1,127 @@
+//! The served message flow over iceoryx2, in-process: lockstep ticks, camera trigger,
+//! sim control and protective stop clearing.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use ipc_types::services;
+use ipc_types::transport::Bus;
+use ipc_types::*;
+
+#[test]
+fn lockstep_camera_and_control_flow() {
+    let prefix = format!("simipc{}", std::process::id());
+    let mut config = Config::default();
+    config.deployment.prefix = prefix.clone();
+    config.sim.default_object_count = 3;
+    let stop = Arc::new(AtomicBool::new(false));
+    let server = {
+        let (config, stop) = (config.clone(), Arc::clone(&stop));
+        std::thread::spawn(move || {
+            let bus = Bus::open(&config.deployment.prefix, "sim-server-test").unwrap();
+            sim_server::serve(&bus, &config, &stop).unwrap()
+        })
+    };
+    let bus = Bus::open(&prefix, "client").unwrap();
+    let states = bus.inbox::<RobotState>(&services::ROBOT_STATE).unwrap();
+    let commands = bus.outbox::<ServoCommand>(&services::SERVO_COMMAND).unwrap();
+    let triggers = bus.outbox::<CameraTrigger>(&services::CAMERA_TRIGGER).unwrap();
+    let frames = bus.slice_inbox::<FrameHeader>(&services::CAMERA_FRAME).unwrap();
+    let sim_req = bus.outbox::<SimControlRequest>(&services::SIM_REQUEST).unwrap();
+    let sim_resp = bus.inbox::<SimControlResponse>(&services::SIM_RESPONSE).unwrap();
+    let robot_req = bus.outbox::<RobotRequest>(&services::ROBOT_REQUEST).unwrap();
+    let robot_resp = bus.inbox::<RobotResponse>(&services::ROBOT_RESPONSE).unwrap();
+
+    // A late joiner gets the re-published state.
+    let s = states.receive_timeout(Duration::from_secs(20)).unwrap().expect("state");
+    let mut tick = s.tick;
+    let q = s.joint_positions_rad;
+    for k in 0..50 {
+        commands
+            .send(ServoCommand {
+                tick: tick + 1,
+                stamp_ns: 1000 + k,
+                joint_positions_rad: q,
+                gripper_target_width_m: 0.085,
+                gripper_force_n: 20.0,
+                ..Default::default()
+            })
+            .unwrap();
+        let s = loop {
+            let s = states.receive_timeout(Duration::from_secs(5)).unwrap().expect("state");
+            if s.tick == tick + 1 {
+                break s;
+            }
+        };
+        assert_eq!(s.applied_command_tick, tick + 1);
+        assert_eq!(s.applied_command_stamp_ns, 1000 + k);
+        tick = s.tick;
+    }
+
+    triggers.send(CameraTrigger { trigger_id: 42, stamp_ns: 5 }).unwrap();
+    let frame = frames.receive_timeout(Duration::from_secs(5)).unwrap().expect("frame");
+    let h = *frame.user_header();
+    h.validate(frame.payload().len()).unwrap();
+    assert_eq!(h.trigger_id, 42);
+    assert!(h.stamps.capture_ns > 0 && h.stamps.frame_published_ns >= h.stamps.capture_ns);
+    drop(frame);
+
+    let mut req = SimControlRequest {
+        request_id: 9,
+        kind: SimRequestKind::GroundTruth as u32,
+        ..Default::default()
+    };
+    sim_req.send(req).unwrap();
+    let r = sim_resp.receive_timeout(Duration::from_secs(5)).unwrap().expect("response");
+    assert_eq!((r.request_id, r.ok, r.objects_total), (9, 1, 3));
+    req.request_id = 10;
+    req.kind = SimRequestKind::LoadScene as u32;
+    req.path = FixedText::new("/nonexistent/scene.toml");
+    sim_req.send(req).unwrap();
+    let r = sim_resp.receive_timeout(Duration::from_secs(5)).unwrap().expect("response");
+    assert_eq!((r.request_id, r.ok), (10, 0));
+    assert!(r.error.as_str().contains("nonexistent"), "{:?}", r.error);
+    req.request_id = 11;
+    req.kind = SimRequestKind::Reset as u32;
+    req.object_count = 5;
+    req.seed = 4;
+    sim_req.send(req).unwrap();
+    let r = sim_resp.receive_timeout(Duration::from_secs(10)).unwrap().expect("response");
+    assert_eq!((r.request_id, r.ok, r.objects_total), (11, 1, 5));
+
+    // Over-velocity → protective stop, cleared by the dashboard request.
+    let s = states.receive_timeout(Duration::from_secs(5)).unwrap().expect("state");
+    let mut q = s.joint_positions_rad;
+    q[0] += 0.5;
+    commands
+        .send(ServoCommand {
+            tick: s.tick + 1,
+            joint_positions_rad: q,
+            gripper_target_width_m: 0.085,
+            ..Default::default()
+        })
+        .unwrap();
+    let s = loop {
+        let st = states.receive_timeout(Duration::from_secs(5)).unwrap().expect("state");
+        if st.tick == s.tick + 1 {
+            break st;
+        }
+    };
+    assert_eq!(s.protective_stop, 1);
+    assert_eq!(s.protective_stop_reason, ProtectiveStopReason::JointVelocityLimit as u32);
+    robot_req
+        .send(RobotRequest {
+            request_id: 3,
+            kind: RobotRequestKind::ClearProtectiveStop as u32,
+            _pad: 0,
+        })
+        .unwrap();
+    let r = robot_resp.receive_timeout(Duration::from_secs(5)).unwrap().expect("response");
+    assert_eq!((r.request_id, r.ok), (3, 1));
+    assert_eq!(r.error.as_str(), "");
+
+    stop.store(true, Ordering::Relaxed);
+    let stats = server.join().unwrap();
+    assert!(stats.ticks >= 51 && stats.frames == 1, "{stats:?}");
+}

@@ -1,0 +1,393 @@
+//! `qpick train`: the self-supervised loop through the real processes, in one session
+//! directory that holds everything and can be resumed exactly.
+//!
+//! Session layout (`runs/NAME/`):
+//! * `config.toml` — the session's config (written once; `--resume` reuses it);
+//! * `transitions.jsonl` — the controller's append-only log, flushed before each publish;
+//! * `learner/`, `heightmaps/`, `checkpoints/` — the learner's (see `inference::learner`);
+//! * `metrics.csv` — one row per transition with rolling success rates and the loss;
+//! * `logs/` — each process's log.
+
+use std::io::{BufRead, BufReader, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use controller::episode::TransitionRecord;
+use ipc_types::config::{Backbone, Config, ControllerMode};
+use ipc_types::messages::{outcome, ProcessKind};
+
+use crate::supervisor::{self, SupervisorOptions};
+
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    pub session: PathBuf,
+    pub base_config: PathBuf,
+    pub iterations: u64,
+    pub resume: bool,
+    pub no_depth: bool,
+    pub no_replay: bool,
+    /// `--no-pretrain`: the densenet121 backbone from fresh weights.
+    pub no_pretrain: bool,
+    /// Use the densenet121 backbone with ImageNet weights (blocked unless present).
+    pub pretrained: bool,
+    pub progress: bool,
+}
+
+/// Where the session's files live.
+pub struct SessionPaths {
+    pub dir: PathBuf,
+    pub config: PathBuf,
+    pub run_config: PathBuf,
+    pub transitions: PathBuf,
+    pub metrics: PathBuf,
+    pub logs: PathBuf,
+}
+
+impl SessionPaths {
+    pub fn new(dir: &Path) -> Result<SessionPaths> {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create session directory {}", dir.display()))?;
+        let dir = dir
+            .canonicalize()
+            .with_context(|| format!("cannot resolve {}", dir.display()))?;
+        Ok(SessionPaths {
+            config: dir.join("config.toml"),
+            run_config: dir.join(".run-config.toml"),
+            transitions: dir.join("transitions.jsonl"),
+            metrics: dir.join("metrics.csv"),
+            logs: dir.join("logs"),
+            dir,
+        })
+    }
+}
+
+/// A deployment prefix for a session, from its directory name.
+pub fn session_prefix(dir: &Path) -> String {
+    let name: String = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default()
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric() || *c == '-' || *c == '_')
+        .take(24)
+        .collect();
+    format!("tr-{}", if name.is_empty() { "session" } else { &name })
+}
+
+/// Creates (or, with `--resume`, reopens) the session and returns its config.
+pub fn prepare_session(opts: &TrainOptions, paths: &SessionPaths) -> Result<Config> {
+    let exists = paths.config.exists();
+    if exists && !opts.resume {
+        bail!(
+            "session {} already exists: pass --resume to continue it, or choose another --session",
+            paths.dir.display()
+        );
+    }
+    if !exists && opts.resume {
+        bail!("--resume: {} holds no session (no config.toml)", paths.dir.display());
+    }
+    let config = if exists {
+        Config::load(&paths.config)?
+    } else {
+        let mut c = Config::load(&opts.base_config)?;
+        c.deployment.prefix = session_prefix(&paths.dir);
+        c.controller.mode = ControllerMode::Train;
+        c.controller.autorun = true;
+        c.controller.transitions_log = paths.transitions.display().to_string();
+        c.controller.iterations = opts.iterations;
+        c.learning.enabled = true;
+        c.learning.session_dir = paths.dir.display().to_string();
+        c.model.use_depth = !opts.no_depth;
+        if opts.no_replay {
+            c.learning.replay_updates_per_iteration = 0;
+        }
+        if opts.no_pretrain || opts.pretrained {
+            c.model.backbone = Backbone::Densenet121;
+        }
+        if opts.no_pretrain {
+            c.model.pretrained_weights.clear();
+        }
+        if opts.pretrained {
+            let weights = &c.model.pretrained_weights;
+            if weights.is_empty() || !Path::new(weights).exists() {
+                bail!(
+                    "blocked: the pretrained densenet121 arm needs ImageNet weights converted to safetensors \
+                     (torchvision names) at model.pretrained_weights ({:?}); none can be downloaded on this machine. \
+                     Use --no-pretrain for the same backbone from fresh weights.",
+                    weights
+                );
+            }
+        }
+        std::fs::write(&paths.config, toml::to_string(&c)?)
+            .with_context(|| format!("cannot write {}", paths.config.display()))?;
+        c
+    };
+    Ok(config)
+}
+
+/// Runs (or resumes) training until the session holds `controller.iterations` transitions.
+pub fn train(opts: &TrainOptions) -> Result<()> {
+    let paths = SessionPaths::new(&opts.session)?;
+    let mut config = prepare_session(opts, &paths)?;
+    if opts.resume && opts.iterations > 0 {
+        // `--iterations` on resume raises (or keeps) the session's target.
+        config.controller.iterations = opts.iterations;
+        std::fs::write(&paths.config, toml::to_string(&config)?)?;
+    }
+    let target = config.controller.iterations;
+    let done = controller::episode::read_records(&paths.transitions)?.len() as u64;
+    if target > 0 && done >= target {
+        println!("session {} already holds {done} of {target} iterations", paths.dir.display());
+        return Ok(());
+    }
+    let mut run_config = config.clone();
+    run_config.controller.iterations = target.saturating_sub(done);
+    std::fs::write(&paths.run_config, toml::to_string(&run_config)?)?;
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let monitor = {
+        let stop = Arc::clone(&stop);
+        let paths_transitions = paths.transitions.clone();
+        let metrics = paths.metrics.clone();
+        let checkpoint = paths.dir.join("checkpoints/latest.json");
+        let show = opts.progress;
+        std::thread::spawn(move || monitor(&paths_transitions, &metrics, &checkpoint, target, show, &stop))
+    };
+    let sup = SupervisorOptions {
+        config_path: paths.run_config.clone(),
+        config: run_config,
+        external: vec![],
+        only: vec![],
+        bin_dir: supervisor::default_bin_dir()?,
+        log_dir: paths.logs.clone(),
+        primary: Some(ProcessKind::Controller),
+    };
+    let result = supervisor::run(&sup);
+    stop.store(true, Ordering::Relaxed);
+    let summary = monitor.join().map_err(|_| anyhow::anyhow!("progress monitor panicked"))??;
+    result?;
+    println!("{summary}");
+    Ok(())
+}
+
+/// Rolling grasp statistics over the last `window` attempts.
+#[derive(Debug, Clone, Default)]
+pub struct Rolling {
+    window: usize,
+    all: std::collections::VecDeque<bool>,
+    greedy: std::collections::VecDeque<bool>,
+}
+
+impl Rolling {
+    pub fn new(window: usize) -> Rolling {
+        Rolling {
+            window,
+            ..Default::default()
+        }
+    }
+
+    /// Counts one transition; invalid actions (nothing moved) are not grasp attempts.
+    pub fn push(&mut self, rec: &TransitionRecord) {
+        if rec.outcome & outcome::INVALID != 0 {
+            return;
+        }
+        let held = rec.outcome & outcome::HELD != 0;
+        push_window(&mut self.all, held, self.window);
+        if rec.outcome & outcome::EXPLORED == 0 {
+            push_window(&mut self.greedy, held, self.window);
+        }
+    }
+
+    /// Success over the window; before the window is full, scaled by n/window as the paper's
+    /// Fig. 3 does (so early luck does not read as a high rate).
+    pub fn success(&self) -> f64 {
+        scaled_rate(&self.all, self.window)
+    }
+
+    pub fn greedy_success(&self) -> f64 {
+        scaled_rate(&self.greedy, self.window)
+    }
+
+    /// Plain success rate of the greedy attempts in the window (not scaled).
+    pub fn greedy_rate(&self) -> Option<f64> {
+        (!self.greedy.is_empty()).then(|| self.greedy.iter().filter(|h| **h).count() as f64 / self.greedy.len() as f64)
+    }
+
+    pub fn attempts(&self) -> usize {
+        self.all.len()
+    }
+}
+
+fn push_window(q: &mut std::collections::VecDeque<bool>, v: bool, window: usize) {
+    if q.len() == window {
+        q.pop_front();
+    }
+    q.push_back(v);
+}
+
+fn scaled_rate(q: &std::collections::VecDeque<bool>, window: usize) -> f64 {
+    q.iter().filter(|h| **h).count() as f64 / window.max(1) as f64
+}
+
+fn last_loss(checkpoint_json: &Path) -> Option<f64> {
+    let text = std::fs::read_to_string(checkpoint_json).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    v.get("metrics")?.get("last_loss")?.as_f64()
+}
+
+/// Follows the transitions log: progress bar and metrics CSV. Returns a summary line.
+fn monitor(
+    transitions: &Path,
+    metrics_path: &Path,
+    checkpoint: &Path,
+    target: u64,
+    show: bool,
+    stop: &AtomicBool,
+) -> Result<String> {
+    let mut rolling = Rolling::new(200);
+    let mut offset = 0u64;
+    let mut partial = String::new();
+    let mut count = 0u64;
+    let new_metrics = !metrics_path.exists();
+    let mut metrics = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(metrics_path)
+        .with_context(|| format!("cannot open {}", metrics_path.display()))?;
+    if new_metrics {
+        writeln!(metrics, "iteration,reward,held,placed,explored,epsilon,rolling_success_200,rolling_greedy_success_200,loss,motion_time_s,stamp_ns")?;
+    }
+    // Rows already in the CSV (resume): do not write them again.
+    let rows_written = std::fs::read_to_string(metrics_path).map(|t| t.lines().count().saturating_sub(1) as u64).unwrap_or(0);
+    let bar = if show {
+        let b = indicatif::ProgressBar::new(target.max(1));
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} it | {msg} | {per_sec} | eta {eta}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        Some(b)
+    } else {
+        None
+    };
+    let started = Instant::now();
+    let mut first_count = None;
+    let mut last_epsilon = 0.0;
+    loop {
+        let finished = stop.load(Ordering::Relaxed);
+        if let Ok(mut f) = std::fs::File::open(transitions) {
+            f.seek(SeekFrom::Start(offset))?;
+            let mut reader = BufReader::new(f);
+            let mut line = String::new();
+            while reader.read_line(&mut line)? > 0 {
+                offset += line.len() as u64;
+                if !line.ends_with('\n') {
+                    partial.push_str(&line);
+                    line.clear();
+                    continue;
+                }
+                let full = std::mem::take(&mut partial) + &line;
+                line.clear();
+                let Ok(rec) = serde_json::from_str::<TransitionRecord>(full.trim()) else {
+                    continue;
+                };
+                rolling.push(&rec);
+                count += 1;
+                last_epsilon = rec.epsilon;
+                if count > rows_written {
+                    let loss = last_loss(checkpoint).map_or(String::new(), |l| format!("{l:.6}"));
+                    writeln!(
+                        metrics,
+                        "{},{},{},{},{},{:.4},{:.4},{:.4},{},{:.3},{}",
+                        rec.iteration,
+                        rec.reward,
+                        (rec.outcome & outcome::HELD != 0) as u8,
+                        (rec.outcome & outcome::PLACED != 0) as u8,
+                        (rec.outcome & outcome::EXPLORED != 0) as u8,
+                        rec.epsilon,
+                        rolling.success(),
+                        rolling.greedy_success(),
+                        loss,
+                        rec.motion_time_s,
+                        rec.stamp_ns
+                    )?;
+                }
+            }
+            metrics.flush()?;
+        }
+        first_count.get_or_insert(count);
+        if let Some(b) = &bar {
+            b.set_position(count.min(target.max(1)));
+            let loss = last_loss(checkpoint).map_or("-".into(), |l| format!("{l:.4}"));
+            b.set_message(format!(
+                "grasp {:.1}% (greedy {}) | ε {:.2} | loss {loss}",
+                100.0 * rolling.success(),
+                rolling.greedy_rate().map_or("-".into(), |r| format!("{:.1}%", 100.0 * r)),
+                last_epsilon
+            ));
+        }
+        if finished {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    if let Some(b) = bar {
+        b.finish();
+    }
+    let new = count - first_count.unwrap_or(0);
+    Ok(format!(
+        "{count} iterations in the session ({new} this run, {:.2} it/s); rolling grasp success over the last 200 attempts {:.1}%, greedy {}",
+        new as f64 / started.elapsed().as_secs_f64().max(1e-9),
+        100.0 * rolling.success(),
+        rolling.greedy_rate().map_or("-".into(), |r| format!("{:.1}%", 100.0 * r)),
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rec(outcome_bits: u32) -> TransitionRecord {
+        TransitionRecord {
+            iteration: 0,
+            frame_id_s: 0,
+            frame_id_s_next: 0,
+            rotation_index: 0,
+            row: 0,
+            col: 0,
+            reward: 0.0,
+            predicted_q: 0.0,
+            next_max_q: 0.0,
+            epsilon: 0.0,
+            outcome: outcome_bits,
+            flags: vec![],
+            target: None,
+            motion_time_s: 0.0,
+            stamp_ns: 0,
+        }
+    }
+
+    #[test]
+    fn rolling_success_is_scaled_before_the_window_fills() {
+        let mut r = Rolling::new(4);
+        r.push(&rec(outcome::HELD));
+        assert_eq!(r.success(), 0.25, "1 of 1 scaled by 1/4");
+        r.push(&rec(outcome::INVALID));
+        assert_eq!(r.attempts(), 1, "invalid actions are not attempts");
+        for _ in 0..3 {
+            r.push(&rec(outcome::EXPLORED));
+        }
+        assert_eq!(r.success(), 0.25);
+        r.push(&rec(outcome::HELD | outcome::PLACED));
+        assert_eq!(r.success(), 0.25, "the oldest success left the window");
+        assert_eq!(r.greedy_rate(), Some(1.0));
+    }
+
+    #[test]
+    fn session_prefix_is_a_valid_prefix() {
+        let p = session_prefix(Path::new("runs/my session!/"));
+        assert!(ipc_types::services::validate_prefix(&p).is_ok(), "{p}");
+        assert_eq!(session_prefix(Path::new("runs/a")), "tr-a");
+    }
+}
