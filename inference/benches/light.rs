@@ -7,7 +7,12 @@ use ipc_types::config::ModelConfig;
 
 fn heightmap() -> HeightmapData {
     let (rows, cols) = (224, 224);
-    let mut hm = HeightmapData { rows, cols, color: vec![90; rows * cols * 3], depth: vec![0.0; rows * cols] };
+    let mut hm = HeightmapData {
+        rows,
+        cols,
+        color: vec![90; rows * cols * 3],
+        depth: vec![0.0; rows * cols],
+    };
     for r in 80..120 {
         for c in 100..130 {
             hm.depth[r * cols + c] = 0.04;
@@ -23,12 +28,40 @@ fn bench(c: &mut Criterion) {
     let hm = heightmap();
     let mut g = c.benchmark_group("light");
     g.sample_size(10);
-    g.bench_function("infer_16_rotations_224", |b| b.iter(|| model.infer(hm.view()).unwrap()));
+    g.bench_function("infer_16_rotations_224", |b| {
+        b.iter(|| model.infer(hm.view()).unwrap())
+    });
     let mut opt = SgdMomentum::new(1e-4, 0.9, 2e-5);
     g.bench_function("train_step_224", |b| {
-        b.iter(|| model.train_step(&mut opt, hm.view(), 3, 100, 115, 1.0).unwrap())
+        b.iter(|| {
+            model
+                .train_step(&mut opt, hm.view(), 3, 100, 115, 1.0)
+                .unwrap()
+        })
     });
     g.finish();
+    // The paper's backbone through the same pipeline (rotation, our SGD): slow, so opt-in.
+    if std::env::var_os("QPICK_BENCH_DENSENET").is_some() {
+        let cfg = ModelConfig {
+            backbone: ipc_types::config::Backbone::Densenet121,
+            ..ModelConfig::default()
+        };
+        let model = QModel::new(&cfg, 224, 224).unwrap();
+        let mut g = c.benchmark_group("densenet121_model");
+        g.sample_size(10);
+        g.bench_function("infer_16_rotations_224", |b| {
+            b.iter(|| model.infer(hm.view()).unwrap())
+        });
+        let mut opt = SgdMomentum::new(1e-4, 0.9, 2e-5);
+        g.bench_function("train_step_224", |b| {
+            b.iter(|| {
+                model
+                    .train_step(&mut opt, hm.view(), 3, 100, 115, 1.0)
+                    .unwrap()
+            })
+        });
+        g.finish();
+    }
 }
 
 criterion_group!(benches, bench);

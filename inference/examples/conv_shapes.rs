@@ -10,7 +10,10 @@ fn time(name: &str, f: impl Fn() -> candle_core::Result<Tensor>) -> candle_core:
     for _ in 0..n {
         f()?;
     }
-    println!("{name}: {:.1} ms", t.elapsed().as_secs_f64() * 1e3 / n as f64);
+    println!(
+        "{name}: {:.1} ms",
+        t.elapsed().as_secs_f64() * 1e3 / n as f64
+    );
     Ok(())
 }
 
@@ -33,8 +36,12 @@ fn main() -> candle_core::Result<()> {
     let k1 = Tensor::randn(0f32, 1.0, (32, 32, 1, 1), &d)?;
     time("1x1 32->32 @28", || x28.conv2d(&k1, 0, 1, 1, 1))?;
     time("relu @56x16", || x56.relu())?;
-    time("bcast mul @56x16", || x56.broadcast_mul(&Tensor::ones((1, 16, 1, 1), candle_core::DType::F32, &d)?))?;
+    time("bcast mul @56x16", || {
+        x56.broadcast_mul(&Tensor::ones((1, 16, 1, 1), candle_core::DType::F32, &d)?)
+    })?;
     let q = Tensor::randn(0f32, 1.0, (16, 1, 28, 28), &d)?;
-    time("upsample x8", || inference::ops::upsample_bilinear(&q, 224, 224))?;
+    time("upsample x8", || {
+        inference::ops::upsample_bilinear(&q, 224, 224)
+    })?;
     Ok(())
 }

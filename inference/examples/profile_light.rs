@@ -6,7 +6,12 @@ use ipc_types::config::ModelConfig;
 
 fn main() -> anyhow::Result<()> {
     let model = QModel::new(&ModelConfig::default(), 224, 224)?;
-    let hm = inference::HeightmapData { rows: 224, cols: 224, color: vec![90; 224 * 224 * 3], depth: vec![0.01; 224 * 224] };
+    let hm = inference::HeightmapData {
+        rows: 224,
+        cols: 224,
+        color: vec![90; 224 * 224 * 3],
+        depth: vec![0.01; 224 * 224],
+    };
     let idx: Vec<usize> = (0..16).collect();
     for _ in 0..5 {
         let t0 = Instant::now();

@@ -46,11 +46,19 @@ pub struct CheckpointMeta {
 pub fn paths(stem: &Path) -> (PathBuf, PathBuf) {
     let s = stem.as_os_str().to_string_lossy();
     let s = s.strip_suffix(".safetensors").unwrap_or(&s).to_string();
-    (PathBuf::from(format!("{s}.safetensors")), PathBuf::from(format!("{s}.json")))
+    (
+        PathBuf::from(format!("{s}.safetensors")),
+        PathBuf::from(format!("{s}.json")),
+    )
 }
 
 /// Writes a checkpoint atomically (temporary files renamed into place, sidecar last).
-pub fn save(stem: &Path, model: &QModel, opt: &SgdMomentum, mut meta: CheckpointMeta) -> anyhow::Result<()> {
+pub fn save(
+    stem: &Path,
+    model: &QModel,
+    opt: &SgdMomentum,
+    mut meta: CheckpointMeta,
+) -> anyhow::Result<()> {
     let (st, js) = paths(stem);
     if let Some(dir) = st.parent() {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -64,10 +72,12 @@ pub fn save(stem: &Path, model: &QModel, opt: &SgdMomentum, mut meta: Checkpoint
     meta.momentum = opt.momentum;
     meta.weight_decay = opt.weight_decay;
     let tmp_st = st.with_extension("safetensors.tmp");
-    candle_core::safetensors::save(&tensors, &tmp_st).with_context(|| format!("writing {}", tmp_st.display()))?;
+    candle_core::safetensors::save(&tensors, &tmp_st)
+        .with_context(|| format!("writing {}", tmp_st.display()))?;
     std::fs::rename(&tmp_st, &st)?;
     let tmp_js = js.with_extension("json.tmp");
-    std::fs::write(&tmp_js, serde_json::to_vec_pretty(&meta)?).with_context(|| format!("writing {}", tmp_js.display()))?;
+    std::fs::write(&tmp_js, serde_json::to_vec_pretty(&meta)?)
+        .with_context(|| format!("writing {}", tmp_js.display()))?;
     std::fs::rename(&tmp_js, &js)?;
     Ok(())
 }
@@ -84,7 +94,9 @@ pub fn read_meta(stem: &Path) -> anyhow::Result<CheckpointMeta> {
 pub fn load(stem: &Path, model: &QModel, opt: &mut SgdMomentum) -> anyhow::Result<CheckpointMeta> {
     let meta = read_meta(stem)?;
     anyhow::ensure!(
-        meta.backbone == model.backbone && meta.num_rotations == model.num_rotations() && meta.use_depth == model.use_depth,
+        meta.backbone == model.backbone
+            && meta.num_rotations == model.num_rotations()
+            && meta.use_depth == model.use_depth,
         "checkpoint {} is {:?} with {} rotations (depth {}); the model is {:?} with {} (depth {})",
         stem.display(),
         meta.backbone,
@@ -95,15 +107,27 @@ pub fn load(stem: &Path, model: &QModel, opt: &mut SgdMomentum) -> anyhow::Resul
         model.use_depth
     );
     let (st, _) = paths(stem);
-    let tensors = candle_core::safetensors::load(&st, &Device::Cpu).with_context(|| format!("reading {}", st.display()))?;
+    let tensors = candle_core::safetensors::load(&st, &Device::Cpu)
+        .with_context(|| format!("reading {}", st.display()))?;
     for (name, var) in model.named_vars() {
-        let t = tensors.get(&name).with_context(|| format!("{}: no tensor `{name}`", st.display()))?;
-        anyhow::ensure!(t.dims() == var.dims(), "{}: `{name}` is {:?}, the model has {:?}", st.display(), t.dims(), var.dims());
+        let t = tensors
+            .get(&name)
+            .with_context(|| format!("{}: no tensor `{name}`", st.display()))?;
+        anyhow::ensure!(
+            t.dims() == var.dims(),
+            "{}: `{name}` is {:?}, the model has {:?}",
+            st.display(),
+            t.dims(),
+            var.dims()
+        );
         var.set(t)?;
     }
     opt.buffers = tensors
         .iter()
-        .filter_map(|(k, v)| k.strip_prefix(MOMENTUM_PREFIX).map(|n| (n.to_string(), v.clone())))
+        .filter_map(|(k, v)| {
+            k.strip_prefix(MOMENTUM_PREFIX)
+                .map(|n| (n.to_string(), v.clone()))
+        })
         .collect();
     opt.steps = meta.optimizer_steps;
     Ok(meta)

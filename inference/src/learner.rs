@@ -52,7 +52,11 @@ pub struct ReplayEntry {
 
 /// The training target of a transition (see the module docs).
 pub fn target_value(reward: f32, next_max_q: f32, gamma: f64) -> f32 {
-    let future = if reward > 0.0 && next_max_q.is_finite() { next_max_q } else { 0.0 };
+    let future = if reward > 0.0 && next_max_q.is_finite() {
+        next_max_q
+    } else {
+        0.0
+    };
     reward + gamma as f32 * future
 }
 
@@ -101,10 +105,20 @@ impl ReplayMemory {
     /// than `latest_reward` when there are any (else all the others). Sorted by ascending
     /// surprise (ties by iteration), so rank `n − 1` is the most surprising. Returns
     /// positions in `entries` (never iterations or positions in a sub-slice: VPG's off-by-one).
-    pub fn ranked_candidates(&self, exclude: Option<u64>, latest_reward: Option<f32>) -> Vec<usize> {
-        let others: Vec<usize> = (0..self.entries.len()).filter(|&i| Some(self.entries[i].iteration) != exclude).collect();
+    pub fn ranked_candidates(
+        &self,
+        exclude: Option<u64>,
+        latest_reward: Option<f32>,
+    ) -> Vec<usize> {
+        let others: Vec<usize> = (0..self.entries.len())
+            .filter(|&i| Some(self.entries[i].iteration) != exclude)
+            .collect();
         let mut pool: Vec<usize> = match latest_reward {
-            Some(r) => others.iter().copied().filter(|&i| self.entries[i].reward != r).collect(),
+            Some(r) => others
+                .iter()
+                .copied()
+                .filter(|&i| self.entries[i].reward != r)
+                .collect(),
             None => Vec::new(),
         };
         if pool.is_empty() {
@@ -112,13 +126,21 @@ impl ReplayMemory {
         }
         pool.sort_by(|&a, &b| {
             let (ea, eb) = (&self.entries[a], &self.entries[b]);
-            ea.surprise.total_cmp(&eb.surprise).then(ea.iteration.cmp(&eb.iteration))
+            ea.surprise
+                .total_cmp(&eb.surprise)
+                .then(ea.iteration.cmp(&eb.iteration))
         });
         pool
     }
 
     /// Draws one entry (its iteration) for replay; `None` when there is nothing else.
-    pub fn sample(&self, rng: &mut SplitMix64, exponent: f64, exclude: Option<u64>, latest_reward: Option<f32>) -> Option<u64> {
+    pub fn sample(
+        &self,
+        rng: &mut SplitMix64,
+        exponent: f64,
+        exclude: Option<u64>,
+        latest_reward: Option<f32>,
+    ) -> Option<u64> {
         let ranked = self.ranked_candidates(exclude, latest_reward);
         if ranked.is_empty() {
             return None;
@@ -155,7 +177,10 @@ pub fn quantise_depth(hm: &mut HeightmapData) {
 }
 
 fn heightmap_paths(dir: &Path, frame_id: u64) -> (PathBuf, PathBuf) {
-    (dir.join(format!("{frame_id:010}.color.png")), dir.join(format!("{frame_id:010}.depth.png")))
+    (
+        dir.join(format!("{frame_id:010}.color.png")),
+        dir.join(format!("{frame_id:010}.depth.png")),
+    )
 }
 
 /// Writes colour and depth PNGs of a (quantised) heightmap.
@@ -164,30 +189,50 @@ pub fn save_heightmap_png(dir: &Path, frame_id: u64, hm: &HeightmapData) -> anyh
     let (cp, dp) = heightmap_paths(dir, frame_id);
     let color = image::RgbImage::from_raw(hm.cols as u32, hm.rows as u32, hm.color.clone())
         .context("colour heightmap size")?;
-    color.save(&cp).with_context(|| format!("writing {}", cp.display()))?;
+    color
+        .save(&cp)
+        .with_context(|| format!("writing {}", cp.display()))?;
     let levels: Vec<u16> = hm
         .depth
         .iter()
         .map(|d| (d / DEPTH_PNG_UNIT_M).round().clamp(0.0, u16::MAX as f32) as u16)
         .collect();
-    let depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(hm.cols as u32, hm.rows as u32, levels)
-        .context("depth heightmap size")?;
-    depth.save(&dp).with_context(|| format!("writing {}", dp.display()))?;
+    let depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(
+        hm.cols as u32,
+        hm.rows as u32,
+        levels,
+    )
+    .context("depth heightmap size")?;
+    depth
+        .save(&dp)
+        .with_context(|| format!("writing {}", dp.display()))?;
     Ok(())
 }
 
 /// Reads a heightmap written by [`save_heightmap_png`].
 pub fn load_heightmap_png(dir: &Path, frame_id: u64) -> anyhow::Result<HeightmapData> {
     let (cp, dp) = heightmap_paths(dir, frame_id);
-    let color = image::open(&cp).with_context(|| format!("reading {}", cp.display()))?.to_rgb8();
-    let depth = image::open(&dp).with_context(|| format!("reading {}", dp.display()))?.to_luma16();
-    anyhow::ensure!(color.dimensions() == depth.dimensions(), "{}: colour and depth sizes differ", cp.display());
+    let color = image::open(&cp)
+        .with_context(|| format!("reading {}", cp.display()))?
+        .to_rgb8();
+    let depth = image::open(&dp)
+        .with_context(|| format!("reading {}", dp.display()))?
+        .to_luma16();
+    anyhow::ensure!(
+        color.dimensions() == depth.dimensions(),
+        "{}: colour and depth sizes differ",
+        cp.display()
+    );
     let (cols, rows) = (color.width() as usize, color.height() as usize);
     Ok(HeightmapData {
         rows,
         cols,
         color: color.into_raw(),
-        depth: depth.into_raw().into_iter().map(|l| l as f32 * DEPTH_PNG_UNIT_M).collect(),
+        depth: depth
+            .into_raw()
+            .into_iter()
+            .map(|l| l as f32 * DEPTH_PNG_UNIT_M)
+            .collect(),
     })
 }
 
@@ -226,12 +271,16 @@ pub struct Learner {
 impl Learner {
     /// Opens the learner; with a session directory, resumes from its latest checkpoint and
     /// transitions log (loading the weights into `model`).
-    pub fn open(config: &LearningConfig, model: &QModel, run_config: serde_json::Value) -> anyhow::Result<Learner> {
+    pub fn open(
+        config: &LearningConfig,
+        model: &QModel,
+        run_config: serde_json::Value,
+    ) -> anyhow::Result<Learner> {
         let mut learner = Learner {
             config: config.clone(),
             optimizer: SgdMomentum::new(config.learning_rate, config.momentum, config.weight_decay),
             memory: ReplayMemory::default(),
-            rng: SplitMix64(0x5EED_0F_1EA2),
+            rng: SplitMix64(0x005E_ED0F_1EA2),
             session: (!config.session_dir.is_empty()).then(|| PathBuf::from(&config.session_dir)),
             log: None,
             cache: HashMap::new(),
@@ -248,9 +297,14 @@ impl Learner {
             let latest = dir.join("checkpoints").join("latest");
             if checkpoint::paths(&latest).1.exists() {
                 let meta = checkpoint::load(&latest, model, &mut learner.optimizer)?;
-                learner.state = serde_json::from_value(meta.learner).context("learner state in the latest checkpoint")?;
+                learner.state = serde_json::from_value(meta.learner)
+                    .context("learner state in the latest checkpoint")?;
                 learner.rng = SplitMix64(learner.state.rng);
-                tracing::info!(iteration = meta.iteration, "learner resumed from {}", latest.display());
+                tracing::info!(
+                    iteration = meta.iteration,
+                    "learner resumed from {}",
+                    latest.display()
+                );
             }
             let log_path = dir.join("learner").join("transitions.jsonl");
             if log_path.exists() {
@@ -282,7 +336,12 @@ impl Learner {
                     None => learner.pending.push_back(e.iteration),
                 }
             }
-            learner.log = Some(std::fs::OpenOptions::new().create(true).append(true).open(&log_path)?);
+            learner.log = Some(
+                std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(&log_path)?,
+            );
         }
         Ok(learner)
     }
@@ -300,7 +359,11 @@ impl Learner {
 
     /// Keeps a heightmap (quantised as its PNG) for the transitions that will refer to it,
     /// writing it into the session.
-    pub fn observe_heightmap(&mut self, frame_id: u64, mut hm: HeightmapData) -> anyhow::Result<()> {
+    pub fn observe_heightmap(
+        &mut self,
+        frame_id: u64,
+        mut hm: HeightmapData,
+    ) -> anyhow::Result<()> {
         quantise_depth(&mut hm);
         if let Some(dir) = &self.session {
             save_heightmap_png(&dir.join("heightmaps"), frame_id, &hm)?;
@@ -342,7 +405,8 @@ impl Learner {
             label: target_value(t.reward, t.next_max_q, self.config.gamma),
             outcome: t.outcome,
             epsilon: t.epsilon,
-            surprise: (t.predicted_q - target_value(t.reward, t.next_max_q, self.config.gamma)).abs(),
+            surprise: (t.predicted_q - target_value(t.reward, t.next_max_q, self.config.gamma))
+                .abs(),
         };
         if let Some(log) = &mut self.log {
             let mut line = serde_json::to_vec(&e)?;
@@ -375,10 +439,21 @@ impl Learner {
             return Ok(None);
         };
         let Some(hm) = self.heightmap(e.frame_id_s) else {
-            tracing::warn!(iteration, frame = e.frame_id_s, "no heightmap for the transition; not trained");
+            tracing::warn!(
+                iteration,
+                frame = e.frame_id_s,
+                "no heightmap for the transition; not trained"
+            );
             return Ok(None);
         };
-        let step = model.train_step(&mut self.optimizer, hm.view(), e.rotation as usize, e.row as usize, e.col as usize, e.label)?;
+        let step = model.train_step(
+            &mut self.optimizer,
+            hm.view(),
+            e.rotation as usize,
+            e.row as usize,
+            e.col as usize,
+            e.label,
+        )?;
         if let Some(m) = self.memory.get_mut(iteration) {
             m.surprise = (step.predicted - e.label).abs();
         }
@@ -396,7 +471,12 @@ impl Learner {
         self.update(model, iteration)?;
         let latest_reward = self.memory.get_mut(iteration).map(|e| e.reward);
         for _ in 0..self.config.replay_updates_per_iteration {
-            if let Some(it) = self.memory.sample(&mut self.rng, self.config.replay_bias_exponent, Some(iteration), latest_reward) {
+            if let Some(it) = self.memory.sample(
+                &mut self.rng,
+                self.config.replay_bias_exponent,
+                Some(iteration),
+                latest_reward,
+            ) {
                 self.update(model, it)?;
             }
         }
@@ -410,7 +490,12 @@ impl Learner {
         let Some(dir) = &self.session else {
             return Ok(());
         };
-        self.state.surprise = self.memory.entries.iter().map(|e| (e.iteration, e.surprise)).collect();
+        self.state.surprise = self
+            .memory
+            .entries
+            .iter()
+            .map(|e| (e.iteration, e.surprise))
+            .collect();
         self.state.untrained = self.pending.iter().copied().collect();
         let mut meta = checkpoint::meta_for(model, iteration + 1);
         meta.config = self.run_config.clone();
@@ -422,8 +507,13 @@ impl Learner {
         });
         let ck = dir.join("checkpoints");
         checkpoint::save(&ck.join("latest"), model, &self.optimizer, meta.clone())?;
-        if (iteration + 1) % self.config.checkpoint_every.max(1) as u64 == 0 {
-            checkpoint::save(&ck.join(format!("iter_{:06}", iteration + 1)), model, &self.optimizer, meta)?;
+        if (iteration + 1).is_multiple_of(self.config.checkpoint_every.max(1) as u64) {
+            checkpoint::save(
+                &ck.join(format!("iter_{:06}", iteration + 1)),
+                model,
+                &self.optimizer,
+                meta,
+            )?;
         }
         Ok(())
     }

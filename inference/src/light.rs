@@ -29,7 +29,11 @@ pub struct LightSize {
 
 impl Default for LightSize {
     fn default() -> Self {
-        Self { c1: 16, c2: 32, c3: 32 }
+        Self {
+            c1: 16,
+            c2: 32,
+            c3: 32,
+        }
     }
 }
 
@@ -37,11 +41,31 @@ impl Default for LightSize {
 pub const LIGHT_STRIDE: usize = 8;
 
 fn bn(c: usize, vb: VarBuilder) -> Result<BatchNorm> {
-    batch_norm(c, BatchNormConfig { eps: 1e-5, remove_mean: true, affine: true, momentum: 0.1 }, vb)
+    batch_norm(
+        c,
+        BatchNormConfig {
+            eps: 1e-5,
+            remove_mean: true,
+            affine: true,
+            momentum: 0.1,
+        },
+        vb,
+    )
 }
 
-fn conv(cin: usize, cout: usize, k: usize, stride: usize, pad: usize, vb: VarBuilder) -> Result<Conv2d> {
-    let cfg = Conv2dConfig { padding: pad, stride, ..Default::default() };
+fn conv(
+    cin: usize,
+    cout: usize,
+    k: usize,
+    stride: usize,
+    pad: usize,
+    vb: VarBuilder,
+) -> Result<Conv2d> {
+    let cfg = Conv2dConfig {
+        padding: pad,
+        stride,
+        ..Default::default()
+    };
     conv2d(cin, cout, k, cfg, vb)
 }
 
@@ -51,8 +75,18 @@ struct ConvBn {
 }
 
 impl ConvBn {
-    fn new(cin: usize, cout: usize, k: usize, stride: usize, pad: usize, vb: VarBuilder) -> Result<Self> {
-        Ok(Self { conv: conv(cin, cout, k, stride, pad, vb.pp("conv"))?, bn: bn(cout, vb.pp("bn"))? })
+    fn new(
+        cin: usize,
+        cout: usize,
+        k: usize,
+        stride: usize,
+        pad: usize,
+        vb: VarBuilder,
+    ) -> Result<Self> {
+        Ok(Self {
+            conv: conv(cin, cout, k, stride, pad, vb.pp("conv"))?,
+            bn: bn(cout, vb.pp("bn"))?,
+        })
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
@@ -67,7 +101,10 @@ struct Residual {
 
 impl Residual {
     fn new(c: usize, vb: VarBuilder) -> Result<Self> {
-        Ok(Self { a: ConvBn::new(c, c, 3, 1, 1, vb.pp("a"))?, b: ConvBn::new(c, c, 3, 1, 1, vb.pp("b"))? })
+        Ok(Self {
+            a: ConvBn::new(c, c, 3, 1, 1, vb.pp("a"))?,
+            b: ConvBn::new(c, c, 3, 1, 1, vb.pp("b"))?,
+        })
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
@@ -84,7 +121,11 @@ pub fn patchify_conv(x: &Tensor, conv: &Conv2d) -> Result<Tensor> {
     let weight = conv.weight();
     let (cout, cin, k, _) = weight.dims4()?;
     if cin != c || h % k != 0 || w % k != 0 {
-        candle_core::bail!("patchify_conv: input {:?} vs kernel {:?}", x.dims(), weight.dims());
+        candle_core::bail!(
+            "patchify_conv: input {:?} vs kernel {:?}",
+            x.dims(),
+            weight.dims()
+        );
     }
     let (oh, ow) = (h / k, w / k);
     let patches = x
@@ -96,7 +137,9 @@ pub fn patchify_conv(x: &Tensor, conv: &Conv2d) -> Result<Tensor> {
     if let Some(bias) = conv.bias() {
         y = y.broadcast_add(bias)?;
     }
-    y.reshape((b, oh, ow, cout))?.permute((0, 3, 1, 2))?.contiguous()
+    y.reshape((b, oh, ow, cout))?
+        .permute((0, 3, 1, 2))?
+        .contiguous()
 }
 
 /// The light Q-network (see the module docs).
@@ -126,9 +169,14 @@ impl LightQNet {
 impl QNetwork for LightQNet {
     fn forward(&self, input: &Tensor, train: bool) -> Result<Tensor> {
         let (_, _, h, w) = input.dims4()?;
-        let (ph, pw) = (h.div_ceil(LIGHT_STRIDE) * LIGHT_STRIDE, w.div_ceil(LIGHT_STRIDE) * LIGHT_STRIDE);
+        let (ph, pw) = (
+            h.div_ceil(LIGHT_STRIDE) * LIGHT_STRIDE,
+            w.div_ceil(LIGHT_STRIDE) * LIGHT_STRIDE,
+        );
         let x = if (ph, pw) != (h, w) {
-            input.pad_with_zeros(2, 0, ph - h)?.pad_with_zeros(3, 0, pw - w)?
+            input
+                .pad_with_zeros(2, 0, ph - h)?
+                .pad_with_zeros(3, 0, pw - w)?
         } else {
             input.clone()
         };
@@ -163,7 +211,14 @@ mod tests {
         let a = patchify_conv(&x, &c).unwrap();
         let b = c.forward(&x).unwrap();
         assert_eq!(a.dims(), b.dims());
-        let d = (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        let d = (a - b)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
         assert!(d < 1e-4, "{d}");
     }
 

@@ -33,7 +33,12 @@ pub struct HeightmapData {
 
 impl HeightmapData {
     pub fn view(&self) -> HeightmapRef<'_> {
-        HeightmapRef { rows: self.rows, cols: self.cols, color: &self.color, depth: &self.depth }
+        HeightmapRef {
+            rows: self.rows,
+            cols: self.cols,
+            color: &self.color,
+            depth: &self.depth,
+        }
     }
 }
 
@@ -127,7 +132,12 @@ impl QModel {
         let model = Self {
             varmap,
             net,
-            rotations: Rotations::new(config.num_rotations as usize, config.rotation_span_deg, rows, cols),
+            rotations: Rotations::new(
+                config.num_rotations as usize,
+                config.rotation_span_deg,
+                rows,
+                cols,
+            ),
             backbone: config.backbone,
             use_depth: config.use_depth,
         };
@@ -182,15 +192,28 @@ impl QModel {
             }
         }
         for (k, &d) in hm.depth.iter().take(n).enumerate() {
-            planes[3 * n + k] = if self.use_depth { normalise_depth(d) } else { 0.0 };
+            planes[3 * n + k] = if self.use_depth {
+                normalise_depth(d)
+            } else {
+                0.0
+            };
         }
         planes
     }
 
     /// Normalised value of an empty cell per channel (what lies outside the rotated view).
     fn fill_values(&self) -> [f32; 4] {
-        let d = if self.use_depth { normalise_depth(0.0) } else { 0.0 };
-        [normalise_color(0, 0), normalise_color(0, 1), normalise_color(0, 2), d]
+        let d = if self.use_depth {
+            normalise_depth(0.0)
+        } else {
+            0.0
+        };
+        [
+            normalise_color(0, 0),
+            normalise_color(0, 1),
+            normalise_color(0, 2),
+            d,
+        ]
     }
 
     /// The rotated input batch `(len, 4, rows, cols)` for the given rotation indices.
@@ -200,7 +223,8 @@ impl QModel {
         let mut data = vec![0f32; indices.len() * per];
         let fill = self.fill_values();
         for (b, &i) in indices.iter().enumerate() {
-            self.rotations.rotate_input(i, planes, 4, &fill, &mut data[b * per..(b + 1) * per]);
+            self.rotations
+                .rotate_input(i, planes, 4, &fill, &mut data[b * per..(b + 1) * per]);
         }
         Tensor::from_vec(data, (indices.len(), 4, rows, cols), &Device::Cpu)
     }
@@ -234,14 +258,30 @@ impl QModel {
         let n = hm.rows * hm.cols;
         let mut values = vec![0f32; r * n];
         for i in 0..r {
-            self.rotations.unrotate_map(i, &out[i * n..(i + 1) * n], &mut values[i * n..(i + 1) * n]);
+            self.rotations.unrotate_map(
+                i,
+                &out[i * n..(i + 1) * n],
+                &mut values[i * n..(i + 1) * n],
+            );
         }
-        Ok(QMaps { num_rotations: r, rows: hm.rows, cols: hm.cols, values })
+        Ok(QMaps {
+            num_rotations: r,
+            rows: hm.rows,
+            cols: hm.cols,
+            values,
+        })
     }
 
     /// The differentiable Q at heightmap pixel (row, col) for rotation `rotation` and, with
     /// 360° coverage, its twin (ψ + 180°): a tensor of shape `(k,)`, k = 1 or 2.
-    pub fn q_at(&self, hm: HeightmapRef, rotation: usize, row: usize, col: usize, train: bool) -> anyhow::Result<Tensor> {
+    pub fn q_at(
+        &self,
+        hm: HeightmapRef,
+        rotation: usize,
+        row: usize,
+        col: usize,
+        train: bool,
+    ) -> anyhow::Result<Tensor> {
         self.check_size(&hm)?;
         let mut indices = vec![rotation];
         if let Some(t) = self.rotations.twin(rotation) {
@@ -252,10 +292,9 @@ impl QModel {
         let out = self.forward(&batch, train)?;
         let mut qs = Vec::new();
         for (b, &i) in indices.iter().enumerate() {
-            let taps = self
-                .rotations
-                .taps_for_pixel(i, row, col)
-                .ok_or_else(|| anyhow::anyhow!("pixel ({row}, {col}) is outside the view of rotation {i}"))?;
+            let taps = self.rotations.taps_for_pixel(i, row, col).ok_or_else(|| {
+                anyhow::anyhow!("pixel ({row}, {col}) is outside the view of rotation {i}")
+            })?;
             qs.push(sample_taps(&out.get(b)?, &taps)?);
         }
         Ok(Tensor::cat(&qs, 0)?)
@@ -277,12 +316,18 @@ impl QModel {
         let loss = huber_loss(&q, target)?;
         let grads = loss.backward()?;
         opt.step(&self.named_vars(), &grads)?;
-        Ok(StepResult { loss: loss.to_dtype(DType::F32)?.to_scalar::<f32>()?, predicted })
+        Ok(StepResult {
+            loss: loss.to_dtype(DType::F32)?.to_scalar::<f32>()?,
+            predicted,
+        })
     }
 
     /// All variable values by name (for checkpoints and comparisons).
     pub fn tensors(&self) -> HashMap<String, Tensor> {
-        self.named_vars().into_iter().map(|(k, v)| (k, v.as_tensor().clone())).collect()
+        self.named_vars()
+            .into_iter()
+            .map(|(k, v)| (k, v.as_tensor().clone()))
+            .collect()
     }
 }
 

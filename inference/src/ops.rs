@@ -33,9 +33,7 @@ pub fn upsample_bilinear(x: &Tensor, out_h: usize, out_w: usize) -> Result<Tenso
     // Along height: (out_h, h) · (h, out_w) for each of B·C maps.
     let xw = xw.reshape((b * c, h, out_w))?;
     let a_h = a_h.unsqueeze(0)?.broadcast_as((b * c, out_h, h))?;
-    a_h.contiguous()?
-        .matmul(&xw)?
-        .reshape((b, c, out_h, out_w))
+    a_h.contiguous()?.matmul(&xw)?.reshape((b, c, out_h, out_w))
 }
 
 /// The 4 neighbours and weights of bilinear sampling at fractional (row, col) in an
@@ -103,7 +101,9 @@ mod tests {
         let mut s = seed;
         (0..n)
             .map(|_| {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 ((s >> 33) as f64 / (1u64 << 31) as f64) - 0.5
             })
             .collect()
@@ -113,17 +113,30 @@ mod tests {
     fn check_grad(f: impl Fn(&Tensor) -> Result<Tensor>, shape: &[usize]) {
         let n: usize = shape.iter().product();
         let x0 = det_values(n, 3);
-        let var = Var::from_tensor(&Tensor::from_vec(x0.clone(), shape, &Device::Cpu).unwrap()).unwrap();
+        let var =
+            Var::from_tensor(&Tensor::from_vec(x0.clone(), shape, &Device::Cpu).unwrap()).unwrap();
         let y = f(var.as_tensor()).unwrap();
         // A fixed random projection turns the output into a scalar.
-        let proj = Tensor::from_vec(det_values(y.elem_count(), 9), y.shape(), &Device::Cpu).unwrap();
+        let proj =
+            Tensor::from_vec(det_values(y.elem_count(), 9), y.shape(), &Device::Cpu).unwrap();
         let loss = (y * &proj).unwrap().sum_all().unwrap();
         let grads = loss.backward().unwrap();
-        let g = grads.get(&var).expect("gradient exists").flatten_all().unwrap().to_vec1::<f64>().unwrap();
+        let g = grads
+            .get(&var)
+            .expect("gradient exists")
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f64>()
+            .unwrap();
         let h = 1e-6;
         let eval = |x: &[f64]| -> f64 {
             let t = Tensor::from_vec(x.to_vec(), shape, &Device::Cpu).unwrap();
-            (f(&t).unwrap() * &proj).unwrap().sum_all().unwrap().to_scalar::<f64>().unwrap()
+            (f(&t).unwrap() * &proj)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar::<f64>()
+                .unwrap()
         };
         for i in 0..n {
             let mut xp = x0.clone();
@@ -131,7 +144,11 @@ mod tests {
             let mut xm = x0.clone();
             xm[i] -= h;
             let fd = (eval(&xp) - eval(&xm)) / (2.0 * h);
-            assert!((fd - g[i]).abs() < 1e-6 * (1.0 + fd.abs()), "element {i}: fd {fd} vs backward {}", g[i]);
+            assert!(
+                (fd - g[i]).abs() < 1e-6 * (1.0 + fd.abs()),
+                "element {i}: fd {fd} vs backward {}",
+                g[i]
+            );
         }
     }
 
@@ -156,7 +173,14 @@ mod tests {
             .unwrap();
         let ours = upsample_bilinear(&x, 40, 56).unwrap();
         let theirs = x.upsample_bilinear2d(40, 56, false).unwrap();
-        let d = (ours - theirs).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        let d = (ours - theirs)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
         assert!(d < 1e-5, "max difference {d}");
     }
 
@@ -178,7 +202,10 @@ mod tests {
         for (p, t, want) in [(0.3f64, 0.8f32, 0.125f64), (3.0, 0.5, 2.0)] {
             let l = huber_loss(&Tensor::new(&[p], &Device::Cpu).unwrap(), t).unwrap();
             let got = l.to_scalar::<f64>().unwrap();
-            assert!((got - want).abs() < 1e-6, "loss({p}, {t}) = {got}, want {want}");
+            assert!(
+                (got - want).abs() < 1e-6,
+                "loss({p}, {t}) = {got}, want {want}"
+            );
         }
         check_grad(|x| huber_loss(x, 0.1).map(|l| l.reshape(1).unwrap()), &[3]);
     }

@@ -21,7 +21,13 @@ pub struct SgdMomentum {
 
 impl SgdMomentum {
     pub fn new(learning_rate: f64, momentum: f64, weight_decay: f64) -> Self {
-        Self { learning_rate, momentum, weight_decay, buffers: HashMap::new(), steps: 0 }
+        Self {
+            learning_rate,
+            momentum,
+            weight_decay,
+            buffers: HashMap::new(),
+            steps: 0,
+        }
     }
 
     /// Updates every named variable that has a gradient (BatchNorm statistics are skipped).
@@ -34,7 +40,11 @@ impl SgdMomentum {
                 continue;
             };
             let w = var.as_tensor();
-            let g = if self.weight_decay != 0.0 { (grad + (w * self.weight_decay)?)? } else { grad.clone() };
+            let g = if self.weight_decay != 0.0 {
+                (grad + (w * self.weight_decay)?)?
+            } else {
+                grad.clone()
+            };
             let buf = match self.buffers.get(name) {
                 Some(b) if self.momentum != 0.0 => ((b * self.momentum)? + &g)?,
                 _ => g,

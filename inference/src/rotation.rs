@@ -81,13 +81,20 @@ impl Rotations {
     /// The rotation whose grasp is the same for a parallel-jaw gripper (ψ + 180°), when the
     /// rotations cover 360° with an even count.
     pub fn twin(&self, i: usize) -> Option<usize> {
-        (self.span_deg == 360.0 && self.num_rotations % 2 == 0)
+        (self.span_deg == 360.0 && self.num_rotations.is_multiple_of(2))
             .then(|| (i + self.num_rotations / 2) % self.num_rotations)
     }
 
     /// Rotates `channels` planes of `rows · cols` (channel-major) into rotation `i`, writing
     /// into `out` (same size). Points outside the heightmap read `fill[channel]`.
-    pub fn rotate_input(&self, i: usize, planes: &[f32], channels: usize, fill: &[f32], out: &mut [f32]) {
+    pub fn rotate_input(
+        &self,
+        i: usize,
+        planes: &[f32],
+        channels: usize,
+        fill: &[f32],
+        out: &mut [f32],
+    ) {
         let n = self.rows * self.cols;
         for ch in 0..channels {
             let src = &planes[ch * n..(ch + 1) * n];
@@ -169,11 +176,17 @@ mod tests {
         let mut out = vec![0f32; rows * cols];
         rot.rotate_input(0, &depth, 1, &[0.0], &mut out);
         let (r_ext, c_ext) = extent(&out);
-        assert!(r_ext > 30 && c_ext < 6, "rotation 0: closing along x crosses the bar");
+        assert!(
+            r_ext > 30 && c_ext < 6,
+            "rotation 0: closing along x crosses the bar"
+        );
         // Rotation 8 = 90°: closing along world y, i.e. along the bar.
         rot.rotate_input(8, &depth, 1, &[0.0], &mut out);
         let (r_ext, c_ext) = extent(&out);
-        assert!(c_ext > 30 && r_ext < 6, "rotation 8: the bar lies along the closing direction");
+        assert!(
+            c_ext > 30 && r_ext < 6,
+            "rotation 8: the bar lies along the closing direction"
+        );
     }
 
     #[test]
@@ -195,9 +208,17 @@ mod tests {
                 .unwrap()
                 .0;
             let (br, bc) = (best / cols, best % cols);
-            assert!(br.abs_diff(r) <= 1 && bc.abs_diff(c) <= 1, "({r},{c}) came back at ({br},{bc})");
+            assert!(
+                br.abs_diff(r) <= 1 && bc.abs_diff(c) <= 1,
+                "({r},{c}) came back at ({br},{bc})"
+            );
             // And the bright spot really moved in the rotated view (not an identity map).
-            let moved = rotated.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0;
+            let moved = rotated
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.total_cmp(b.1))
+                .unwrap()
+                .0;
             if (r, c) != (112, 112) {
                 assert_ne!(moved, r * cols + c);
             }

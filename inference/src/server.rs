@@ -7,7 +7,9 @@ use anyhow::Context;
 use iceoryx2::prelude::*;
 use ipc_types::config::{Backbone, Config};
 use ipc_types::conventions::{pixel_to_world, rotation_to_yaw};
-use ipc_types::messages::{HeightmapHeader, ProcessKind, ProposalHeader, Transition, TransitionAck};
+use ipc_types::messages::{
+    HeightmapHeader, ProcessKind, ProposalHeader, Transition, TransitionAck,
+};
 use ipc_types::services;
 use ipc_types::time::monotonic_ns;
 use ipc_types::transport::{bytes_as_f32, f32_as_bytes, write_bytes, Bus, TransportError};
@@ -30,40 +32,82 @@ impl InferenceNode {
     /// (which resumes from the session's latest checkpoint if there is one).
     pub fn new(config: &Config) -> anyhow::Result<Self> {
         let ws = &config.workspace.bounds;
-        let (rows, cols) = (ws.rows(config.workspace.cell_m), ws.cols(config.workspace.cell_m));
+        let (rows, cols) = (
+            ws.rows(config.workspace.cell_m),
+            ws.cols(config.workspace.cell_m),
+        );
         let model = QModel::new(&config.model, rows, cols)?;
-        if config.model.backbone == Backbone::Densenet121 && !config.model.pretrained_weights.is_empty() {
-            let report = crate::densenet::load_pretrained(&model.varmap, std::path::Path::new(&config.model.pretrained_weights))?;
-            tracing::info!(loaded = report.loaded.len(), missing = report.missing.len(), "pretrained weights loaded");
+        if config.model.backbone == Backbone::Densenet121
+            && !config.model.pretrained_weights.is_empty()
+        {
+            let report = crate::densenet::load_pretrained(
+                &model.varmap,
+                std::path::Path::new(&config.model.pretrained_weights),
+            )?;
+            tracing::info!(
+                loaded = report.loaded.len(),
+                missing = report.missing.len(),
+                "pretrained weights loaded"
+            );
         }
         if !config.model.checkpoint.is_empty() {
             let mut scratch = SgdMomentum::new(0.0, 0.0, 0.0);
-            let meta = checkpoint::load(std::path::Path::new(&config.model.checkpoint), &model, &mut scratch)
-                .with_context(|| format!("loading model.checkpoint {}", config.model.checkpoint))?;
-            tracing::info!(iteration = meta.iteration, "loaded checkpoint {}", config.model.checkpoint);
+            let meta = checkpoint::load(
+                std::path::Path::new(&config.model.checkpoint),
+                &model,
+                &mut scratch,
+            )
+            .with_context(|| format!("loading model.checkpoint {}", config.model.checkpoint))?;
+            tracing::info!(
+                iteration = meta.iteration,
+                "loaded checkpoint {}",
+                config.model.checkpoint
+            );
         }
         let learner = if config.learning.enabled {
-            let run_config = serde_json::json!({ "model": config.model, "learning": config.learning });
+            let run_config =
+                serde_json::json!({ "model": config.model, "learning": config.learning });
             Some(Learner::open(&config.learning, &model, run_config)?)
         } else {
             None
         };
         tracing::info!(backbone = ?config.model.backbone, parameters = model.num_parameters(), rotations = model.num_rotations(), "model ready");
-        Ok(Self { model, learner, qmaps: QMaps { num_rotations: 0, rows: 0, cols: 0, values: Vec::new() } })
+        Ok(Self {
+            model,
+            learner,
+            qmaps: QMaps {
+                num_rotations: 0,
+                rows: 0,
+                cols: 0,
+                values: Vec::new(),
+            },
+        })
     }
 
     /// Runs the network on one heightmap message; returns the proposal header (stamps copied,
     /// `qmaps_published_ns` not yet set) and the Q-maps (the payload).
-    pub fn handle_heightmap(&mut self, header: &HeightmapHeader, payload: &[u8]) -> anyhow::Result<(ProposalHeader, &QMaps)> {
+    pub fn handle_heightmap(
+        &mut self,
+        header: &HeightmapHeader,
+        payload: &[u8],
+    ) -> anyhow::Result<(ProposalHeader, &QMaps)> {
         let layout = header.validate(payload.len())?;
         let color = payload[..layout.rows * layout.cols * 3].to_vec();
         let depth: Vec<f32> = bytes_as_f32(&payload[layout.depth_offset..layout.total_len])?
             .iter()
             .map(|d| if d.is_finite() { d.max(0.0) } else { 0.0 })
             .collect();
-        let hm = HeightmapData { rows: layout.rows, cols: layout.cols, color, depth };
+        let hm = HeightmapData {
+            rows: layout.rows,
+            cols: layout.cols,
+            color,
+            depth,
+        };
         self.qmaps = self.model.infer(hm.view())?;
-        let (rotation, row, col, q) = self.qmaps.best().context("no valid pixel in any rotation")?;
+        let (rotation, row, col, q) = self
+            .qmaps
+            .best()
+            .context("no valid pixel in any rotation")?;
         let r = self.model.num_rotations();
         let span = self.model.rotations.span_deg;
         let (x, y) = pixel_to_world(&header.workspace, header.cell_m, row, col);
@@ -131,7 +175,10 @@ pub fn publish_proposal(
 /// SIGINT/SIGTERM or `stop`. Training runs between messages, heightmaps first, so it overlaps
 /// the arm's motion: the transition of iteration k arrives after the proposal of k + 1.
 pub fn serve(bus: &Bus, config: &Config, stop: &AtomicBool) -> anyhow::Result<()> {
-    let heartbeat = bus.start_heartbeat(ProcessKind::Inference, Duration::from_millis(config.supervisor.heartbeat_period_ms))?;
+    let heartbeat = bus.start_heartbeat(
+        ProcessKind::Inference,
+        Duration::from_millis(config.supervisor.heartbeat_period_ms),
+    )?;
     let mut node = InferenceNode::new(config)?;
     let r = node.model.num_rotations();
     let (rows, cols) = (node.model.rotations.rows, node.model.rotations.cols);
@@ -226,7 +273,9 @@ impl Args {
             match a.as_str() {
                 "--config" => out.config = Some(it.next().context("--config needs a path")?.into()),
                 "--prefix" => out.prefix = Some(it.next().context("--prefix needs a value")?),
-                other => anyhow::bail!("unknown argument {other:?}; usage: inference --config <path> [--prefix <p>]"),
+                other => anyhow::bail!(
+                    "unknown argument {other:?}; usage: inference --config <path> [--prefix <p>]"
+                ),
             }
         }
         Ok(out)

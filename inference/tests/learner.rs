@@ -1,6 +1,6 @@
 use inference::learner::{
-    load_heightmap_png, power_law_rank, quantise_depth, save_heightmap_png, target_value, Learner, ReplayEntry,
-    ReplayMemory,
+    load_heightmap_png, power_law_rank, quantise_depth, save_heightmap_png, target_value, Learner,
+    ReplayEntry, ReplayMemory,
 };
 use inference::model::SplitMix64;
 use inference::{HeightmapData, QModel};
@@ -39,7 +39,9 @@ fn power_law_rank_covers_the_range_and_prefers_the_top() {
     // Density a·x^(a−1) with a = 2: P(x > ½) = 3/4.
     let mut rng = SplitMix64(1);
     let n = 20_000;
-    let top_half = (0..n).filter(|_| power_law_rank(101, rng.next_f64(), 2.0) > 50).count();
+    let top_half = (0..n)
+        .filter(|_| power_law_rank(101, rng.next_f64(), 2.0) > 50)
+        .count();
     let frac = top_half as f64 / n as f64;
     assert!((frac - 0.75).abs() < 0.02, "{frac}");
 }
@@ -53,7 +55,11 @@ fn replay_returns_the_ranked_entry_itself_not_its_neighbour() {
     for (k, s) in surprises.iter().enumerate() {
         m.push(entry(7 + k as u64, 0.0, *s));
     }
-    let ranked: Vec<u64> = m.ranked_candidates(None, None).iter().map(|&i| m.entries[i].iteration).collect();
+    let ranked: Vec<u64> = m
+        .ranked_candidates(None, None)
+        .iter()
+        .map(|&i| m.entries[i].iteration)
+        .collect();
     assert_eq!(ranked, vec![9, 7, 10, 11, 8], "ascending surprise");
     // Rank k of 5 is drawn when round(4·x) = k with x = u^(1/2): P = F((k+½)/4) − F((k−½)/4),
     // F(x) = x², so each iteration must come up with its own rank's probability.
@@ -61,13 +67,18 @@ fn replay_returns_the_ranked_entry_itself_not_its_neighbour() {
     let mut hits = std::collections::HashMap::new();
     let mut rng = SplitMix64(3);
     for _ in 0..n {
-        *hits.entry(m.sample(&mut rng, 2.0, None, None).unwrap()).or_insert(0usize) += 1;
+        *hits
+            .entry(m.sample(&mut rng, 2.0, None, None).unwrap())
+            .or_insert(0usize) += 1;
     }
     let f = |x: f64| x.clamp(0.0, 1.0).powi(2);
     for (rank, it) in ranked.iter().enumerate() {
         let want = f((rank as f64 + 0.5) / 4.0) - f((rank as f64 - 0.5) / 4.0);
         let got = hits.get(it).copied().unwrap_or(0) as f64 / n as f64;
-        assert!((got - want).abs() < 0.015, "iteration {it} (rank {rank}): {got} vs {want}; {hits:?}");
+        assert!(
+            (got - want).abs() < 0.015,
+            "iteration {it} (rank {rank}): {got} vs {want}; {hits:?}"
+        );
     }
     assert_eq!(hits.len(), 5);
     // Excluding the newest iteration and preferring the other reward class, as VPG.
@@ -92,7 +103,12 @@ fn target_counts_the_future_only_after_progress() {
 #[test]
 fn heightmap_png_round_trip_keeps_quantised_depth_exactly() {
     let dir = temp_dir("png");
-    let mut hm = HeightmapData { rows: 5, cols: 7, color: (0..105).map(|v| v as u8).collect(), depth: vec![0.0; 35] };
+    let mut hm = HeightmapData {
+        rows: 5,
+        cols: 7,
+        color: (0..105).map(|v| v as u8).collect(),
+        depth: vec![0.0; 35],
+    };
     for (k, d) in hm.depth.iter_mut().enumerate() {
         *d = k as f32 * 0.0123456;
     }
@@ -111,7 +127,12 @@ fn transition(iteration: u64, frame: u64, reward: f32) -> Transition {
         iteration,
         frame_id_s: frame,
         frame_id_s_next: frame + 1,
-        action: Action { rotation_index: 2, row: 20, col: 18, _pad: 0 },
+        action: Action {
+            rotation_index: 2,
+            row: 20,
+            col: 18,
+            _pad: 0,
+        },
         reward,
         predicted_q: 0.1,
         next_max_q: 0.4,
@@ -123,7 +144,12 @@ fn transition(iteration: u64, frame: u64, reward: f32) -> Transition {
 
 fn heightmap(k: u64) -> HeightmapData {
     let (rows, cols) = (40, 40);
-    let mut hm = HeightmapData { rows, cols, color: vec![60; rows * cols * 3], depth: vec![0.0; rows * cols] };
+    let mut hm = HeightmapData {
+        rows,
+        cols,
+        color: vec![60; rows * cols * 3],
+        depth: vec![0.0; rows * cols],
+    };
     for r in 15..25 {
         for c in (10 + k as usize % 5)..(22 + k as usize % 5) {
             hm.depth[r * cols + c] = 0.03;
@@ -135,7 +161,11 @@ fn heightmap(k: u64) -> HeightmapData {
 #[test]
 fn session_persists_acks_watermark_ignores_duplicates_and_resumes() {
     let dir = temp_dir("session");
-    let cfg = LearningConfig { session_dir: dir.display().to_string(), checkpoint_every: 2, ..Default::default() };
+    let cfg = LearningConfig {
+        session_dir: dir.display().to_string(),
+        checkpoint_every: 2,
+        ..Default::default()
+    };
     let model = QModel::new(&ModelConfig::default(), 40, 40).unwrap();
     let mut l = Learner::open(&cfg, &model, serde_json::json!({"test": true})).unwrap();
     for f in 0..4 {
@@ -149,26 +179,55 @@ fn session_persists_acks_watermark_ignores_duplicates_and_resumes() {
     // A gap: 3 arrives before 2; the watermark waits for 2.
     l.receive(&transition(3, 103, 0.0)).unwrap();
     assert_eq!(l.ack().persisted_through, 2);
-    assert_eq!(l.receive(&transition(1, 101, 0.5)).unwrap(), inference::learner::Received::Duplicate);
+    assert_eq!(
+        l.receive(&transition(1, 101, 0.5)).unwrap(),
+        inference::learner::Received::Duplicate
+    );
     l.receive(&transition(2, 102, 1.0)).unwrap();
     assert_eq!(l.ack().persisted_through, 4);
     // Train two of the four; the other two stay pending across the restart.
     assert_eq!(l.train_next(&model).unwrap(), Some(0));
     assert_eq!(l.train_next(&model).unwrap(), Some(1));
-    assert_eq!(l.ack().trained_updates, 4, "each: the transition + 1 replayed");
+    assert_eq!(
+        l.ack().trained_updates,
+        4,
+        "each: the transition + 1 replayed"
+    );
     assert!(dir.join("checkpoints/latest.safetensors").exists());
     assert!(dir.join("checkpoints/iter_000002.json").exists());
-    let weights = model.tensors()["head2.weight"].flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let weights = model.tensors()["head2.weight"]
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
     drop(l);
 
-    let fresh = QModel::new(&ModelConfig { seed: 5, ..ModelConfig::default() }, 40, 40).unwrap();
+    let fresh = QModel::new(
+        &ModelConfig {
+            seed: 5,
+            ..ModelConfig::default()
+        },
+        40,
+        40,
+    )
+    .unwrap();
     let mut r = Learner::open(&cfg, &fresh, serde_json::Value::Null).unwrap();
-    let resumed = fresh.tensors()["head2.weight"].flatten_all().unwrap().to_vec1::<f32>().unwrap();
-    assert_eq!(weights, resumed, "weights restored from the latest checkpoint");
+    let resumed = fresh.tensors()["head2.weight"]
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+    assert_eq!(
+        weights, resumed,
+        "weights restored from the latest checkpoint"
+    );
     assert_eq!(r.memory.len(), 4);
     assert_eq!(r.ack().persisted_through, 4);
     assert_eq!(r.ack().trained_updates, 4);
-    assert_eq!(r.receive(&transition(2, 102, 1.0)).unwrap(), inference::learner::Received::Duplicate);
+    assert_eq!(
+        r.receive(&transition(2, 102, 1.0)).unwrap(),
+        inference::learner::Received::Duplicate
+    );
     // The untrained ones are trained after the restart, heightmaps read back from the PNGs.
     assert_eq!(r.train_next(&fresh).unwrap(), Some(3));
     assert_eq!(r.train_next(&fresh).unwrap(), Some(2));

@@ -5,7 +5,12 @@ use inference::{HeightmapData, QModel};
 use ipc_types::config::ModelConfig;
 
 fn scene(rows: usize, cols: usize) -> HeightmapData {
-    let mut hm = HeightmapData { rows, cols, color: vec![80; rows * cols * 3], depth: vec![0.0; rows * cols] };
+    let mut hm = HeightmapData {
+        rows,
+        cols,
+        color: vec![80; rows * cols * 3],
+        depth: vec![0.0; rows * cols],
+    };
     // One block: 12 × 20 cells, 4 cm tall, red.
     for r in rows / 2 - 6..rows / 2 + 6 {
         for c in cols / 3 - 10..cols / 3 + 10 {
@@ -20,7 +25,10 @@ fn scene(rows: usize, cols: usize) -> HeightmapData {
 fn qmaps_have_one_map_per_rotation_at_heightmap_resolution() {
     let model = QModel::new(&ModelConfig::default(), 224, 224).unwrap();
     let q = model.infer(scene(224, 224).view()).unwrap();
-    assert_eq!((q.num_rotations, q.rows, q.cols, q.values.len()), (16, 224, 224, 16 * 224 * 224));
+    assert_eq!(
+        (q.num_rotations, q.rows, q.cols, q.values.len()),
+        (16, 224, 224, 16 * 224 * 224)
+    );
     // Rotation 0 sees everything; the 45° rotation loses the corners.
     assert!(q.values[..224 * 224].iter().all(|v| v.is_finite()));
     assert_eq!(q.get(4, 0, 0), INVALID_Q);
@@ -28,7 +36,11 @@ fn qmaps_have_one_map_per_rotation_at_heightmap_resolution() {
     let (i, r, c, best) = q.best().unwrap();
     assert!(i < 16 && r < 224 && c < 224 && best.is_finite());
     assert_eq!(q.get(i, r, c), best);
-    assert!(q.values.iter().filter(|v| v.is_finite()).all(|v| *v <= best));
+    assert!(q
+        .values
+        .iter()
+        .filter(|v| v.is_finite())
+        .all(|v| *v <= best));
 }
 
 #[test]
@@ -52,8 +64,14 @@ fn one_gradient_step_at_one_pixel_moves_q_there_toward_the_target_and_barely_els
     let target = q0 + 1.0;
     // The default learning rate of `learning.learning_rate`.
     let mut opt = SgdMomentum::new(1e-4, 0.0, 0.0);
-    let step = model.train_step(&mut opt, hm.view(), rot, row, col, target).unwrap();
-    assert!((step.predicted - q0).abs() < 1e-4, "the step saw the same Q: {} vs {q0}", step.predicted);
+    let step = model
+        .train_step(&mut opt, hm.view(), rot, row, col, target)
+        .unwrap();
+    assert!(
+        (step.predicted - q0).abs() < 1e-4,
+        "the step saw the same Q: {} vs {q0}",
+        step.predicted
+    );
     let after = map(&model);
     let moved = after[row * cols + col] - q0;
     assert!(moved > 0.0, "Q moved toward the target: {moved}");
@@ -69,7 +87,10 @@ fn one_gradient_step_at_one_pixel_moves_q_there_toward_the_target_and_barely_els
     }
     let mean_far = far.iter().sum::<f32>() / far.len() as f32;
     eprintln!("Δ at the pixel {moved:.5}, mean |Δ| ≥ 30 cells away {mean_far:.5}");
-    assert!(mean_far < 0.1 * moved, "far pixels changed {mean_far} vs {moved} at the pixel");
+    assert!(
+        mean_far < 0.1 * moved,
+        "far pixels changed {mean_far} vs {moved} at the pixel"
+    );
 }
 
 #[test]
@@ -88,20 +109,41 @@ fn checkpoint_round_trip_is_bit_exact_and_training_resumes_identically() {
     meta.metrics = serde_json::json!({"loss": 0.5});
     checkpoint::save(&stem, &a, &opt_a, meta.clone()).unwrap();
 
-    let b = QModel::new(&ModelConfig { seed: 99, ..cfg.clone() }, rows, cols).unwrap();
+    let b = QModel::new(
+        &ModelConfig {
+            seed: 99,
+            ..cfg.clone()
+        },
+        rows,
+        cols,
+    )
+    .unwrap();
     let mut opt_b = SgdMomentum::new(1e-3, 0.9, 2e-5);
     let bits = |t: &candle_core::Tensor| -> Vec<u32> {
-        t.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|v| v.to_bits()).collect()
+        t.flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap()
+            .iter()
+            .map(|v| v.to_bits())
+            .collect()
     };
     let ta = a.tensors();
-    assert_ne!(bits(&ta["stem.conv.weight"]), bits(&b.tensors()["stem.conv.weight"]), "different seeds differ");
+    assert_ne!(
+        bits(&ta["stem.conv.weight"]),
+        bits(&b.tensors()["stem.conv.weight"]),
+        "different seeds differ"
+    );
     let got = checkpoint::load(&stem, &b, &mut opt_b).unwrap();
     assert_eq!(got.iteration, 3);
     assert_eq!(got.metrics, meta.metrics);
     assert_eq!(got.optimizer_steps, 3);
     let tb = b.tensors();
     assert_eq!(ta.len(), tb.len());
-    assert!(ta.keys().any(|k| k.ends_with("running_var")), "BatchNorm statistics are saved");
+    assert!(
+        ta.keys().any(|k| k.ends_with("running_var")),
+        "BatchNorm statistics are saved"
+    );
     for (k, v) in &ta {
         assert_eq!(bits(v), bits(&tb[k]), "{k}");
     }
@@ -121,12 +163,20 @@ fn checkpoint_round_trip_is_bit_exact_and_training_resumes_identically() {
 
 #[test]
 fn twin_rotation_is_trained_with_360_degree_coverage() {
-    let cfg = ModelConfig { rotation_span_deg: 360.0, ..ModelConfig::default() };
+    let cfg = ModelConfig {
+        rotation_span_deg: 360.0,
+        ..ModelConfig::default()
+    };
     let model = QModel::new(&cfg, 48, 48).unwrap();
     let q = model.q_at(scene(48, 48).view(), 2, 24, 16, false).unwrap();
     assert_eq!(q.dims(), &[2], "rotation 2 and its twin 10");
     let half = QModel::new(&ModelConfig::default(), 48, 48).unwrap();
-    assert_eq!(half.q_at(scene(48, 48).view(), 2, 24, 16, false).unwrap().dims(), &[1]);
+    assert_eq!(
+        half.q_at(scene(48, 48).view(), 2, 24, 16, false)
+            .unwrap()
+            .dims(),
+        &[1]
+    );
 }
 
 #[test]

@@ -6,7 +6,9 @@ use std::time::Duration;
 
 use inference::InferenceNode;
 use ipc_types::config::Config;
-use ipc_types::messages::{HeightmapHeader, HeightmapLayout, ProposalHeader, Transition, TransitionAck, WorkspaceBounds};
+use ipc_types::messages::{
+    HeightmapHeader, HeightmapLayout, ProposalHeader, Transition, TransitionAck, WorkspaceBounds,
+};
 use ipc_types::services;
 use ipc_types::transport::{bytes_as_f32, f32_as_bytes, Bus};
 
@@ -40,7 +42,11 @@ fn small_config(tag: &str) -> Config {
     let mut config = Config::default();
     config.deployment.prefix = format!("it{tag}{}", std::process::id());
     // A 64 × 64-cell workspace keeps the test fast; the shipped one is 224 × 224.
-    config.workspace.bounds = WorkspaceBounds { x_max_m: 0.276 + 0.128, y_max_m: -0.224 + 0.128, ..WorkspaceBounds::DEFAULT };
+    config.workspace.bounds = WorkspaceBounds {
+        x_max_m: 0.276 + 0.128,
+        y_max_m: -0.224 + 0.128,
+        ..WorkspaceBounds::DEFAULT
+    };
     config
 }
 
@@ -53,10 +59,20 @@ fn handler_answers_a_heightmap_with_a_proposal_inside_the_workspace() {
     header.stamps.capture_ns = 5;
     let (p, q) = node.handle_heightmap(&header, &payload).unwrap();
     let ws = config.workspace.bounds;
-    assert_eq!((p.source_frame_id, p.trigger_id, p.stamps.capture_ns), (7, 57, 5));
-    assert!(ws.contains_xy(p.position_m[0], p.position_m[1]), "{:?}", p.position_m);
+    assert_eq!(
+        (p.source_frame_id, p.trigger_id, p.stamps.capture_ns),
+        (7, 57, 5)
+    );
+    assert!(
+        ws.contains_xy(p.position_m[0], p.position_m[1]),
+        "{:?}",
+        p.position_m
+    );
     assert_eq!((p.rows, p.cols, p.num_rotations), (64, 64, 16));
-    assert_eq!(q.get(p.rotation_index as usize, p.row as usize, p.col as usize), p.q);
+    assert_eq!(
+        q.get(p.rotation_index as usize, p.row as usize, p.col as usize),
+        p.q
+    );
     assert_eq!(p.qmaps_len(), q.values.len() * 4);
     // A corrupt message is an error, not a panic.
     assert!(node.handle_heightmap(&header, &payload[1..]).is_err());
@@ -73,15 +89,31 @@ fn server_answers_heightmaps_and_acknowledges_transitions_over_the_bus() {
             inference::serve(&bus, &config, &stop)
         });
         let bus = Bus::open(&prefix, "test-controller").unwrap();
-        let proposals = bus.slice_inbox::<ProposalHeader>(&services::PROPOSAL).unwrap();
-        let acks = bus.inbox::<TransitionAck>(&services::TRANSITION_ACK).unwrap();
+        let proposals = bus
+            .slice_inbox::<ProposalHeader>(&services::PROPOSAL)
+            .unwrap();
+        let acks = bus
+            .inbox::<TransitionAck>(&services::TRANSITION_ACK)
+            .unwrap();
         let (header, payload) = heightmap_message(&config, 1);
-        let maps = bus.slice_outbox::<HeightmapHeader>(&services::HEIGHTMAP, payload.len()).unwrap();
+        let maps = bus
+            .slice_outbox::<HeightmapHeader>(&services::HEIGHTMAP, payload.len())
+            .unwrap();
         let transitions = bus.outbox::<Transition>(&services::TRANSITION).unwrap();
         let mut got = None;
         for _ in 0..100 {
-            maps.send_parts(header, &[&payload[..64 * 64 * 3], &payload[HeightmapLayout::new(64, 64).depth_offset..]]).unwrap();
-            if let Some(p) = proposals.receive_timeout(Duration::from_millis(300)).unwrap() {
+            maps.send_parts(
+                header,
+                &[
+                    &payload[..64 * 64 * 3],
+                    &payload[HeightmapLayout::new(64, 64).depth_offset..],
+                ],
+            )
+            .unwrap();
+            if let Some(p) = proposals
+                .receive_timeout(Duration::from_millis(300))
+                .unwrap()
+            {
                 got = Some(p);
                 break;
             }
@@ -90,15 +122,32 @@ fn server_answers_heightmaps_and_acknowledges_transitions_over_the_bus() {
         let p = *sample.user_header();
         assert_eq!(p.source_frame_id, 1);
         assert!(p.stamps.qmaps_published_ns > 0);
-        assert!(config.workspace.bounds.contains_xy(p.position_m[0], p.position_m[1]));
+        assert!(config
+            .workspace
+            .bounds
+            .contains_xy(p.position_m[0], p.position_m[1]));
         let q = bytes_as_f32(sample.payload()).unwrap();
         assert_eq!(q.len(), 16 * 64 * 64);
-        assert_eq!(q[((p.rotation_index * 64 + p.row) * 64 + p.col) as usize], p.q);
+        assert_eq!(
+            q[((p.rotation_index * 64 + p.row) * 64 + p.col) as usize],
+            p.q
+        );
         drop(sample);
-        while proposals.receive_timeout(Duration::from_millis(200)).unwrap().is_some() {}
+        while proposals
+            .receive_timeout(Duration::from_millis(200))
+            .unwrap()
+            .is_some()
+        {}
 
         // Learning is on by default (no session: in memory only).
-        let t = Transition { iteration: 0, frame_id_s: 1, frame_id_s_next: 1, reward: 1.0, next_max_q: 0.2, ..Default::default() };
+        let t = Transition {
+            iteration: 0,
+            frame_id_s: 1,
+            frame_id_s_next: 1,
+            reward: 1.0,
+            next_max_q: 0.2,
+            ..Default::default()
+        };
         let mut acked = None;
         for _ in 0..50 {
             transitions.send(t).unwrap();
@@ -115,7 +164,10 @@ fn server_answers_heightmaps_and_acknowledges_transitions_over_the_bus() {
         }
         let last = last.expect("an acknowledgement after training");
         assert_eq!(last.persisted_through, 1);
-        assert_eq!(last.trained_updates, 1, "one update: the transition (nothing else to replay)");
+        assert_eq!(
+            last.trained_updates, 1,
+            "one update: the transition (nothing else to replay)"
+        );
         stop.store(true, Ordering::Relaxed);
         server.join().unwrap().unwrap();
     });

@@ -392,6 +392,67 @@ pub struct ControllerConfig {
     pub change_height_m: f64,
     /// Longest wait for the fingers to stop while closing or opening (s).
     pub gripper_timeout_s: f64,
+    /// Who picks the grasp: the inference proposal (ε-greedy in training), a uniformly random
+    /// cell and rotation, a fixed heuristic, or `scripted_actions` in order.
+    pub policy: ControllerPolicy,
+    /// Grasp targets `[x, y, yaw]` (m, m, rad; world frame) for `policy = "scripted"`, executed
+    /// in order (surface height from the heightmap); the episode ends after the last one.
+    pub scripted_actions: Vec<[f64; 3]>,
+    /// Scene files evaluated in `mode = "eval"` (empty: one greedy episode on the current scene).
+    pub eval_scenes: Vec<String>,
+    /// Runs per scene file.
+    pub eval_runs: u32,
+    /// JSON-lines file the evaluation appends one result per run to (empty: none).
+    pub eval_results: String,
+    /// An evaluation run ends after more than this many consecutive failures.
+    pub eval_max_consecutive_failures: u32,
+    /// Upper bound on actions per evaluation run (0: none), so a run always ends.
+    pub eval_max_actions: u32,
+    /// Robot without the sim-only reset service: seconds to wait for the operator to refill
+    /// the workspace after asking, before carrying on.
+    pub operator_wait_s: f64,
+}
+
+/// Who chooses the grasp ([`ControllerConfig::policy`]).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerPolicy {
+    /// The inference proposal (ε-greedy while training).
+    Model,
+    /// A uniformly random cell and rotation (baseline).
+    Random,
+    /// The highest point of the largest blob, closing across its minor axis (baseline).
+    Heuristic,
+    /// `scripted_actions`, in order (tests, demos).
+    Scripted,
+}
+
+impl ControllerPolicy {
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerPolicy::Model => "model",
+            ControllerPolicy::Random => "random",
+            ControllerPolicy::Heuristic => "heuristic",
+            ControllerPolicy::Scripted => "scripted",
+        }
+    }
+}
+
+impl std::str::FromStr for ControllerPolicy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        [
+            ControllerPolicy::Model,
+            ControllerPolicy::Random,
+            ControllerPolicy::Heuristic,
+            ControllerPolicy::Scripted,
+        ]
+        .into_iter()
+        .find(|p| p.name() == s)
+        .ok_or_else(|| {
+            format!("unknown policy {s:?}: expected model, random, heuristic or scripted")
+        })
+    }
 }
 
 /// What the controller's episode loop does ([`ControllerConfig::mode`]).
@@ -434,6 +495,14 @@ impl Default for ControllerConfig {
             change_cells: 300,
             change_height_m: 0.01,
             gripper_timeout_s: 1.5,
+            policy: ControllerPolicy::Model,
+            scripted_actions: Vec::new(),
+            eval_scenes: Vec::new(),
+            eval_runs: 5,
+            eval_results: String::new(),
+            eval_max_consecutive_failures: 5,
+            eval_max_actions: 200,
+            operator_wait_s: 30.0,
         }
     }
 }
@@ -683,6 +752,29 @@ impl Config {
             "controller.frame_timeout_s",
             self.controller.frame_timeout_s,
         )?;
+        if self.controller.eval_runs == 0 {
+            return Err(range("controller.eval_runs", "0".into(), "≥ 1"));
+        }
+        if !(self.controller.operator_wait_s >= 0.0 && self.controller.operator_wait_s.is_finite())
+        {
+            return Err(range(
+                "controller.operator_wait_s",
+                self.controller.operator_wait_s.to_string(),
+                "a finite number ≥ 0",
+            ));
+        }
+        if let Some(a) = self
+            .controller
+            .scripted_actions
+            .iter()
+            .find(|a| a.iter().any(|v| !v.is_finite()))
+        {
+            return Err(range(
+                "controller.scripted_actions",
+                format!("{a:?}"),
+                "finite [x, y, yaw] triples",
+            ));
+        }
         positive(
             "supervisor.ready_timeout_s",
             self.supervisor.ready_timeout_s,

@@ -184,7 +184,9 @@ impl Args {
                 "-h" | "--help" => {
                     anyhow::bail!("usage: perception --config <path> [--prefix <p>]")
                 }
-                other => anyhow::bail!("unknown argument {other:?}; usage: --config <path> [--prefix <p>]"),
+                other => anyhow::bail!(
+                    "unknown argument {other:?}; usage: --config <path> [--prefix <p>]"
+                ),
             }
         }
         Ok(out)

@@ -26,14 +26,18 @@ fn malformed_frames_are_dropped_and_the_next_good_one_is_processed() {
             perception::serve(&bus, &config, &stop)
         });
         let bus = Bus::open(&prefix, "test-camera").unwrap();
-        let maps = bus.slice_inbox::<HeightmapHeader>(&services::HEIGHTMAP).unwrap();
+        let maps = bus
+            .slice_inbox::<HeightmapHeader>(&services::HEIGHTMAP)
+            .unwrap();
         let frames = bus
             .slice_outbox::<FrameHeader>(&services::CAMERA_FRAME, payload.len())
             .unwrap();
         let layout = ipc_types::messages::FrameLayout::new(640, 480);
         let send = |h: FrameHeader, p: &[u8]| {
             let (c, d) = p.split_at(layout.depth_offset.min(p.len()));
-            frames.send_parts(h, &[&c[..c.len().min(layout.color_len())], d]).unwrap();
+            frames
+                .send_parts(h, &[&c[..c.len().min(layout.color_len())], d])
+                .unwrap();
         };
         // Warm up until the server is subscribed (no history on the frame topic).
         let mut warm = None;
@@ -46,7 +50,11 @@ fn malformed_frames_are_dropped_and_the_next_good_one_is_processed() {
         }
         assert!(warm.is_some(), "the server answers a good frame");
         drop(warm);
-        while maps.receive_timeout(Duration::from_millis(200)).unwrap().is_some() {}
+        while maps
+            .receive_timeout(Duration::from_millis(200))
+            .unwrap()
+            .is_some()
+        {}
 
         let mut zero = good;
         zero.width = 0;
@@ -69,7 +77,10 @@ fn malformed_frames_are_dropped_and_the_next_good_one_is_processed() {
                 .unwrap()
                 .expect("the good frame after a malformed one is answered");
             let h = *m.user_header();
-            assert_eq!(h.source_frame_id, next.frame_id, "malformed frame {k} produced nothing");
+            assert_eq!(
+                h.source_frame_id, next.frame_id,
+                "malformed frame {k} produced nothing"
+            );
             assert_eq!(h.trigger_id, next.trigger_id);
             assert_eq!((h.stamps.capture_ns, h.stamps.frame_published_ns), (11, 12));
             assert!(h.stamps.heightmap_published_ns > 0);
@@ -77,9 +88,15 @@ fn malformed_frames_are_dropped_and_the_next_good_one_is_processed() {
             assert_eq!(l, HeightmapLayout::new(224, 224));
             let depth = bytes_as_f32(&m.payload()[l.depth_offset..]).unwrap();
             let max = depth.iter().cloned().fold(0.0f32, f32::max);
-            assert!((max as f64 - b.size[2]).abs() < 0.002, "box top in the message: {max}");
+            assert!(
+                (max as f64 - b.size[2]).abs() < 0.002,
+                "box top in the message: {max}"
+            );
         }
-        assert!(maps.receive_timeout(Duration::from_millis(200)).unwrap().is_none());
+        assert!(maps
+            .receive_timeout(Duration::from_millis(200))
+            .unwrap()
+            .is_none());
         stop.store(true, Ordering::Relaxed);
         let stats = server.join().unwrap().unwrap();
         assert_eq!(stats.dropped, 3);

@@ -25,7 +25,10 @@ fn box_height_and_footprint_from_a_tilted_camera() {
             let d = map.depth_at(row, col) as f64;
             if b.footprint_contains(x, y, -CELL) {
                 inside += 1;
-                assert!((d - b.size[2]).abs() <= 0.002, "cell ({row},{col}) in the box: {d}");
+                assert!(
+                    (d - b.size[2]).abs() <= 0.002,
+                    "cell ({row},{col}) in the box: {d}"
+                );
                 let c = &map.color[(row * map.cols + col) * 3..][..3];
                 assert_eq!(c, BOX_RGB, "colour of the top face goes with the height");
             } else if !b.footprint_contains(x, y, CELL) {
@@ -35,7 +38,10 @@ fn box_height_and_footprint_from_a_tilted_camera() {
         }
     }
     let footprint_cells = b.size[0] * b.size[1] / (CELL * CELL);
-    assert!(inside as f64 > 0.7 * footprint_cells, "{inside} of {footprint_cells}");
+    assert!(
+        inside as f64 > 0.7 * footprint_cells,
+        "{inside} of {footprint_cells}"
+    );
     assert!(outside > 40_000);
 }
 
@@ -88,7 +94,14 @@ fn invalid_depth_is_ignored_and_below_table_clips_to_zero() {
 
     // A straight-down camera seeing a floor 5 mm below the table: inside the volume
     // (z_min = −1 cm) so cells are observed, but the height clips to 0.
-    let h2 = support::render::header([0.5, 0.0, 0.6], [0.5, 0.0, 0.0], [1.0, 0.0, 0.0], 64, 48, 40.0);
+    let h2 = support::render::header(
+        [0.5, 0.0, 0.6],
+        [0.5, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        64,
+        48,
+        40.0,
+    );
     let mut p2 = render(&h2, &[]);
     let l2 = FrameLayout::new(64, 48);
     for i in 0..64 * 48 {
@@ -96,7 +109,10 @@ fn invalid_depth_is_ignored_and_below_table_clips_to_zero() {
     }
     let map = project(&h2, &p2, &WS, CELL).unwrap();
     assert!(map.depth.iter().all(|d| *d == 0.0));
-    assert!(map.color.iter().any(|c| *c != 0), "observed cells bring colour");
+    assert!(
+        map.color.iter().any(|c| *c != 0),
+        "observed cells bring colour"
+    );
     // Far below the volume: ignored entirely.
     for i in 0..64 * 48 {
         set_depth(&mut p2, &l2, i, 0.7);
@@ -110,7 +126,10 @@ fn malformed_frames_are_rejected_naming_the_fault() {
     let (h, payload, _) = tilted_scene();
     let mut zero = h;
     zero.width = 0;
-    assert!(project(&zero, &payload, &WS, CELL).unwrap_err().to_string().contains("width"));
+    assert!(project(&zero, &payload, &WS, CELL)
+        .unwrap_err()
+        .to_string()
+        .contains("width"));
     let err = project(&h, &payload[..payload.len() - 4], &WS, CELL).unwrap_err();
     assert!(err.to_string().contains("payload length"), "{err}");
     let mut nan = h;

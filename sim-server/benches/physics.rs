@@ -57,7 +57,9 @@ fn lockstep(c: &mut Criterion) {
         };
         let bus = Bus::open(&prefix, "bench-client").unwrap();
         let states = bus.inbox::<RobotState>(&services::ROBOT_STATE).unwrap();
-        let commands = bus.outbox::<ServoCommand>(&services::SERVO_COMMAND).unwrap();
+        let commands = bus
+            .outbox::<ServoCommand>(&services::SERVO_COMMAND)
+            .unwrap();
         let mut s = states
             .receive_timeout(Duration::from_secs(30))
             .unwrap()

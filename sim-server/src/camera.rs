@@ -43,9 +43,9 @@ impl Camera {
         self.meshes
             .retain(|h, _| world.phys.colliders.get(*h).is_some());
         for (h, c, color) in world.visible_colliders() {
-            if !self.meshes.contains_key(&h) {
+            if let std::collections::hash_map::Entry::Vacant(slot) = self.meshes.entry(h) {
                 if let Some(m) = mesh_from_shape(c.shape(), color) {
-                    self.meshes.insert(h, m);
+                    slot.insert(m);
                 }
             }
         }
@@ -63,7 +63,12 @@ impl Camera {
 
     /// The next frame's header (frame id advanced), fully filled but for
     /// `stamps.frame_published_ns`, which the publisher sets just before sending.
-    pub fn next_header(&mut self, trigger_id: u64, capture_ns: u64, sim_time_ns: u64) -> FrameHeader {
+    pub fn next_header(
+        &mut self,
+        trigger_id: u64,
+        capture_ns: u64,
+        sim_time_ns: u64,
+    ) -> FrameHeader {
         self.frame_id += 1;
         FrameHeader {
             frame_id: self.frame_id,
@@ -112,8 +117,9 @@ pub fn write_pngs(
             }
         })
         .collect();
-    let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(width as u32, height as u32, mm)
-        .context("depth buffer does not match the image size")?;
+    let img =
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(width as u32, height as u32, mm)
+            .context("depth buffer does not match the image size")?;
     img.save(&depth_path)
         .with_context(|| format!("cannot write {}", depth_path.display()))?;
     Ok((color_path, depth_path))

@@ -211,10 +211,16 @@ mod tests {
                 let q = [q1, q2, q3, q4, -PI / 2.0, q6];
                 let tool = tool_from_flange(&UR5_DH.flange(&q), TOOL_OFFSET_FROM_FLANGE_M);
                 let z = tool.rotation * Vector3::z();
-                assert!((z - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-9, "points down");
+                assert!(
+                    (z - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-9,
+                    "points down"
+                );
                 let yaw = gripper_yaw(&tool);
                 let d = (yaw - (q1 - q6 + PI / 2.0)).rem_euclid(2.0 * PI);
-                assert!(d < 1e-9 || (2.0 * PI - d) < 1e-9, "yaw {yaw} q1 {q1} q6 {q6}");
+                assert!(
+                    d < 1e-9 || (2.0 * PI - d) < 1e-9,
+                    "yaw {yaw} q1 {q1} q6 {q6}"
+                );
             }
         }
     }

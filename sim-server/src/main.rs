@@ -42,7 +42,9 @@ fn real_main() -> anyhow::Result<()> {
                 println!("usage: sim-server --config <path> [--prefix <p>]");
                 return Ok(());
             }
-            other => anyhow::bail!("unknown argument {other:?} (usage: sim-server --config <path> [--prefix <p>])"),
+            other => anyhow::bail!(
+                "unknown argument {other:?} (usage: sim-server --config <path> [--prefix <p>])"
+            ),
         }
     }
     let mut config = match &config_path {

@@ -115,7 +115,13 @@ impl Scene {
             }
         }
         let objects = match table.get("object") {
-            None => return Err(err(None, "object", "no objects: add `[[object]]` tables".into())),
+            None => {
+                return Err(err(
+                    None,
+                    "object",
+                    "no objects: add `[[object]]` tables".into(),
+                ))
+            }
             Some(toml::Value::Array(a)) => a,
             Some(other) => {
                 return Err(err(
@@ -129,7 +135,11 @@ impl Scene {
             }
         };
         if objects.is_empty() {
-            return Err(err(None, "object", "no objects: add `[[object]]` tables".into()));
+            return Err(err(
+                None,
+                "object",
+                "no objects: add `[[object]]` tables".into(),
+            ));
         }
         for (i, value) in objects.iter().enumerate() {
             let Some(obj) = value.as_table() else {
@@ -192,7 +202,10 @@ fn parse_object(
         if arr.len() != 3 {
             return Err(e(
                 field,
-                format!("expected an array of 3 numbers, found {} elements", arr.len()),
+                format!(
+                    "expected an array of 3 numbers, found {} elements",
+                    arr.len()
+                ),
             ));
         }
         let mut out = [0.0; 3];

@@ -24,8 +24,7 @@ use ipc_types::time::monotonic_ns;
 use ipc_types::transport::{write_bytes, Bus, SliceOutbox, TransportError};
 use ipc_types::{
     CameraTrigger, Config, FixedText, FrameHeader, ProcessKind, RobotRequest, RobotRequestKind,
-    RobotResponse, RobotState, ServoCommand, SimControlRequest, SimControlResponse,
-    SimRequestKind,
+    RobotResponse, RobotState, ServoCommand, SimControlRequest, SimControlResponse, SimRequestKind,
 };
 
 use crate::camera::Camera;
@@ -208,7 +207,10 @@ pub fn publish_frame(
     frames.send_with::<TransportError>(header, layout.total_len, |h, out| {
         let (color, rest) = out.split_at_mut(layout.depth_offset);
         write_bytes(&mut color[..rgb.len()], rgb);
-        write_bytes(&mut color[rgb.len()..], &[0u8; 4][..layout.depth_offset - rgb.len()]);
+        write_bytes(
+            &mut color[rgb.len()..],
+            &[0u8; 4][..layout.depth_offset - rgb.len()],
+        );
         write_bytes(rest, ipc_types::transport::f32_as_bytes(depth));
         h.stamps.frame_published_ns = monotonic_ns();
         Ok(())

@@ -60,20 +60,20 @@ impl Robot {
             .joint_positions_rad
             .iter()
             .chain([&cmd.gripper_target_width_m, &cmd.gripper_force_n]);
-        if values.clone().any(|v| !v.is_finite()) {
+        if values.into_iter().any(|v| !v.is_finite()) {
             return Err(Violation {
                 reason: ProtectiveStopReason::InvalidCommand,
                 detail: format!("non-finite value in servo command tick {}", cmd.tick),
             });
         }
-        for i in 0..6 {
+        for (i, name) in names.iter().enumerate() {
             let q = cmd.joint_positions_rad[i];
             if q < r.joint_position_min_rad[i] || q > r.joint_position_max_rad[i] {
                 return Err(Violation {
                     reason: ProtectiveStopReason::JointPositionLimit,
                     detail: format!(
-                        "{} joint set-point {q:.4} rad outside [{:.4}, {:.4}]",
-                        names[i], r.joint_position_min_rad[i], r.joint_position_max_rad[i]
+                        "{name} joint set-point {q:.4} rad outside [{:.4}, {:.4}]",
+                        r.joint_position_min_rad[i], r.joint_position_max_rad[i]
                     ),
                 });
             }
@@ -240,7 +240,11 @@ mod tests {
             s.protective_stop_reason,
             ProtectiveStopReason::JointVelocityLimit as u32
         );
-        assert_eq!(r.world.joint_positions(), before, "the violating command was not applied");
+        assert_eq!(
+            r.world.joint_positions(),
+            before,
+            "the violating command was not applied"
+        );
         // Ignored while stopped, even if valid.
         let c = command(&r, [0.001, 0.0, 0.0, 0.0, 0.0, 0.0]);
         let s = r.servo(Some(&c), false);

@@ -114,7 +114,9 @@ struct GripperCtl {
 pub enum WorldError {
     #[error("workspace.bin_center_m {center:?}: {reason}")]
     BadBin { center: [f64; 2], reason: String },
-    #[error("robot.tool_length_m {0}: must exceed the palm height {PALM_HEIGHT_M} m by at least 2 cm")]
+    #[error(
+        "robot.tool_length_m {0}: must exceed the palm height {PALM_HEIGHT_M} m by at least 2 cm"
+    )]
     BadToolLength(f64),
 }
 
@@ -131,12 +133,16 @@ pub fn check_bin(config: &Config) -> Result<(), WorldError> {
     if !(sx > 0.1 && sy > 0.1) {
         return Err(bad(format!("inner size {sx}×{sy} m is too small")));
     }
-    if cx - hx < TABLE_X_M.0 || cx + hx > TABLE_X_M.1 || cy - hy < TABLE_Y_M.0 || cy + hy > TABLE_Y_M.1
+    if cx - hx < TABLE_X_M.0
+        || cx + hx > TABLE_X_M.1
+        || cy - hy < TABLE_Y_M.0
+        || cy + hy > TABLE_Y_M.1
     {
         return Err(bad("the bin is not on the table".into()));
     }
     let b = &w.bounds;
-    let overlap = cx + hx > b.x_min_m && cx - hx < b.x_max_m && cy + hy > b.y_min_m && cy - hy < b.y_max_m;
+    let overlap =
+        cx + hx > b.x_min_m && cx - hx < b.x_max_m && cy + hy > b.y_min_m && cy - hy < b.y_max_m;
     if overlap {
         return Err(bad("the bin overlaps the pick workspace".into()));
     }
@@ -202,7 +208,9 @@ impl SimWorld {
             return Err(WorldError::BadToolLength(tool_length_m));
         }
         let period = config.clock.servo_period_s();
-        let steps_per_tick = ((period / config.sim.physics_dt_max_s) - 1e-9).ceil().max(1.0) as usize;
+        let steps_per_tick = ((period / config.sim.physics_dt_max_s) - 1e-9)
+            .ceil()
+            .max(1.0) as usize;
         let step_dt = period / steps_per_tick as f64;
         let mut phys = PhysicsWorld::new();
         phys.gravity = Vector::new(0.0, 0.0, -9.81);
@@ -329,17 +337,22 @@ impl SimWorld {
                     .pose(flange * local)
                     .can_sleep(false),
             );
-            let pad = ColliderBuilder::cuboid(PAD_THICKNESS_M / 2.0, FINGER_WIDTH_M / 2.0, finger_len / 2.0)
-                .translation(axis * (PAD_THICKNESS_M / 2.0))
-                .friction(config.sim.finger_friction as f32)
-                .density(FINGER_DENSITY)
-                .collision_groups(groups(G_FINGER, G_STATIC | G_OBJECT));
+            let pad = ColliderBuilder::cuboid(
+                PAD_THICKNESS_M / 2.0,
+                FINGER_WIDTH_M / 2.0,
+                finger_len / 2.0,
+            )
+            .translation(axis * (PAD_THICKNESS_M / 2.0))
+            .friction(config.sim.finger_friction as f32)
+            .density(FINGER_DENSITY)
+            .collision_groups(groups(G_FINGER, G_STATIC | G_OBJECT));
             let back_t = FINGER_THICKNESS_M - PAD_THICKNESS_M;
-            let back = ColliderBuilder::cuboid(back_t / 2.0, FINGER_WIDTH_M / 2.0, finger_len / 2.0)
-                .translation(axis * (PAD_THICKNESS_M + back_t / 2.0))
-                .friction(0.3)
-                .density(FINGER_DENSITY)
-                .collision_groups(groups(G_FINGER, G_STATIC | G_OBJECT));
+            let back =
+                ColliderBuilder::cuboid(back_t / 2.0, FINGER_WIDTH_M / 2.0, finger_len / 2.0)
+                    .translation(axis * (PAD_THICKNESS_M + back_t / 2.0))
+                    .friction(0.3)
+                    .density(FINGER_DENSITY)
+                    .collision_groups(groups(G_FINGER, G_STATIC | G_OBJECT));
             let hp = phys.insert_collider(pad, Some(body));
             let hb = phys.insert_collider(back, Some(body));
             colors.insert(hp, PAD_COLOR);
@@ -510,10 +523,14 @@ impl SimWorld {
         let offsets = self.finger_offsets();
         let half_target = (self.gripper.target_width_m / 2.0) as f32;
         let force = self.gripper.force_n as f32;
-        for k in 0..2 {
-            let err = half_target - offsets[k] as f32;
+        for (k, offset) in offsets.iter().enumerate() {
+            let err = half_target - *offset as f32;
             let v = (FINGER_GAIN * err).clamp(-FINGER_SPEED_M_S, FINGER_SPEED_M_S);
-            if let Some(j) = self.phys.impulse_joints.get_mut(self.finger_joints[k], true) {
+            if let Some(j) = self
+                .phys
+                .impulse_joints
+                .get_mut(self.finger_joints[k], true)
+            {
                 j.data
                     .set_motor_velocity(JointAxis::LinX, v, FINGER_DAMPING)
                     .set_motor_max_force(JointAxis::LinX, force);
@@ -705,13 +722,11 @@ impl SimWorld {
             }
             iso.translation.vector.z += 0.002;
         }
-        let body = self
-            .phys
-            .insert_body(
-                RigidBodyBuilder::dynamic()
-                    .pose(iso_to_pose(&iso))
-                    .angular_damping(OBJECT_ANGULAR_DAMPING),
-            );
+        let body = self.phys.insert_body(
+            RigidBodyBuilder::dynamic()
+                .pose(iso_to_pose(&iso))
+                .angular_damping(OBJECT_ANGULAR_DAMPING),
+        );
         let c = ColliderBuilder::new(shape)
             .position(local)
             .density(self.config.sim.object_density_kg_m3 as f32)
@@ -899,7 +914,11 @@ mod tests {
         let mut w = SimWorld::new(&config).unwrap();
         let q = w.joint_positions();
         w.run_for(0.2);
-        assert!((w.gripper_width() - 0.085).abs() < 1e-3, "{}", w.gripper_width());
+        assert!(
+            (w.gripper_width() - 0.085).abs() < 1e-3,
+            "{}",
+            w.gripper_width()
+        );
         w.set_gripper(0.0, 20.0);
         for _ in 0..200 {
             assert!(w.step_tick(q).is_none());

@@ -2,8 +2,8 @@
 
 use ipc_types::{transform_point, Config};
 use sim_server::camera::Camera;
-use sim_server::scene::{Scene, SceneObject};
 use sim_server::objects::{ShapeKind, COLORS};
+use sim_server::scene::{Scene, SceneObject};
 use sim_server::world::SimWorld;
 
 /// Projects a world point into the image; `None` behind the camera.
@@ -44,14 +44,22 @@ fn a_cube_appears_where_it_stands_with_its_colour_and_depth() {
     let (u, v, z) = project(&config, &c2w, [0.55, 0.1, 0.05]).unwrap();
     let (rgb, depth) = cam.render(&world);
     let i = v.round() as usize * layout.width + u.round() as usize;
-    assert!((depth[i] as f64 - z).abs() < 1e-3, "depth {} vs {z}", depth[i]);
+    assert!(
+        (depth[i] as f64 - z).abs() < 1e-3,
+        "depth {} vs {z}",
+        depth[i]
+    );
     let px = &rgb[i * 3..i * 3 + 3];
     // Lit orange: red channel dominates blue.
     assert!(px[0] > px[2] + 60, "{px:?}");
     // Bare table elsewhere: depth to z = 0.
     let (u, v, z) = project(&config, &c2w, [0.35, -0.15, 0.0]).unwrap();
     let i = v.round() as usize * layout.width + u.round() as usize;
-    assert!((depth[i] as f64 - z).abs() < 1e-3, "table depth {} vs {z}", depth[i]);
+    assert!(
+        (depth[i] as f64 - z).abs() < 1e-3,
+        "table depth {} vs {z}",
+        depth[i]
+    );
     let p = transform_point(&c2w, [0.0, 0.0, 1.0]);
     assert!(p[2] < c2w[11], "camera looks down");
 }
@@ -97,7 +105,8 @@ fn home_pose_is_out_of_the_camera_view() {
 #[test]
 fn snapshot_writes_colour_and_16_bit_depth_pngs() {
     let dir = std::env::temp_dir().join(format!("sim-snapshot-{}", std::process::id()));
-    let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/examples/sparse-01.toml");
+    let scene =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/examples/sparse-01.toml");
     let (c, d) = sim_server::snapshot(&Config::default(), &scene, &dir).unwrap();
     let color = image::open(&c).unwrap();
     assert_eq!((color.width(), color.height()), (640, 480));

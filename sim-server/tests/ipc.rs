@@ -25,16 +25,33 @@ fn lockstep_camera_and_control_flow() {
     };
     let bus = Bus::open(&prefix, "client").unwrap();
     let states = bus.inbox::<RobotState>(&services::ROBOT_STATE).unwrap();
-    let commands = bus.outbox::<ServoCommand>(&services::SERVO_COMMAND).unwrap();
-    let triggers = bus.outbox::<CameraTrigger>(&services::CAMERA_TRIGGER).unwrap();
-    let frames = bus.slice_inbox::<FrameHeader>(&services::CAMERA_FRAME).unwrap();
-    let sim_req = bus.outbox::<SimControlRequest>(&services::SIM_REQUEST).unwrap();
-    let sim_resp = bus.inbox::<SimControlResponse>(&services::SIM_RESPONSE).unwrap();
-    let robot_req = bus.outbox::<RobotRequest>(&services::ROBOT_REQUEST).unwrap();
-    let robot_resp = bus.inbox::<RobotResponse>(&services::ROBOT_RESPONSE).unwrap();
+    let commands = bus
+        .outbox::<ServoCommand>(&services::SERVO_COMMAND)
+        .unwrap();
+    let triggers = bus
+        .outbox::<CameraTrigger>(&services::CAMERA_TRIGGER)
+        .unwrap();
+    let frames = bus
+        .slice_inbox::<FrameHeader>(&services::CAMERA_FRAME)
+        .unwrap();
+    let sim_req = bus
+        .outbox::<SimControlRequest>(&services::SIM_REQUEST)
+        .unwrap();
+    let sim_resp = bus
+        .inbox::<SimControlResponse>(&services::SIM_RESPONSE)
+        .unwrap();
+    let robot_req = bus
+        .outbox::<RobotRequest>(&services::ROBOT_REQUEST)
+        .unwrap();
+    let robot_resp = bus
+        .inbox::<RobotResponse>(&services::ROBOT_RESPONSE)
+        .unwrap();
 
     // A late joiner gets the re-published state.
-    let s = states.receive_timeout(Duration::from_secs(20)).unwrap().expect("state");
+    let s = states
+        .receive_timeout(Duration::from_secs(20))
+        .unwrap()
+        .expect("state");
     let mut tick = s.tick;
     let q = s.joint_positions_rad;
     for k in 0..50 {
@@ -49,7 +66,10 @@ fn lockstep_camera_and_control_flow() {
             })
             .unwrap();
         let s = loop {
-            let s = states.receive_timeout(Duration::from_secs(5)).unwrap().expect("state");
+            let s = states
+                .receive_timeout(Duration::from_secs(5))
+                .unwrap()
+                .expect("state");
             if s.tick == tick + 1 {
                 break s;
             }
@@ -59,8 +79,16 @@ fn lockstep_camera_and_control_flow() {
         tick = s.tick;
     }
 
-    triggers.send(CameraTrigger { trigger_id: 42, stamp_ns: 5 }).unwrap();
-    let frame = frames.receive_timeout(Duration::from_secs(5)).unwrap().expect("frame");
+    triggers
+        .send(CameraTrigger {
+            trigger_id: 42,
+            stamp_ns: 5,
+        })
+        .unwrap();
+    let frame = frames
+        .receive_timeout(Duration::from_secs(5))
+        .unwrap()
+        .expect("frame");
     let h = *frame.user_header();
     h.validate(frame.payload().len()).unwrap();
     assert_eq!(h.trigger_id, 42);
@@ -73,13 +101,19 @@ fn lockstep_camera_and_control_flow() {
         ..Default::default()
     };
     sim_req.send(req).unwrap();
-    let r = sim_resp.receive_timeout(Duration::from_secs(5)).unwrap().expect("response");
+    let r = sim_resp
+        .receive_timeout(Duration::from_secs(5))
+        .unwrap()
+        .expect("response");
     assert_eq!((r.request_id, r.ok, r.objects_total), (9, 1, 3));
     req.request_id = 10;
     req.kind = SimRequestKind::LoadScene as u32;
     req.path = FixedText::new("/nonexistent/scene.toml");
     sim_req.send(req).unwrap();
-    let r = sim_resp.receive_timeout(Duration::from_secs(5)).unwrap().expect("response");
+    let r = sim_resp
+        .receive_timeout(Duration::from_secs(5))
+        .unwrap()
+        .expect("response");
     assert_eq!((r.request_id, r.ok), (10, 0));
     assert!(r.error.as_str().contains("nonexistent"), "{:?}", r.error);
     req.request_id = 11;
@@ -87,11 +121,17 @@ fn lockstep_camera_and_control_flow() {
     req.object_count = 5;
     req.seed = 4;
     sim_req.send(req).unwrap();
-    let r = sim_resp.receive_timeout(Duration::from_secs(10)).unwrap().expect("response");
+    let r = sim_resp
+        .receive_timeout(Duration::from_secs(10))
+        .unwrap()
+        .expect("response");
     assert_eq!((r.request_id, r.ok, r.objects_total), (11, 1, 5));
 
     // Over-velocity → protective stop, cleared by the dashboard request.
-    let s = states.receive_timeout(Duration::from_secs(5)).unwrap().expect("state");
+    let s = states
+        .receive_timeout(Duration::from_secs(5))
+        .unwrap()
+        .expect("state");
     let mut q = s.joint_positions_rad;
     q[0] += 0.5;
     commands
@@ -103,13 +143,19 @@ fn lockstep_camera_and_control_flow() {
         })
         .unwrap();
     let s = loop {
-        let st = states.receive_timeout(Duration::from_secs(5)).unwrap().expect("state");
+        let st = states
+            .receive_timeout(Duration::from_secs(5))
+            .unwrap()
+            .expect("state");
         if st.tick == s.tick + 1 {
             break st;
         }
     };
     assert_eq!(s.protective_stop, 1);
-    assert_eq!(s.protective_stop_reason, ProtectiveStopReason::JointVelocityLimit as u32);
+    assert_eq!(
+        s.protective_stop_reason,
+        ProtectiveStopReason::JointVelocityLimit as u32
+    );
     robot_req
         .send(RobotRequest {
             request_id: 3,
@@ -117,7 +163,10 @@ fn lockstep_camera_and_control_flow() {
             _pad: 0,
         })
         .unwrap();
-    let r = robot_resp.receive_timeout(Duration::from_secs(5)).unwrap().expect("response");
+    let r = robot_resp
+        .receive_timeout(Duration::from_secs(5))
+        .unwrap()
+        .expect("response");
     assert_eq!((r.request_id, r.ok), (3, 1));
     assert_eq!(r.error.as_str(), "");
 

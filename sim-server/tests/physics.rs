@@ -128,7 +128,13 @@ fn thirty_object_pile_settles_above_the_table() {
 fn fingers_driven_into_the_table_trigger_a_collision() {
     let config = Config::default();
     let mut w = SimWorld::new(&config).unwrap();
-    let q = ik_near(w.dh(), w.tool_length_m(), &tool_pose_down(0.5, 0.0, 0.05, 0.0), ELBOW_UP_SEED).unwrap();
+    let q = ik_near(
+        w.dh(),
+        w.tool_length_m(),
+        &tool_pose_down(0.5, 0.0, 0.05, 0.0),
+        ELBOW_UP_SEED,
+    )
+    .unwrap();
     w.teleport_arm(q);
     w.run_for(0.1);
     let period = config.clock.servo_period_s();
@@ -137,7 +143,13 @@ fn fingers_driven_into_the_table_trigger_a_collision() {
     // Descend at 5 cm/s to 3 cm below the table top.
     for k in 1..=(1.6 / period) as usize {
         let z = 0.05 - 0.05 * k as f64 * period;
-        q = ik_near(w.dh(), w.tool_length_m(), &tool_pose_down(0.5, 0.0, z, 0.0), q).unwrap();
+        q = ik_near(
+            w.dh(),
+            w.tool_length_m(),
+            &tool_pose_down(0.5, 0.0, z, 0.0),
+            q,
+        )
+        .unwrap();
         if let Some(c) = w.step_tick(q) {
             hit = Some((z, c));
             break;

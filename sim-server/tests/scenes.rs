@@ -22,7 +22,12 @@ fn every_bad_scene_gets_its_error() {
     assert!(files.len() >= 10, "corpus has {} files", files.len());
     for path in files {
         let text = std::fs::read_to_string(&path).unwrap();
-        let expect = text.lines().next().unwrap().trim_start_matches("# expect:").trim();
+        let expect = text
+            .lines()
+            .next()
+            .unwrap()
+            .trim_start_matches("# expect:")
+            .trim();
         let mut index = None;
         let mut field = "";
         for part in expect.split_whitespace() {

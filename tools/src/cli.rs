@@ -133,6 +133,11 @@ pub enum Cmd {
         #[arg(long)]
         quiet: bool,
     },
+    /// Plot a training session: grasp success over iterations (PNG in <session>/plots).
+    Plot {
+        #[arg(long)]
+        session: PathBuf,
+    },
     /// Internal: the echo process of the IPC benchmark.
     #[command(name = "__bench-echo", hide = true)]
     BenchEcho {
@@ -329,6 +334,12 @@ pub fn run(cli: Cli) -> Result<()> {
             pretrained,
             progress: !quiet,
         }),
+        Cmd::Plot { session } => {
+            for p in crate::plot::plot_session(&session)? {
+                println!("wrote {}", p.display());
+            }
+            Ok(())
+        }
         Cmd::BenchEcho { prefix } => bench::bench_echo(&prefix),
     }
 }

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod cli;
 pub mod conformance;
+pub mod plot;
 pub mod profile;
 pub mod replay_driver;
 pub mod supervisor;

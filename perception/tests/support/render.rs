@@ -56,7 +56,14 @@ impl BoxShape {
 }
 
 /// A frame header for a camera at `eye` looking at `target` (image top toward `up`).
-pub fn header(eye: [f64; 3], target: [f64; 3], up: [f64; 3], w: u32, h: u32, f: f64) -> FrameHeader {
+pub fn header(
+    eye: [f64; 3],
+    target: [f64; 3],
+    up: [f64; 3],
+    w: u32,
+    h: u32,
+    f: f64,
+) -> FrameHeader {
     FrameHeader {
         frame_id: 1,
         trigger_id: 1,
@@ -116,7 +123,14 @@ pub fn tilted_scene() -> (FrameHeader, Vec<u8>, BoxShape) {
         size: [0.06, 0.035, 0.045],
         yaw: 0.4,
     };
-    let h = header([0.27, -0.17, 0.55], [0.5, 0.0, 0.0], [1.0, 0.0, 0.0], 640, 480, 450.0);
+    let h = header(
+        [0.27, -0.17, 0.55],
+        [0.5, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        640,
+        480,
+        450.0,
+    );
     let payload = render(&h, &[b]);
     (h, payload, b)
 }
