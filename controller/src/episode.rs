@@ -8,9 +8,9 @@ use std::path::Path;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use ipc_types::config::{Config, ControllerMode};
+use ipc_types::config::{Config, ControllerMode, ControllerPolicy};
 use ipc_types::messages::{outcome, Action, ProposalHeader, StageStamps, Transition};
-use ipc_types::{pixel_to_world, rotation_to_yaw, WorkspaceBounds};
+use ipc_types::{pixel_to_world, rotation_to_yaw, world_to_pixel, yaw_to_rotation, WorkspaceBounds};
 
 use crate::primitives::{Arm, GraspOutcome};
 use crate::servo::{MotionTag, RobotLink, ServoError};
@@ -45,8 +45,9 @@ pub struct Observation {
 }
 
 /// ε of an iteration: linear from start to end over the decay iterations, then constant.
+/// Zero outside training and for every policy but the model's.
 pub fn epsilon(iteration: u64, c: &ipc_types::config::ControllerConfig) -> f64 {
-    if c.mode != ControllerMode::Train {
+    if c.mode != ControllerMode::Train || c.policy != ControllerPolicy::Model {
         return 0.0;
     }
     if c.epsilon_decay_iterations == 0 {
@@ -276,6 +277,31 @@ pub trait Environment {
     fn reset(&mut self, seed: u64) -> Result<bool, ServoError>;
     /// Clears a protective stop.
     fn clear_protective_stop(&mut self) -> Result<bool, ServoError>;
+    /// No reset service (a real robot): ask the operator to refill the workspace and give
+    /// them a bounded time to do it.
+    fn ask_operator(&mut self, message: &str) -> Result<(), ServoError> {
+        tracing::warn!("operator: {message}");
+        Ok(())
+    }
+    /// Sim-only: clears the cell and loads a scene file; `Ok(Err(why))` when refused or when
+    /// no one answers (a real robot has no such service).
+    fn load_scene(&mut self, path: &str) -> Result<Result<GroundTruth, String>, ServoError> {
+        let _ = path;
+        Ok(Err("no scene service".into()))
+    }
+    /// Sim-only, evaluation only: where the objects are. Never used for a decision.
+    fn ground_truth(&mut self) -> Result<Result<GroundTruth, String>, ServoError> {
+        Ok(Err("no ground-truth service".into()))
+    }
+}
+
+/// Where the simulator says the objects are (evaluation scoring only).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GroundTruth {
+    pub total: u32,
+    pub in_workspace: u32,
+    pub in_bin: u32,
+    pub elsewhere: u32,
 }
 
 /// The executed action awaiting s′.
@@ -285,12 +311,16 @@ struct Pending {
     contact: bool,
     placed: bool,
     heightmap: Vec<f32>,
+    /// The robot restarted under the action: its outcome means nothing; not published.
+    discard: bool,
 }
 
 /// Counters of an episode run.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct EpisodeStats {
     pub transitions: u64,
+    /// Grasp attempts: transitions whose action was not refused as invalid.
+    pub attempts: u64,
     pub grasps_held: u64,
     pub places: u64,
     pub resets: u64,
@@ -306,6 +336,8 @@ pub struct Episode {
     pub place_index: u64,
     pub stats: EpisodeStats,
     pub log_path: Option<std::path::PathBuf>,
+    /// Next entry of `controller.scripted_actions` (policy `scripted`).
+    pub script_index: usize,
     rng: rand::rngs::StdRng,
 }
 
@@ -332,6 +364,7 @@ impl Episode {
                 place_index: 0,
                 stats: EpisodeStats::default(),
                 log_path,
+                script_index: 0,
                 rng: rand::rngs::StdRng::seed_from_u64(c.seed ^ iteration.wrapping_mul(0x9e37)),
             },
             tail,
@@ -345,16 +378,58 @@ impl Episode {
         arm: &mut Arm<L>,
         env: &mut E,
     ) -> Result<EpisodeStats, ServoError> {
+        let limit = self.config.controller.iterations;
+        self.run_until(arm, env, limit)
+    }
+
+    /// Whether the scripted policy has no action left.
+    pub fn script_done(&self) -> bool {
+        let c = &self.config.controller;
+        c.policy == ControllerPolicy::Scripted && self.script_index >= c.scripted_actions.len()
+    }
+
+    /// The stop rule on consecutive failures: training resets after
+    /// `max_consecutive_failures`; an evaluation run ends after more than
+    /// `eval_max_consecutive_failures`.
+    pub fn failures_out(&self) -> bool {
+        let c = &self.config.controller;
+        if c.mode == ControllerMode::Eval {
+            self.consecutive_failures > c.eval_max_consecutive_failures
+        } else {
+            self.consecutive_failures >= c.max_consecutive_failures
+        }
+    }
+
+    /// [`Episode::run`] with an explicit transition limit (0: none). In eval mode it returns
+    /// when the workspace looks clear in the heightmap, after more than
+    /// `eval_max_consecutive_failures` consecutive failures, or after `eval_max_actions`
+    /// actions; with the scripted policy, after the last scripted action's transition.
+    pub fn run_until<L: RobotLink, E: Environment>(
+        &mut self,
+        arm: &mut Arm<L>,
+        env: &mut E,
+        limit: u64,
+    ) -> Result<EpisodeStats, ServoError> {
         let c = self.config.controller.clone();
         let eval = c.mode == ControllerMode::Eval;
-        let limit = c.iterations;
         arm.retreat()?;
         let mut pending: Option<Pending> = None;
         let mut published = 0u64;
         loop {
+            if pending.is_none() && self.script_done() {
+                return Ok(self.stats.clone());
+            }
             let obs = env.observe()?;
             let empty = workspace_empty(&obs.heightmap.depth, c.empty_workspace_cells);
-            if let Some(p) = pending.take() {
+            if let Some(p) = pending.take().filter(|p| {
+                if p.discard {
+                    tracing::warn!(
+                        iteration = p.rec.iteration,
+                        "the robot restarted during the action: transition dropped"
+                    );
+                }
+                !p.discard
+            }) {
                 let changed = heightmap_changed(
                     &p.heightmap,
                     &obs.heightmap.depth,
@@ -373,7 +448,7 @@ impl Episode {
                 } else {
                     self.consecutive_failures += 1;
                 }
-                let failures_out = self.consecutive_failures >= c.max_consecutive_failures;
+                let failures_out = self.failures_out();
                 let reset = !eval && (empty || failures_out);
                 if reset {
                     rec.outcome |= outcome::RESET_AFTER;
@@ -391,6 +466,9 @@ impl Episode {
                     "transition"
                 );
                 self.stats.transitions += 1;
+                if rec.outcome & outcome::INVALID == 0 {
+                    self.stats.attempts += 1;
+                }
                 published += 1;
                 self.iteration += 1;
                 if limit > 0 && published >= limit {
@@ -399,12 +477,21 @@ impl Episode {
                 if eval && (empty || failures_out) {
                     return Ok(self.stats.clone());
                 }
+                if eval && c.eval_max_actions > 0 && published >= c.eval_max_actions as u64 {
+                    tracing::warn!(actions = published, "evaluation run stopped at eval_max_actions");
+                    return Ok(self.stats.clone());
+                }
+                if self.script_done() {
+                    return Ok(self.stats.clone());
+                }
                 if reset {
                     self.stats.resets += 1;
                     self.consecutive_failures = 0;
                     let seed = c.seed.wrapping_add(self.iteration);
                     if !env.reset(seed)? {
-                        tracing::warn!("no scene reset service: operator, refill the workspace");
+                        env.ask_operator(
+                            "no scene reset service: refill the workspace (the robot carries on)",
+                        )?;
                     }
                     continue;
                 }
@@ -423,7 +510,62 @@ impl Episode {
     ) -> Result<Pending, ServoError> {
         let c = &self.config;
         let eps = epsilon(self.iteration, &c.controller);
-        let choice = choose(obs, eps, &mut self.rng);
+        let (rotations, span) = if obs.proposal.num_rotations > 0 {
+            (obs.proposal.num_rotations, obs.proposal.rotation_span_deg)
+        } else {
+            (c.model.num_rotations, c.model.rotation_span_deg)
+        };
+        let q_at = |a: &Action| {
+            let hm = &obs.heightmap;
+            let idx = (a.rotation_index as usize * hm.rows + a.row as usize) * hm.cols + a.col as usize;
+            obs.qmaps.get(idx).copied().unwrap_or(f32::NAN)
+        };
+        let baseline = |action: Action| Choice {
+            action,
+            predicted_q: q_at(&action),
+            explored: false,
+        };
+        // A scripted world target (x, y, yaw), executed exactly; None: from the action.
+        let mut scripted: Option<[f64; 3]> = None;
+        let choice = match c.controller.policy {
+            ControllerPolicy::Model => choose(obs, eps, &mut self.rng),
+            ControllerPolicy::Random => baseline(crate::policy::random_action(
+                &obs.heightmap,
+                rotations,
+                &mut self.rng,
+            )),
+            ControllerPolicy::Heuristic => {
+                match crate::policy::heuristic_action(&obs.heightmap, rotations, span) {
+                    Some(g) => baseline(g.action),
+                    // Nothing above 1 cm: the proposal (eval stops on an empty workspace anyway).
+                    None => choose(obs, 0.0, &mut self.rng),
+                }
+            }
+            ControllerPolicy::Scripted => {
+                let t = c
+                    .controller
+                    .scripted_actions
+                    .get(self.script_index)
+                    .copied()
+                    .unwrap_or([f64::NAN; 3]);
+                self.script_index += 1;
+                scripted = Some(t);
+                let hm = &obs.heightmap;
+                let (row, col) =
+                    world_to_pixel(&hm.workspace, hm.cell_m, t[0], t[1]).unwrap_or((0, 0));
+                let rot = if t[2].is_finite() {
+                    yaw_to_rotation(t[2], rotations.max(1) as usize, span) as u32
+                } else {
+                    0
+                };
+                baseline(Action {
+                    rotation_index: rot,
+                    row: row as u32,
+                    col: col as u32,
+                    _pad: 0,
+                })
+            }
+        };
         let mut rec = TransitionRecord {
             iteration: self.iteration,
             frame_id_s: obs.frame_id,
@@ -445,23 +587,31 @@ impl Episode {
             motion_time_s: 0.0,
             stamp_ns: 0,
         };
-        let (rotations, span) = if obs.proposal.num_rotations > 0 {
-            (obs.proposal.num_rotations, obs.proposal.rotation_span_deg)
-        } else {
-            (c.model.num_rotations, c.model.rotation_span_deg)
+        let target = match scripted {
+            None => grasp_target(
+                &obs.heightmap,
+                &choice.action,
+                rotations,
+                span,
+                c.controller.table_height_m,
+            ),
+            Some([x, y, yaw]) => {
+                let hm = &obs.heightmap;
+                world_to_pixel(&hm.workspace, hm.cell_m, x, y)
+                    .filter(|_| yaw.is_finite())
+                    .map(|(r, col)| {
+                        let d = hm.at(r, col);
+                        let d = if d.is_finite() { d.max(0.0) as f64 } else { 0.0 };
+                        (x, y, c.controller.table_height_m + d, yaw)
+                    })
+            }
         };
-        let target = grasp_target(
-            &obs.heightmap,
-            &choice.action,
-            rotations,
-            span,
-            c.controller.table_height_m,
-        );
         let mut pending = Pending {
             rec: rec.clone(),
             contact: false,
             placed: false,
             heightmap: obs.heightmap.depth.clone(),
+            discard: false,
         };
         let Some((x, y, z, yaw)) = target else {
             pending.rec.outcome |= outcome::INVALID;
@@ -474,6 +624,7 @@ impl Episode {
             stamps: obs.stamps,
         });
         let t0 = arm.motion_time_s;
+        let resyncs = arm.servo.stats.resyncs;
         let g = arm.grasp(x, y, z, yaw)?;
         let mut stop = false;
         match g {
@@ -516,6 +667,19 @@ impl Episode {
             }
         }
         arm.servo.clear_tag();
+        if arm.servo.stats.resyncs != resyncs {
+            // The robot restarted (sim-server restart) or was reset under the action: start
+            // again from its measured state, at home, and forget this transition.
+            pending.discard = true;
+            match arm.retreat() {
+                Err(ServoError::Terminated) => return Err(ServoError::Terminated),
+                Err(e) => tracing::warn!("could not return home after the robot restarted: {e}"),
+                Ok(_) => {}
+            }
+            rec.motion_time_s = arm.motion_time_s - t0;
+            pending.rec = rec;
+            return Ok(pending);
+        }
         if stop {
             rec.outcome |= outcome::PROTECTIVE_STOP;
             self.stats.protective_stops += 1;

@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::CallbackProgression;
 use ipc_types::config::{Config, ControllerMode};
 use ipc_types::messages::{
-    HeightmapHeader, ProcessKind, ProposalHeader, RobotRequest, RobotRequestKind, RobotResponse,
+    FixedText, HeightmapHeader, ProcessKind, ProposalHeader, RobotRequest, RobotRequestKind, RobotResponse,
     RobotState, ServoCommand, SimControlRequest, SimControlResponse, SimRequestKind, Transition,
     TransitionAck,
 };
@@ -13,12 +13,16 @@ use ipc_types::services;
 use ipc_types::time::monotonic_ns;
 use ipc_types::transport::{bytes_as_f32, Bus, HeartbeatHandle, Inbox, Outbox, SliceInbox};
 
-use crate::episode::{Environment, Episode, Heightmap, Observation, TransitionRecord};
+use crate::episode::{Environment, Episode, GroundTruth, Heightmap, Observation, TransitionRecord};
 use crate::primitives::Arm;
 use crate::servo::{RobotLink, ServoError};
 
 /// Longest single blocking wait, so that SIGTERM/SIGINT is noticed promptly.
 const SLICE: Duration = Duration::from_millis(50);
+/// Longest wait for a scene reset or load (a 30-object drop settles in about a second).
+const SIM_SCENE_TIMEOUT: Duration = Duration::from_secs(20);
+/// Longest wait for a ground-truth answer.
+const SIM_QUERY_TIMEOUT: Duration = Duration::from_secs(5);
 
 fn link_err(e: impl std::fmt::Display) -> ServoError {
     let text = e.to_string();
@@ -54,10 +58,12 @@ impl RobotLink for IpcRobot<'_> {
         timeout: Duration,
     ) -> Result<Option<RobotState>, ServoError> {
         let deadline = Instant::now() + timeout;
+        // A newer tick, or an older one: the robot restarted (the servo loop resynchronises).
+        let wanted = |s: &RobotState| after.is_none_or(|t| s.tick != t);
         loop {
             let mut newest = None;
             while let Some(s) = self.state.receive().map_err(link_err)? {
-                if after.is_none_or(|t| s.tick > t) {
+                if wanted(&s) {
                     newest = Some(s);
                 }
             }
@@ -76,7 +82,7 @@ impl RobotLink for IpcRobot<'_> {
                 .receive_timeout(left.min(SLICE))
                 .map_err(link_err)?
             {
-                if after.is_none_or(|t| s.tick > t) {
+                if wanted(&s) {
                     // Newer ones may be queued behind it (real time): take the newest.
                     let mut newest = s;
                     while let Some(n) = self.state.receive().map_err(link_err)? {
@@ -114,6 +120,7 @@ pub struct IpcEnv<'b> {
     /// Published but not yet acknowledged, with when each was last sent.
     pub unacked: Vec<(TransitionRecord, Option<Instant>)>,
     last_trigger: u64,
+    last_request: u64,
 }
 
 impl<'b> IpcEnv<'b> {
@@ -137,6 +144,7 @@ impl<'b> IpcEnv<'b> {
             robot_response: bus.inbox(&services::ROBOT_RESPONSE)?,
             unacked: Vec::new(),
             last_trigger: 0,
+            last_request: 0,
         })
     }
 
@@ -172,6 +180,53 @@ impl<'b> IpcEnv<'b> {
             self.unacked.drain(..drop);
         }
         Ok(())
+    }
+
+    /// Sends a sim-only request and waits for its answer; `None` when none comes in time (no
+    /// simulator: a real robot does not offer the service).
+    pub fn sim_call(
+        &mut self,
+        mut req: SimControlRequest,
+        timeout: Duration,
+    ) -> Result<Option<SimControlResponse>, ServoError> {
+        req.request_id = monotonic_ns().max(self.last_request + 1);
+        self.last_request = req.request_id;
+        // Answers to requests that timed out earlier must not be taken for this one.
+        while self.sim_response.receive().map_err(link_err)?.is_some() {}
+        self.sim_request.send(req).map_err(link_err)?;
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            self.check_term()?;
+            let left = deadline.saturating_duration_since(Instant::now());
+            if let Some(r) = self
+                .sim_response
+                .receive_timeout(left.min(SLICE))
+                .map_err(link_err)?
+            {
+                if r.request_id == req.request_id {
+                    return Ok(Some(r));
+                }
+            }
+            self.service_acks()?;
+        }
+        tracing::warn!(
+            kind = req.kind,
+            "no answer from the sim-only control service within {timeout:?}"
+        );
+        Ok(None)
+    }
+
+    fn ground_truth_of(r: Option<SimControlResponse>) -> Result<GroundTruth, String> {
+        match r {
+            None => Err("no answer from the sim-only control service".into()),
+            Some(r) if r.ok == 0 => Err(r.error.as_str().to_string()),
+            Some(r) => Ok(GroundTruth {
+                total: r.objects_total,
+                in_workspace: r.objects_in_workspace,
+                in_bin: r.objects_in_bin,
+                elsewhere: r.objects_elsewhere,
+            }),
+        }
     }
 
     fn copy_heightmap(
@@ -275,30 +330,57 @@ impl Environment for IpcEnv<'_> {
     }
 
     fn reset(&mut self, seed: u64) -> Result<bool, ServoError> {
-        let request_id = monotonic_ns();
-        self.sim_request
-            .send(SimControlRequest {
-                request_id,
-                kind: SimRequestKind::Reset as u32,
-                object_count: self.config.controller.reset_object_count,
-                seed,
-                ..Default::default()
-            })
-            .map_err(link_err)?;
-        let deadline = Instant::now() + Duration::from_secs(30);
+        let req = SimControlRequest {
+            kind: SimRequestKind::Reset as u32,
+            object_count: self.config.controller.reset_object_count,
+            seed,
+            ..Default::default()
+        };
+        match self.sim_call(req, SIM_SCENE_TIMEOUT)? {
+            Some(r) if r.ok != 0 => Ok(true),
+            Some(r) => {
+                tracing::warn!("scene reset refused: {}", r.error.as_str());
+                Ok(false)
+            }
+            None => Ok(false),
+        }
+    }
+
+    fn ask_operator(&mut self, message: &str) -> Result<(), ServoError> {
+        let wait = Duration::from_secs_f64(self.config.controller.operator_wait_s);
+        tracing::warn!(
+            "OPERATOR: {message}; continuing in {:.0} s",
+            wait.as_secs_f64()
+        );
+        let deadline = Instant::now() + wait;
         while Instant::now() < deadline {
             self.check_term()?;
-            if let Some(r) = self.sim_response.receive_timeout(SLICE).map_err(link_err)? {
-                if r.request_id == request_id {
-                    if r.ok == 0 {
-                        tracing::warn!("scene reset refused: {}", r.error.as_str());
-                    }
-                    return Ok(r.ok != 0);
-                }
-            }
             self.service_acks()?;
+            std::thread::sleep(SLICE.min(deadline.saturating_duration_since(Instant::now())));
         }
-        Ok(false)
+        Ok(())
+    }
+
+    fn load_scene(&mut self, path: &str) -> Result<Result<GroundTruth, String>, ServoError> {
+        let req = SimControlRequest {
+            kind: SimRequestKind::LoadScene as u32,
+            path: FixedText::new(path),
+            ..Default::default()
+        };
+        if FixedText::new(path).as_str() != path {
+            return Ok(Err(format!("scene path longer than 252 bytes: {path}")));
+        }
+        Ok(Self::ground_truth_of(self.sim_call(req, SIM_SCENE_TIMEOUT)?))
+    }
+
+    fn ground_truth(&mut self) -> Result<Result<GroundTruth, String>, ServoError> {
+        let req = SimControlRequest {
+            kind: SimRequestKind::GroundTruth as u32,
+            ..Default::default()
+        };
+        Ok(Self::ground_truth_of(
+            self.sim_call(req, SIM_QUERY_TIMEOUT)?,
+        ))
     }
 
     fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
@@ -366,7 +448,39 @@ pub fn run(config: &Config) -> anyhow::Result<()> {
     arm.servo.state_timeout = Duration::from_secs_f64(config.supervisor.ready_timeout_s);
     let first = arm.servo.sync();
     arm.servo.state_timeout = Duration::from_secs(3);
-    let result = first.and_then(|_| episode.run(&mut arm, &mut env));
+    let scenes = config.controller.mode == ControllerMode::Eval
+        && !config.controller.eval_scenes.is_empty();
+    let limit = config.controller.iterations;
+    let result = first.and_then(|_| loop {
+        let r = if scenes {
+            crate::eval::run_eval(&mut episode, &mut arm, &mut env).map(|r| {
+                tracing::info!(runs = r.len(), "evaluation finished");
+                episode.stats.clone()
+            })
+        } else {
+            let left = limit.saturating_sub(episode.stats.transitions);
+            if limit > 0 && left == 0 {
+                break Ok(episode.stats.clone());
+            }
+            episode.run_until(&mut arm, &mut env, left)
+        };
+        match r {
+            // The robot went away mid-motion (e.g. sim-server restarting): wait for its first
+            // fresh state as long as a process may take to start, then carry on from there.
+            Err(ServoError::RobotSilent(d)) => {
+                tracing::warn!("robot silent for {d:?}: waiting for it to come back");
+                arm.servo.commanded = None;
+                arm.servo.state_timeout =
+                    Duration::from_secs_f64(config.supervisor.ready_timeout_s);
+                let back = arm.servo.resync();
+                arm.servo.state_timeout = Duration::from_secs(3);
+                if let Err(e) = back {
+                    break Err(e);
+                }
+            }
+            other => break other,
+        }
+    });
     let s = arm.servo.stats;
     tracing::info!(
         commands = s.commands,

@@ -5,8 +5,10 @@
 //! grasp and place primitives, rewards and the episode loop.
 
 pub mod episode;
+pub mod eval;
 pub mod ipc;
 pub mod kinematics;
+pub mod policy;
 pub mod primitives;
 pub mod servo;
 pub mod trajectory;

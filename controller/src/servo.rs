@@ -27,7 +27,8 @@ pub enum ServoError {
 /// The robot side of the servo loop: the robot-state and servo-command services.
 pub trait RobotLink {
     /// Blocks until a state with `tick > after` arrives (any state when `after` is `None`),
-    /// or `timeout` passes (`Ok(None)`).
+    /// or `timeout` passes (`Ok(None)`). A state with `tick < after` (the robot restarted)
+    /// is returned too, so that the servo loop can resynchronise.
     fn next_state(
         &mut self,
         after: Option<u64>,
@@ -62,7 +63,15 @@ pub struct ServoStats {
     /// The robot's own count of ticks without a fresh command.
     pub late_commands: u32,
     pub protective_stops: u64,
+    /// Times the robot was found restarted or moved behind the controller's back (tick went
+    /// back, or the joints jumped between two states): the motion was dropped and the next
+    /// one planned from the measured state.
+    pub resyncs: u64,
 }
+
+/// Joint change (rad) between two consecutive states that no motion within the limits can
+/// make: the robot was restarted or reset.
+pub const JOINT_JUMP_RAD: f64 = 0.1;
 
 /// How a motion ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,11 +82,15 @@ pub enum MotionEnd {
     Condition,
     /// The robot entered protective stop: the primitive must end.
     ProtectiveStop(u32),
+    /// The robot restarted (or was reset) under the motion: the primitive must end and the
+    /// next motion starts from the measured state.
+    RobotRestarted,
 }
 
 impl MotionEnd {
+    /// The primitive must end (protective stop or robot restart).
     pub fn stopped(&self) -> bool {
-        matches!(self, MotionEnd::ProtectiveStop(_))
+        matches!(self, MotionEnd::ProtectiveStop(_) | MotionEnd::RobotRestarted)
     }
 }
 
@@ -111,6 +124,19 @@ impl<L: RobotLink> Servo<L> {
         }
     }
 
+    /// Waits (up to `state_timeout`) for a fresh robot state after the link went silent, and
+    /// continues from it: the next motion is planned from the measured position.
+    pub fn resync(&mut self) -> Result<RobotState, ServoError> {
+        let s = self
+            .link
+            .next_state(None, self.state_timeout)?
+            .ok_or(ServoError::RobotSilent(self.state_timeout))?;
+        self.commanded = None;
+        self.stats.resyncs += 1;
+        self.state = Some(s);
+        self.sync()
+    }
+
     /// The newest robot state (waits for the first one).
     pub fn sync(&mut self) -> Result<RobotState, ServoError> {
         if let Some(s) = self.link.poll_latest()? {
@@ -127,14 +153,34 @@ impl<L: RobotLink> Servo<L> {
             .ok_or(ServoError::RobotSilent(self.state_timeout))
     }
 
-    fn observe(&mut self, s: &RobotState) {
+    /// Takes a new state; returns false when it shows the robot restarted or reset (the
+    /// tick went back, or the joints jumped), after forgetting the commanded set-point.
+    fn observe(&mut self, s: &RobotState) -> bool {
+        let mut fresh = true;
         if let Some(prev) = self.state {
             if s.tick > prev.tick + 1 && self.commanded.is_some() && prev.tick > 0 {
                 self.stats.overruns += 1;
             }
+            let jump = s
+                .joint_positions_rad
+                .iter()
+                .zip(&prev.joint_positions_rad)
+                .any(|(a, b)| (a - b).abs() > JOINT_JUMP_RAD);
+            if s.tick < prev.tick || jump {
+                tracing::warn!(
+                    tick = s.tick,
+                    previous_tick = prev.tick,
+                    jump,
+                    "robot restarted or reset: resynchronising from its state"
+                );
+                self.stats.resyncs += 1;
+                self.commanded = None;
+                fresh = false;
+            }
         }
         self.stats.late_commands = s.late_commands;
         self.state = Some(*s);
+        fresh
     }
 
     /// The start of the next motion: the last set-point when the robot is where it was
@@ -156,7 +202,12 @@ impl<L: RobotLink> Servo<L> {
         mut until: impl FnMut(&RobotState) -> bool,
         mut watch: impl FnMut(&RobotState),
     ) -> Result<MotionEnd, ServoError> {
+        let resyncs = self.stats.resyncs;
         let mut state = self.sync()?;
+        if self.stats.resyncs != resyncs {
+            // Restarted since this motion was planned: it starts from a stale state.
+            return Ok(MotionEnd::RobotRestarted);
+        }
         if state.protective_stop != 0 {
             return Ok(MotionEnd::ProtectiveStop(state.protective_stop_reason));
         }
@@ -168,10 +219,11 @@ impl<L: RobotLink> Servo<L> {
         }
         let start_tick = state.tick;
         let last = segment.samples.len() as u64;
+
         let mut received_ns = monotonic_ns();
         loop {
             let target_tick = state.tick + 1;
-            let index = (target_tick - start_tick).min(last) as usize - 1;
+            let index = target_tick.saturating_sub(start_tick).clamp(1, last) as usize - 1;
             let sample = segment.samples[index];
             let now = monotonic_ns();
             let mut stamps = self.current_tag.stamps;
@@ -201,8 +253,11 @@ impl<L: RobotLink> Servo<L> {
                 .next_state(Some(state.tick), self.state_timeout)?
                 .ok_or(ServoError::RobotSilent(self.state_timeout))?;
             received_ns = monotonic_ns();
-            self.observe(&next);
+            let fresh = self.observe(&next);
             state = next;
+            if !fresh {
+                return Ok(MotionEnd::RobotRestarted);
+            }
             watch(&state);
             if state.protective_stop != 0 {
                 self.stats.protective_stops += 1;
@@ -335,6 +390,24 @@ pub mod fake {
         }
     }
 
+    impl FakeRobot {
+        /// The robot restarts (a new sim-server): tick from 0, arm at `q`, at rest, gripper
+        /// open, every queued state lost.
+        pub fn restart(&mut self, q: Joints) {
+            self.state = RobotState {
+                tick: 0,
+                joint_positions_rad: q,
+                gripper_width_m: 0.085,
+                servo_period_ns: self.state.servo_period_ns,
+                ..Default::default()
+            };
+            self.prev_v = [0.0; 6];
+            self.object_width_m = None;
+            self.outbox.clear();
+            self.outbox.push_back(self.state);
+        }
+    }
+
     impl RobotLink for FakeRobot {
         fn next_state(
             &mut self,
@@ -342,7 +415,7 @@ pub mod fake {
             _timeout: Duration,
         ) -> Result<Option<RobotState>, ServoError> {
             while let Some(s) = self.outbox.pop_front() {
-                if after.is_none_or(|t| s.tick > t) {
+                if after.is_none_or(|t| s.tick != t) {
                     return Ok(Some(s));
                 }
             }

@@ -24,6 +24,8 @@ pub struct InferenceNode {
     pub model: QModel,
     pub learner: Option<Learner>,
     qmaps: QMaps,
+    /// The last heightmap answered, kept for the learner until [`InferenceNode::persist_last`].
+    last: Option<(u64, HeightmapData)>,
 }
 
 impl InferenceNode {
@@ -81,6 +83,7 @@ impl InferenceNode {
                 cols: 0,
                 values: Vec::new(),
             },
+            last: None,
         })
     }
 
@@ -112,8 +115,8 @@ impl InferenceNode {
         let span = self.model.rotations.span_deg;
         let (x, y) = pixel_to_world(&header.workspace, header.cell_m, row, col);
         let z = hm.depth[row * hm.cols + col] as f64;
-        if let Some(learner) = &mut self.learner {
-            learner.observe_heightmap(header.source_frame_id, hm)?;
+        if self.learner.is_some() {
+            self.last = Some((header.source_frame_id, hm));
         }
         let proposal = ProposalHeader {
             source_frame_id: header.source_frame_id,
@@ -134,8 +137,18 @@ impl InferenceNode {
         Ok((proposal, &self.qmaps))
     }
 
+    /// Hands the last answered heightmap to the learner (writes its PNGs into the session);
+    /// called after the proposal is out, so persistence is off the proposal's critical path.
+    pub fn persist_last(&mut self) -> anyhow::Result<()> {
+        if let (Some(learner), Some((frame_id, hm))) = (&mut self.learner, self.last.take()) {
+            learner.observe_heightmap(frame_id, hm)?;
+        }
+        Ok(())
+    }
+
     /// Persists a transition; returns the acknowledgement to send (`None` when learning is off).
     pub fn handle_transition(&mut self, t: &Transition) -> anyhow::Result<Option<TransitionAck>> {
+        self.persist_last()?;
         let Some(learner) = &mut self.learner else {
             return Ok(None);
         };
@@ -208,6 +221,7 @@ pub fn serve(bus: &Bus, config: &Config, stop: &AtomicBool) -> anyhow::Result<()
                     proposal.stamps.qmaps_published_ns = monotonic_ns();
                     publish_proposal(&proposals, proposal, qmaps)?;
                     heartbeat.count_handled();
+                    node.persist_last()?;
                 }
                 Err(e) => tracing::warn!(frame_id = h.source_frame_id, "dropped heightmap: {e:#}"),
             }

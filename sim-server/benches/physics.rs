@@ -90,7 +90,7 @@ fn lockstep(c: &mut Criterion) {
             t.elapsed()
         };
         g.bench_function(format!("servo_tick_{}hz", rate as u32), |b| {
-            b.iter_custom(|n| tick(n))
+            b.iter_custom(&mut tick)
         });
         // × real time over 2000 ticks, printed for BENCHMARKS.md.
         let n = 2000;

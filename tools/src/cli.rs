@@ -138,6 +138,11 @@ pub enum Cmd {
         #[arg(long)]
         session: PathBuf,
     },
+    /// Simulator tools: snapshots and scene suites.
+    Sim {
+        #[command(subcommand)]
+        sim: SimCmd,
+    },
     /// Internal: the echo process of the IPC benchmark.
     #[command(name = "__bench-echo", hide = true)]
     BenchEcho {
@@ -165,6 +170,28 @@ pub enum DriverCmd {
         drop_frames: f64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+pub enum SimCmd {
+    /// Render a scene file and write colour and 16-bit depth (mm) PNGs.
+    Snapshot {
+        #[arg(long)]
+        scene: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
+    },
+    /// Generate the paper's evaluation suite (3 sparse, 3 medium, 3 dense scene files).
+    GenerateSuite {
+        #[arg(long, default_value = "scenes/paper")]
+        out: PathBuf,
+        #[arg(long, default_value_t = crate::scenes::EVAL_SEED_BASE)]
+        seed_base: u64,
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
     },
 }
 
@@ -336,6 +363,23 @@ pub fn run(cli: Cli) -> Result<()> {
         }),
         Cmd::Plot { session } => {
             for p in crate::plot::plot_session(&session)? {
+                println!("wrote {}", p.display());
+            }
+            Ok(())
+        }
+        Cmd::Sim {
+            sim: SimCmd::Snapshot { scene, out, config },
+        } => {
+            let cfg = load_config(&config, None)?;
+            let (color, depth) = sim_server::snapshot(&cfg, &scene, &out)?;
+            println!("wrote {} and {}", color.display(), depth.display());
+            Ok(())
+        }
+        Cmd::Sim {
+            sim: SimCmd::GenerateSuite { out, seed_base, config },
+        } => {
+            let cfg = load_config(&config, None)?;
+            for p in crate::scenes::generate_paper_suite(&cfg, &out, seed_base)? {
                 println!("wrote {}", p.display());
             }
             Ok(())

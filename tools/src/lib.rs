@@ -7,5 +7,6 @@ pub mod conformance;
 pub mod plot;
 pub mod profile;
 pub mod replay_driver;
+pub mod scenes;
 pub mod supervisor;
 pub mod train;

@@ -231,7 +231,6 @@ fn start_one(
                 kind.name()
             );
         }
-        let _ = heartbeats.receive_timeout(Duration::ZERO);
         absorb_heartbeats(heartbeats, procs)?;
         if procs[index].ready {
             return Ok(());
