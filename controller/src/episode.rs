@@ -10,7 +10,9 @@ use serde::{Deserialize, Serialize};
 
 use ipc_types::config::{Config, ControllerMode, ControllerPolicy};
 use ipc_types::messages::{outcome, Action, ProposalHeader, StageStamps, Transition};
-use ipc_types::{pixel_to_world, rotation_to_yaw, world_to_pixel, yaw_to_rotation, WorkspaceBounds};
+use ipc_types::{
+    pixel_to_world, rotation_to_yaw, world_to_pixel, yaw_to_rotation, WorkspaceBounds,
+};
 
 use crate::primitives::{Arm, GraspOutcome};
 use crate::servo::{MotionTag, RobotLink, ServoError};
@@ -478,7 +480,10 @@ impl Episode {
                     return Ok(self.stats.clone());
                 }
                 if eval && c.eval_max_actions > 0 && published >= c.eval_max_actions as u64 {
-                    tracing::warn!(actions = published, "evaluation run stopped at eval_max_actions");
+                    tracing::warn!(
+                        actions = published,
+                        "evaluation run stopped at eval_max_actions"
+                    );
                     return Ok(self.stats.clone());
                 }
                 if self.script_done() {
@@ -517,7 +522,8 @@ impl Episode {
         };
         let q_at = |a: &Action| {
             let hm = &obs.heightmap;
-            let idx = (a.rotation_index as usize * hm.rows + a.row as usize) * hm.cols + a.col as usize;
+            let idx =
+                (a.rotation_index as usize * hm.rows + a.row as usize) * hm.cols + a.col as usize;
             obs.qmaps.get(idx).copied().unwrap_or(f32::NAN)
         };
         let baseline = |action: Action| Choice {
@@ -601,7 +607,11 @@ impl Episode {
                     .filter(|_| yaw.is_finite())
                     .map(|(r, col)| {
                         let d = hm.at(r, col);
-                        let d = if d.is_finite() { d.max(0.0) as f64 } else { 0.0 };
+                        let d = if d.is_finite() {
+                            d.max(0.0) as f64
+                        } else {
+                            0.0
+                        };
                         (x, y, c.controller.table_height_m + d, yaw)
                     })
             }
@@ -946,5 +956,142 @@ mod tests {
             .unwrap();
         assert_eq!(first.source_frame_id, 1);
         assert!(first.stamps.first_setpoint_ns != 0);
+    }
+}
+
+#[cfg(test)]
+mod policy_tests {
+    use super::*;
+    use crate::servo::fake::FakeRobot;
+
+    /// One 5 cm block at cells (100..=124, 100..=124), 4 cm high; it never moves.
+    struct OneBlock {
+        frame: u64,
+        published: Vec<TransitionRecord>,
+    }
+
+    impl Environment for OneBlock {
+        fn observe(&mut self) -> Result<Observation, ServoError> {
+            self.frame += 1;
+            let mut depth = vec![0.0f32; 224 * 224];
+            for r in 100..=124 {
+                for c in 100..=124 {
+                    depth[r * 224 + c] = 0.04;
+                }
+            }
+            Ok(Observation {
+                trigger_id: self.frame,
+                frame_id: self.frame,
+                heightmap: Heightmap {
+                    rows: 224,
+                    cols: 224,
+                    cell_m: 0.002,
+                    workspace: WorkspaceBounds::DEFAULT,
+                    depth,
+                },
+                proposal: ProposalHeader {
+                    row: 3,
+                    col: 3,
+                    num_rotations: 16,
+                    rotation_span_deg: 180.0,
+                    ..Default::default()
+                },
+                qmaps: vec![],
+                stamps: StageStamps::default(),
+            })
+        }
+        fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
+            self.published.push(rec.clone());
+            Ok(())
+        }
+        fn reset(&mut self, _seed: u64) -> Result<bool, ServoError> {
+            Ok(true)
+        }
+        fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
+            Ok(true)
+        }
+    }
+
+    fn arm(config: &Config) -> Arm<FakeRobot> {
+        let robot = FakeRobot::new(
+            config.robot.home_joint_positions_rad,
+            config.clock.servo_period_s(),
+            config.robot.joint_velocity_limit_rad_s,
+            config.robot.joint_acceleration_limit_rad_s2,
+        );
+        Arm::new(robot, config)
+    }
+
+    #[test]
+    fn scripted_actions_run_in_order_exactly_and_end_the_episode() {
+        let mut config = Config::default();
+        config.controller.policy = ControllerPolicy::Scripted;
+        let (bx, by) = pixel_to_world(&WorkspaceBounds::DEFAULT, 0.002, 112, 112);
+        config.controller.scripted_actions = vec![[bx, by, 0.3], [0.8, 0.0, 0.0], [0.4, 0.15, 1.0]];
+        let mut arm = arm(&config);
+        arm.servo.link.object_width_m = Some(0.05);
+        let mut env = OneBlock {
+            frame: 0,
+            published: vec![],
+        };
+        let (mut ep, _) = Episode::new(&config).unwrap();
+        let stats = ep.run(&mut arm, &mut env).unwrap();
+        assert_eq!(
+            stats.transitions, 3,
+            "iterations = 0, but the script ends it"
+        );
+        let p = &env.published;
+        let t0 = p[0].target.unwrap();
+        assert_eq!(
+            [t0[0], t0[1], t0[3]],
+            [bx, by, 0.3],
+            "the scripted pose, exactly"
+        );
+        assert!(
+            (t0[2] - 0.04).abs() < 1e-6,
+            "surface height from the heightmap"
+        );
+        assert_eq!((p[0].row, p[0].col), (112, 112));
+        assert_eq!(p[0].rotation_index, yaw_to_rotation(0.3, 16, 180.0) as u32);
+        assert_eq!(
+            p[0].epsilon, 0.0,
+            "no exploration for a scripted policy in training"
+        );
+        assert_eq!(p[0].reward, 1.0);
+        assert!(
+            p[1].outcome & outcome::INVALID != 0,
+            "outside the workspace"
+        );
+        assert!(p[1].target.is_none());
+        assert_eq!(stats.attempts, 2);
+        assert_eq!(p[2].target.unwrap()[2], 0.0, "empty table");
+        assert_eq!(arm.servo.stats.protective_stops, 0);
+    }
+
+    #[test]
+    fn a_robot_restart_during_an_action_drops_its_transition_and_carries_on() {
+        let mut config = Config::default();
+        config.controller.iterations = 2;
+        let mut arm = arm(&config);
+        let home = config.robot.home_joint_positions_rad;
+        // Well inside the first grasp (the retreat at start takes a few ticks).
+        arm.servo.link.restart_at(200, home);
+        let mut env = OneBlock {
+            frame: 0,
+            published: vec![],
+        };
+        let (mut ep, _) = Episode::new(&config).unwrap();
+        let stats = ep.run(&mut arm, &mut env).unwrap();
+        assert_eq!(arm.servo.stats.resyncs, 1);
+        assert_eq!(stats.transitions, 2);
+        let p = &env.published;
+        assert_eq!(
+            p.iter().map(|r| r.iteration).collect::<Vec<_>>(),
+            vec![0, 1]
+        );
+        // The first published action was observed after the restart.
+        assert!(p[0].frame_id_s >= 2, "{:?}", p[0]);
+        assert!(p.iter().all(|r| r.outcome & outcome::PROTECTIVE_STOP == 0));
+        assert_eq!(arm.servo.link.state.protective_stop, 0);
     }
 }

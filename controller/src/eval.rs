@@ -107,7 +107,8 @@ pub fn run_eval<L: RobotLink, E: Environment>(
     env: &mut E,
 ) -> Result<Vec<RunResult>, ServoError> {
     let c = episode.config.controller.clone();
-    let results_path = (!c.eval_results.is_empty()).then(|| std::path::PathBuf::from(&c.eval_results));
+    let results_path =
+        (!c.eval_results.is_empty()).then(|| std::path::PathBuf::from(&c.eval_results));
     let done = results_path
         .as_deref()
         .map(read_results)
@@ -198,4 +199,250 @@ pub fn run_eval<L: RobotLink, E: Environment>(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::episode::{Heightmap, Observation, TransitionRecord};
+    use crate::servo::fake::{FakeRobot, SharedRobot};
+    use ipc_types::config::{Config, ControllerMode, ControllerPolicy};
+    use ipc_types::messages::{outcome, ProposalHeader, StageStamps};
+    use ipc_types::WorkspaceBounds;
+    use std::cell::RefCell;
+    use std::rc::Rc;
+
+    /// A table of 5 cm blocks; a block leaves the table when the robot closed on something and
+    /// opened again (the fake robot holds whatever it closes on while blocks remain).
+    struct Table {
+        robot: Rc<RefCell<FakeRobot>>,
+        blocks: Vec<(usize, usize)>,
+        total: u32,
+        in_bin: u32,
+        seen_commands: usize,
+        frame: u64,
+        /// Propose an empty corner instead of a block (a policy that always misses).
+        miss: bool,
+        /// The gripper closes on an object wherever it grasps (else on nothing).
+        holds: bool,
+        published: Vec<TransitionRecord>,
+        loads: Vec<String>,
+    }
+
+    impl Table {
+        fn heightmap(&self) -> Heightmap {
+            let mut depth = vec![0.0f32; 224 * 224];
+            for (r, c) in &self.blocks {
+                for rr in r - 12..=r + 12 {
+                    for cc in c - 12..=c + 12 {
+                        depth[rr * 224 + cc] = 0.05;
+                    }
+                }
+            }
+            Heightmap {
+                rows: 224,
+                cols: 224,
+                cell_m: 0.002,
+                workspace: WorkspaceBounds::DEFAULT,
+                depth,
+            }
+        }
+    }
+
+    impl Environment for Table {
+        fn observe(&mut self) -> Result<Observation, ServoError> {
+            {
+                let robot = self.robot.borrow();
+                let new = &robot.commands[self.seen_commands.min(robot.commands.len())..];
+                let closed = new.iter().position(|c| c.gripper_target_width_m == 0.0);
+                let reopened = closed
+                    .is_some_and(|i| new[i..].iter().any(|c| c.gripper_target_width_m > 0.08));
+                if reopened && robot.object_width_m.is_some() && !self.blocks.is_empty() {
+                    self.blocks.remove(0);
+                    self.in_bin += 1;
+                }
+                self.seen_commands = robot.commands.len();
+            }
+            if self.blocks.is_empty() {
+                self.robot.borrow_mut().object_width_m = None;
+            }
+            self.frame += 1;
+            let (row, col) = match (self.miss, self.blocks.first()) {
+                (false, Some(b)) => *b,
+                _ => (5, 5),
+            };
+            Ok(Observation {
+                trigger_id: self.frame,
+                frame_id: self.frame,
+                heightmap: self.heightmap(),
+                proposal: ProposalHeader {
+                    row: row as u32,
+                    col: col as u32,
+                    num_rotations: 16,
+                    rotation_span_deg: 180.0,
+                    q: 0.6,
+                    max_q: 0.6,
+                    ..Default::default()
+                },
+                qmaps: vec![],
+                stamps: StageStamps::default(),
+            })
+        }
+        fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
+            self.published.push(rec.clone());
+            Ok(())
+        }
+        fn reset(&mut self, _seed: u64) -> Result<bool, ServoError> {
+            panic!("evaluation never resets the scene");
+        }
+        fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
+            Ok(true)
+        }
+        fn load_scene(&mut self, path: &str) -> Result<Result<GroundTruth, String>, ServoError> {
+            self.loads.push(path.to_string());
+            if path.contains("broken") {
+                return Ok(Err(format!("{path}: object 0: unknown shape \"cub\"")));
+            }
+            self.blocks = vec![(60, 60), (150, 120)];
+            self.total = 2;
+            self.in_bin = 0;
+            self.robot.borrow_mut().object_width_m = self.holds.then_some(0.05);
+            Ok(self.ground_truth()?)
+        }
+        fn ground_truth(&mut self) -> Result<Result<GroundTruth, String>, ServoError> {
+            Ok(Ok(GroundTruth {
+                total: self.total,
+                in_workspace: self.blocks.len() as u32,
+                in_bin: self.in_bin,
+                elsewhere: 0,
+            }))
+        }
+    }
+
+    fn setup(config: &Config, miss: bool, holds: bool) -> (Arm<SharedRobot>, Table) {
+        let robot = Rc::new(RefCell::new(FakeRobot::new(
+            config.robot.home_joint_positions_rad,
+            config.clock.servo_period_s(),
+            config.robot.joint_velocity_limit_rad_s,
+            config.robot.joint_acceleration_limit_rad_s2,
+        )));
+        let arm = Arm::new(SharedRobot(robot.clone()), config);
+        let table = Table {
+            robot,
+            blocks: vec![],
+            total: 0,
+            in_bin: 0,
+            seen_commands: 0,
+            frame: 0,
+            miss,
+            holds,
+            published: vec![],
+            loads: vec![],
+        };
+        (arm, table)
+    }
+
+    fn eval_config(tag: &str) -> (Config, std::path::PathBuf) {
+        let dir = std::env::temp_dir().join(format!("ctl-eval-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let scene = dir.join("two.toml");
+        std::fs::write(
+            &scene,
+            "name = \"two-blocks\"\n[[object]]\nshape = \"cube\"\nposition = [0.4, -0.1, 0.03]\n",
+        )
+        .unwrap();
+        let mut config = Config::default();
+        config.controller.mode = ControllerMode::Eval;
+        config.controller.eval_scenes = vec![
+            scene.display().to_string(),
+            dir.join("broken.toml").display().to_string(),
+        ];
+        config.controller.eval_runs = 2;
+        config.controller.eval_results = dir.join("results.jsonl").display().to_string();
+        (config, dir)
+    }
+
+    #[test]
+    fn every_run_of_every_scene_is_scored_by_ground_truth_and_errors_are_recorded() {
+        let (config, dir) = eval_config("clear");
+        let (mut arm, mut table) = setup(&config, false, true);
+        let (mut episode, _) = Episode::new(&config).unwrap();
+        let results = run_eval(&mut episode, &mut arm, &mut table).unwrap();
+        assert_eq!(results.len(), 4);
+        assert_eq!(table.loads.len(), 4);
+        for r in &results[..2] {
+            assert_eq!(r.scene_name, "two-blocks");
+            assert_eq!(r.policy, "model");
+            assert_eq!((r.objects_total, r.objects_in_bin), (2, 2), "{r:?}");
+            assert_eq!((r.attempts, r.grasps_held, r.places_ok), (2, 2, 2), "{r:?}");
+            assert!(r.error.is_none());
+            assert!(r.sim_time_s > 4.0, "two cycles of robot time: {r:?}");
+        }
+        assert_eq!(results[0].run, 0);
+        assert_eq!(results[1].run, 1);
+        for r in &results[2..] {
+            assert_eq!(r.scene_name, "broken", "file stem without a readable name");
+            assert!(
+                r.error.as_deref().unwrap().contains("unknown shape"),
+                "{r:?}"
+            );
+            assert_eq!(r.attempts, 0);
+        }
+        // No exploration, and every transition was published with its action.
+        assert!(table.published.iter().all(|t| t.epsilon == 0.0));
+        assert!(table
+            .published
+            .iter()
+            .all(|t| t.outcome & outcome::EXPLORED == 0));
+        assert_eq!(table.published.len(), 4);
+        // The results file holds the same lines; a second call skips runs already there.
+        let file = read_results(Path::new(&config.controller.eval_results));
+        assert_eq!(file, results);
+        let again = run_eval(&mut episode, &mut arm, &mut table).unwrap();
+        assert!(again.is_empty());
+        assert_eq!(arm.servo.stats.protective_stops, 0);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_run_ends_after_more_than_five_consecutive_failures() {
+        let (mut config, dir) = eval_config("fail");
+        config.controller.eval_scenes.truncate(1);
+        config.controller.eval_runs = 1;
+        let (mut arm, mut table) = setup(&config, true, false);
+        let (mut episode, _) = Episode::new(&config).unwrap();
+        let results = run_eval(&mut episode, &mut arm, &mut table).unwrap();
+        let r = &results[0];
+        assert_eq!(r.attempts, 6, "more than 5: the 6th failure ends it: {r:?}");
+        assert_eq!((r.grasps_held, r.places_ok, r.objects_in_bin), (0, 0, 0));
+        assert_eq!(r.objects_total, 2);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn heuristic_and_random_policies_drive_the_same_pipeline() {
+        for policy in [ControllerPolicy::Heuristic, ControllerPolicy::Random] {
+            let (mut config, dir) = eval_config(policy.name());
+            config.controller.eval_scenes.truncate(1);
+            config.controller.eval_runs = 1;
+            config.controller.policy = policy;
+            let (mut arm, mut table) = setup(&config, true, true);
+            let (mut episode, _) = Episode::new(&config).unwrap();
+            let r = run_eval(&mut episode, &mut arm, &mut table)
+                .unwrap()
+                .remove(0);
+            assert_eq!(r.policy, policy.name());
+            assert!(r.transitions >= 1);
+            let first = &table.published[0];
+            if policy == ControllerPolicy::Heuristic {
+                // The first (largest, scan-order first) block's top centre, not the proposal.
+                assert_eq!((first.row, first.col), (60, 60), "{first:?}");
+                assert_eq!(r.places_ok, 2, "{r:?}");
+            } else {
+                assert_ne!((first.row, first.col), (5, 5));
+            }
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
 }

@@ -5,9 +5,9 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::CallbackProgression;
 use ipc_types::config::{Config, ControllerMode};
 use ipc_types::messages::{
-    FixedText, HeightmapHeader, ProcessKind, ProposalHeader, RobotRequest, RobotRequestKind, RobotResponse,
-    RobotState, ServoCommand, SimControlRequest, SimControlResponse, SimRequestKind, Transition,
-    TransitionAck,
+    FixedText, HeightmapHeader, ProcessKind, ProposalHeader, RobotRequest, RobotRequestKind,
+    RobotResponse, RobotState, ServoCommand, SimControlRequest, SimControlResponse, SimRequestKind,
+    Transition, TransitionAck,
 };
 use ipc_types::services;
 use ipc_types::time::monotonic_ns;
@@ -370,7 +370,9 @@ impl Environment for IpcEnv<'_> {
         if FixedText::new(path).as_str() != path {
             return Ok(Err(format!("scene path longer than 252 bytes: {path}")));
         }
-        Ok(Self::ground_truth_of(self.sim_call(req, SIM_SCENE_TIMEOUT)?))
+        Ok(Self::ground_truth_of(
+            self.sim_call(req, SIM_SCENE_TIMEOUT)?,
+        ))
     }
 
     fn ground_truth(&mut self) -> Result<Result<GroundTruth, String>, ServoError> {
@@ -448,8 +450,8 @@ pub fn run(config: &Config) -> anyhow::Result<()> {
     arm.servo.state_timeout = Duration::from_secs_f64(config.supervisor.ready_timeout_s);
     let first = arm.servo.sync();
     arm.servo.state_timeout = Duration::from_secs(3);
-    let scenes = config.controller.mode == ControllerMode::Eval
-        && !config.controller.eval_scenes.is_empty();
+    let scenes =
+        config.controller.mode == ControllerMode::Eval && !config.controller.eval_scenes.is_empty();
     let limit = config.controller.iterations;
     let result = first.and_then(|_| loop {
         let r = if scenes {

@@ -128,7 +128,15 @@ pub enum IkError {
     JointLimits,
     #[error("every solution within limits needs a wrist flip or passes a wrist singularity")]
     WristFlip,
+    #[error(
+        "every solution puts the elbow or wrist below the minimum link height above the table"
+    )]
+    LinksTooLow,
 }
+
+/// Lowest the elbow and wrist joint origins may be above the table (m): the elbow-down
+/// solutions of a low, far grasp drive the upper arm into the table (its radius is ≈ 5 cm).
+pub const MIN_LINK_ORIGIN_HEIGHT_M: f64 = 0.12;
 
 /// A top-down tool pose: tool-frame origin (centre between the finger tips) and yaw.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -204,6 +212,20 @@ impl Kinematics {
             t *= dh(*qi, d, a, alpha);
         }
         t
+    }
+
+    /// Height (world z, m) of the lowest of the elbow, wrist 1 and wrist 2 joint origins.
+    pub fn lowest_link_origin_z(&self, q: &Joints) -> f64 {
+        let mut t = Matrix4::identity();
+        let mut lowest = f64::INFINITY;
+        for (i, qi) in q.iter().enumerate().take(4) {
+            let (d, a, alpha) = self.dh.row(i);
+            t *= dh(*qi, d, a, alpha);
+            if i >= 1 {
+                lowest = lowest.min(t[(2, 3)]);
+            }
+        }
+        lowest
     }
 
     /// Flange pose in the base frame.
@@ -309,12 +331,17 @@ impl Kinematics {
         }
         let mut best: Option<(f64, Joints)> = None;
         let mut any_in_limits = false;
+        let mut any_high_enough = false;
         let cur_s5 = current[4].sin();
         for sol in solutions {
             let Some(q) = self.nearest_equivalent(&sol, current) else {
                 continue;
             };
             any_in_limits = true;
+            if self.lowest_link_origin_z(&q) < MIN_LINK_ORIGIN_HEIGHT_M {
+                continue;
+            }
+            any_high_enough = true;
             let s5 = q[4].sin();
             if s5.abs() < WRIST_SINGULAR_SIN {
                 continue;
@@ -329,7 +356,8 @@ impl Kinematics {
         }
         match best {
             Some((_, q)) => Ok(q),
-            None if any_in_limits => Err(IkError::WristFlip),
+            None if any_high_enough => Err(IkError::WristFlip),
+            None if any_in_limits => Err(IkError::LinksTooLow),
             None => Err(IkError::JointLimits),
         }
     }
@@ -416,13 +444,30 @@ mod tests {
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);
         for _ in 0..500 {
             let q = random_q(&mut rng);
-            if q[4].sin().abs() < 0.1 {
+            if q[4].sin().abs() < 0.1 || kin.lowest_link_origin_z(&q) < MIN_LINK_ORIGIN_HEIGHT_M {
                 continue;
             }
             let got = kin.ik_nearest(&kin.fk(&q), &q).unwrap();
             for i in 0..6 {
                 assert!((got[i] - q[i]).abs() < 1e-6, "{q:?} -> {got:?}");
             }
+        }
+    }
+
+    #[test]
+    fn far_low_grasps_keep_the_elbow_up_and_off_the_table() {
+        let kin = Kinematics::new(DhParams::UR5, 0.145);
+        use std::f64::consts::FRAC_PI_2;
+        let home = [0.0, -FRAC_PI_2, FRAC_PI_2, -FRAC_PI_2, -FRAC_PI_2, 0.0];
+        for (x, y) in [(0.72, 0.0), (0.72, 0.22), (0.28, -0.22), (0.5, 0.0)] {
+            let pose = GraspPose::new(x, y, 0.01, 0.3).isometry();
+            let q = kin.ik_nearest(&pose, &home).unwrap();
+            assert!(
+                kin.lowest_link_origin_z(&q) >= MIN_LINK_ORIGIN_HEIGHT_M,
+                "({x}, {y}): {q:?}"
+            );
+            let (e, _) = pose_err(&kin.fk(&q), &pose);
+            assert!(e < 1e-9);
         }
     }
 

@@ -167,7 +167,12 @@ mod tests {
         }
     }
 
-    fn fill(hm: &mut Heightmap, rows: std::ops::Range<usize>, cols: std::ops::Range<usize>, h: f32) {
+    fn fill(
+        hm: &mut Heightmap,
+        rows: std::ops::Range<usize>,
+        cols: std::ops::Range<usize>,
+        h: f32,
+    ) {
         for r in rows {
             for c in cols.clone() {
                 hm.depth[r * hm.cols + c] = h;

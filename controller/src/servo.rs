@@ -90,7 +90,10 @@ pub enum MotionEnd {
 impl MotionEnd {
     /// The primitive must end (protective stop or robot restart).
     pub fn stopped(&self) -> bool {
-        matches!(self, MotionEnd::ProtectiveStop(_) | MotionEnd::RobotRestarted)
+        matches!(
+            self,
+            MotionEnd::ProtectiveStop(_) | MotionEnd::RobotRestarted
+        )
     }
 }
 
@@ -314,6 +317,7 @@ pub mod fake {
         pub slip_at_tick: Option<u64>,
         pub finger_speed_m_s: f64,
         pub commands: Vec<ServoCommand>,
+        restart_at: Option<(u64, Joints)>,
         prev_v: Joints,
         outbox: VecDeque<RobotState>,
     }
@@ -336,6 +340,7 @@ pub mod fake {
                 slip_at_tick: None,
                 finger_speed_m_s: 0.15,
                 commands: Vec::new(),
+                restart_at: None,
                 prev_v: [0.0; 6],
                 outbox: VecDeque::from([state]),
             }
@@ -344,6 +349,7 @@ pub mod fake {
         fn step(&mut self, cmd: &ServoCommand) {
             let s = &mut self.state;
             s.tick += 1;
+            s.sim_time_ns += (self.dt_s * 1e9).round() as u64;
             s.applied_command_tick = cmd.tick;
             s.applied_command_stamp_ns = cmd.stamp_ns;
             if s.protective_stop == 0 {
@@ -393,6 +399,11 @@ pub mod fake {
     impl FakeRobot {
         /// The robot restarts (a new sim-server): tick from 0, arm at `q`, at rest, gripper
         /// open, every queued state lost.
+        /// Restarts at the next command that reaches `tick` (see [`FakeRobot::restart`]).
+        pub fn restart_at(&mut self, tick: u64, q: Joints) {
+            self.restart_at = Some((tick, q));
+        }
+
         pub fn restart(&mut self, q: Joints) {
             self.state = RobotState {
                 tick: 0,
@@ -438,7 +449,33 @@ pub mod fake {
             self.commands.push(*command);
             self.step(command);
             self.outbox.push_back(self.state);
+            if let Some((tick, q)) = self.restart_at {
+                if self.state.tick >= tick {
+                    self.restart_at = None;
+                    self.restart(q);
+                }
+            }
             Ok(())
+        }
+    }
+
+    /// A [`FakeRobot`] that a test's fake environment can look at while the arm drives it.
+    #[derive(Debug, Clone)]
+    pub struct SharedRobot(pub std::rc::Rc<std::cell::RefCell<FakeRobot>>);
+
+    impl RobotLink for SharedRobot {
+        fn next_state(
+            &mut self,
+            after: Option<u64>,
+            timeout: Duration,
+        ) -> Result<Option<RobotState>, ServoError> {
+            self.0.borrow_mut().next_state(after, timeout)
+        }
+        fn poll_latest(&mut self) -> Result<Option<RobotState>, ServoError> {
+            self.0.borrow_mut().poll_latest()
+        }
+        fn send(&mut self, command: &ServoCommand) -> Result<(), ServoError> {
+            self.0.borrow_mut().send(command)
         }
     }
 }
@@ -523,6 +560,50 @@ mod tests {
         assert!(end.stopped(), "{end:?}");
         assert_eq!(servo.link.commands.len(), 1);
         assert_eq!(servo.stats.protective_stops, 1);
+    }
+
+    #[test]
+    fn a_robot_restart_mid_motion_ends_it_and_the_next_starts_from_the_fresh_state() {
+        let (mut servo, mut planner, cfg) = setup();
+        let home = cfg.home_joint_positions_rad;
+        let mut target = home;
+        target[0] += 1.0;
+        target[1] += 0.3;
+        let start = servo.start_sample().unwrap();
+        let seg = planner.joint_move(&start, &target).unwrap();
+        assert!(seg.samples.len() > 60);
+        // The robot comes back at tick 0, at a pose the motion never passed through.
+        let mut elsewhere = home;
+        elsewhere[0] -= 0.4;
+        servo.link.restart_at(40, elsewhere);
+        let end = servo.execute(&seg, |_| false, |_| {}).unwrap();
+        assert_eq!(end, MotionEnd::RobotRestarted);
+        assert_eq!(servo.stats.resyncs, 1);
+        assert!(servo.commanded.is_none());
+        let sent = servo.link.commands.len();
+        // A motion planned before the restart is refused before it commands anything.
+        let stale = planner
+            .joint_move(&JointSample::at_rest(target), &home)
+            .unwrap();
+        servo.stats.resyncs = 0;
+        servo.state.as_mut().unwrap().tick = 500; // as if the restart is seen only now
+        servo.link.restart(elsewhere);
+        assert_eq!(
+            servo.execute(&stale, |_| false, |_| {}).unwrap(),
+            MotionEnd::RobotRestarted
+        );
+        assert_eq!(servo.link.commands.len(), sent);
+        // Replanned from the measured state: continuous, tick 1 answers state 0, no stop.
+        let start = servo.start_sample().unwrap();
+        assert_eq!(start.q, elsewhere);
+        let seg = planner.joint_move(&start, &home).unwrap();
+        assert_eq!(
+            servo.execute(&seg, |_| false, |_| {}).unwrap(),
+            MotionEnd::Completed
+        );
+        assert_eq!(servo.link.commands[sent].tick, 1);
+        assert_eq!(servo.state.unwrap().protective_stop, 0);
+        assert_eq!(servo.state.unwrap().joint_positions_rad, home);
     }
 
     #[test]

@@ -23,13 +23,23 @@ fn main() -> candle_core::Result<()> {
     let k = Tensor::randn(0f32, 1.0, (16, 4, 4, 4), &d)?;
     time("stem 4x4/4 4->16", || x.conv2d(&k, 0, 4, 1, 1))?;
     time("patchify permute copy", || {
-        x.reshape((16, 4, 56, 4, 56, 4))?.permute(vec![0, 2, 4, 1, 3, 5])?.contiguous()
+        x.reshape((16, 4, 56, 4, 56, 4))?
+            .permute(vec![0, 2, 4, 1, 3, 5])?
+            .contiguous()
     })?;
-    let p = x.reshape((16, 4, 56, 4, 56, 4))?.permute(vec![0, 2, 4, 1, 3, 5])?.contiguous()?.reshape((16 * 56 * 56, 64))?;
+    let p = x
+        .reshape((16, 4, 56, 4, 56, 4))?
+        .permute(vec![0, 2, 4, 1, 3, 5])?
+        .contiguous()?
+        .reshape((16 * 56 * 56, 64))?;
     let w = Tensor::randn(0f32, 1.0, (16, 64), &d)?;
     time("patchify matmul", || p.matmul(&w.t()?))?;
     let y = p.matmul(&w.t()?)?;
-    time("nhwc->nchw copy", || y.reshape((16, 56, 56, 16))?.permute((0, 3, 1, 2))?.contiguous())?;
+    time("nhwc->nchw copy", || {
+        y.reshape((16, 56, 56, 16))?
+            .permute((0, 3, 1, 2))?
+            .contiguous()
+    })?;
     let x56 = Tensor::randn(0f32, 1.0, (16, 16, 56, 56), &d)?;
     let k3 = Tensor::randn(0f32, 1.0, (16, 16, 3, 3), &d)?;
     time("3x3 16->16 @56", || x56.conv2d(&k3, 1, 1, 1, 1))?;

@@ -4,8 +4,19 @@ use std::time::Instant;
 use inference::QModel;
 use ipc_types::config::ModelConfig;
 
+/// CPU time (user + system) of this process so far, in ms (from /proc/self/stat).
+fn cpu_ms() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let after = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let ticks: f64 = f.get(11).and_then(|v| v.parse().ok()).unwrap_or(0.0)
+        + f.get(12).and_then(|v| v.parse().ok()).unwrap_or(0.0);
+    ticks * 10.0
+}
+
 fn main() -> anyhow::Result<()> {
     let model = QModel::new(&ModelConfig::default(), 224, 224)?;
+    let mut best = f64::MAX;
     let hm = inference::HeightmapData {
         rows: 224,
         cols: 224,
@@ -13,7 +24,7 @@ fn main() -> anyhow::Result<()> {
         depth: vec![0.01; 224 * 224],
     };
     let idx: Vec<usize> = (0..16).collect();
-    for _ in 0..5 {
+    for _ in 0..10 {
         let t0 = Instant::now();
         let planes = model.normalised_planes(hm.view());
         let batch = model.rotated_batch(&planes, &idx)?;
@@ -23,6 +34,7 @@ fn main() -> anyhow::Result<()> {
         let t2 = Instant::now();
         let q = model.infer(hm.view())?;
         let t3 = Instant::now();
+        best = best.min((t3 - t2).as_secs_f64() * 1e3);
         println!(
             "prep+rotate {:.1} ms, forward {:.1} ms, full infer {:.1} ms ({} {})",
             (t1 - t0).as_secs_f64() * 1e3,
@@ -32,5 +44,25 @@ fn main() -> anyhow::Result<()> {
             q.values.len()
         );
     }
+    println!("best full infer {best:.1} ms");
+    let (c0, t0) = (cpu_ms(), Instant::now());
+    for _ in 0..10 {
+        model.infer(hm.view())?;
+    }
+    println!(
+        "infer: {:.1} ms CPU, {:.1} ms wall per call",
+        (cpu_ms() - c0) / 10.0,
+        t0.elapsed().as_secs_f64() * 100.0
+    );
+    let mut opt = inference::optim::SgdMomentum::new(1e-4, 0.9, 2e-5);
+    let (c0, t0) = (cpu_ms(), Instant::now());
+    for _ in 0..10 {
+        model.train_step(&mut opt, hm.view(), 3, 100, 115, 1.0)?;
+    }
+    println!(
+        "train step: {:.1} ms CPU, {:.1} ms wall per call",
+        (cpu_ms() - c0) / 10.0,
+        t0.elapsed().as_secs_f64() * 100.0
+    );
     Ok(())
 }
