@@ -307,7 +307,7 @@ mod tests {
             self.total = 2;
             self.in_bin = 0;
             self.robot.borrow_mut().object_width_m = self.holds.then_some(0.05);
-            Ok(self.ground_truth()?)
+            self.ground_truth()
         }
         fn ground_truth(&mut self) -> Result<Result<GroundTruth, String>, ServoError> {
             Ok(Ok(GroundTruth {

@@ -411,6 +411,20 @@ impl Environment for IpcEnv<'_> {
     }
 }
 
+/// Blocks until SIGTERM/SIGINT (idle mode, or done with `idle_when_done`).
+fn wait_for_termination(bus: &Bus) -> anyhow::Result<()> {
+    tracing::info!("controller idle: waiting for termination");
+    let ws = bus.waitset()?;
+    let _tick = ws
+        .attach_interval(Duration::from_secs(1))
+        .map_err(|e| anyhow::anyhow!("waitset interval: {e:?}"))?;
+    let r = ws
+        .wait_and_process(|_| CallbackProgression::Continue)
+        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+    tracing::info!(?r, "controller stopping");
+    Ok(())
+}
+
 /// The controller process: opens its ports, reports ready and runs the episode loop (or, in
 /// idle mode, waits) until the configured iterations are done or SIGTERM/SIGINT arrives.
 pub fn run(config: &Config) -> anyhow::Result<()> {
@@ -425,16 +439,7 @@ pub fn run(config: &Config) -> anyhow::Result<()> {
     heartbeat.set_ready();
     let idle = !config.controller.autorun || config.controller.mode == ControllerMode::Idle;
     if idle {
-        tracing::info!("controller idle: waiting for termination");
-        let ws = bus.waitset()?;
-        let _tick = ws
-            .attach_interval(Duration::from_secs(1))
-            .map_err(|e| anyhow::anyhow!("waitset interval: {e:?}"))?;
-        let r = ws
-            .wait_and_process(|_| CallbackProgression::Continue)
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-        tracing::info!(?r, "controller stopping");
-        return Ok(());
+        return wait_for_termination(&bus);
     }
     let (mut episode, tail) = Episode::new(config)?;
     env.unacked = tail.into_iter().map(|r| (r, None)).collect();
@@ -503,6 +508,9 @@ pub fn run(config: &Config) -> anyhow::Result<()> {
                     break;
                 }
                 std::thread::sleep(Duration::from_millis(20));
+            }
+            if config.controller.idle_when_done && !bus.termination_requested() {
+                return wait_for_termination(&bus);
             }
             Ok(())
         }

@@ -434,16 +434,30 @@ impl Learner {
         !self.pending.is_empty()
     }
 
-    fn update(&mut self, model: &QModel, iteration: u64) -> anyhow::Result<Option<f32>> {
+    fn update(
+        &mut self,
+        model: &QModel,
+        iteration: u64,
+        fresh: bool,
+    ) -> anyhow::Result<Option<f32>> {
         let Some(e) = self.memory.get_mut(iteration).cloned() else {
             return Ok(None);
         };
         let Some(hm) = self.heightmap(e.frame_id_s) else {
-            tracing::warn!(
-                iteration,
-                frame = e.frame_id_s,
-                "no heightmap for the transition; not trained"
-            );
+            // Without a session only recent heightmaps are kept: replays of older ones skip.
+            if fresh {
+                tracing::warn!(
+                    iteration,
+                    frame = e.frame_id_s,
+                    "no heightmap for the transition; not trained"
+                );
+            } else {
+                tracing::debug!(
+                    iteration,
+                    frame = e.frame_id_s,
+                    "no heightmap for the replayed transition"
+                );
+            }
             return Ok(None);
         };
         let step = model.train_step(
@@ -468,7 +482,7 @@ impl Learner {
         let Some(iteration) = self.pending.pop_front() else {
             return Ok(None);
         };
-        self.update(model, iteration)?;
+        self.update(model, iteration, true)?;
         let latest_reward = self.memory.get_mut(iteration).map(|e| e.reward);
         for _ in 0..self.config.replay_updates_per_iteration {
             if let Some(it) = self.memory.sample(
@@ -477,7 +491,7 @@ impl Learner {
                 Some(iteration),
                 latest_reward,
             ) {
-                self.update(model, it)?;
+                self.update(model, it, false)?;
             }
         }
         self.state.trained_through = self.state.trained_through.max(iteration + 1);

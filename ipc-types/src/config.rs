@@ -411,6 +411,9 @@ pub struct ControllerConfig {
     /// Robot without the sim-only reset service: seconds to wait for the operator to refill
     /// the workspace after asking, before carrying on.
     pub operator_wait_s: f64,
+    /// After the episode or evaluation ends, keep serving (idle) until SIGTERM instead of
+    /// exiting, so that a deployment without a primary process (`qpick run`) stays up.
+    pub idle_when_done: bool,
 }
 
 /// Who chooses the grasp ([`ControllerConfig::policy`]).
@@ -503,6 +506,7 @@ impl Default for ControllerConfig {
             eval_max_consecutive_failures: 5,
             eval_max_actions: 200,
             operator_wait_s: 30.0,
+            idle_when_done: false,
         }
     }
 }

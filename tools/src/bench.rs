@@ -264,10 +264,113 @@ pub fn bench_echo(prefix: &str) -> Result<()> {
     Ok(())
 }
 
-/// Rows for the whole suite that exists so far.
+/// A fixed target from an issue, as a baseline.
+fn target(name: &str, median: f64) -> (&str, Stats) {
+    (name, Stats { median, p90: median })
+}
+
+/// Render, physics step and reset of a 30-object scene, in-process.
+pub fn sim_rows(samples: usize) -> Result<Vec<BenchRow>> {
+    use sim_server::camera::Camera;
+    use sim_server::world::SimWorld;
+    let config = ipc_types::Config::default();
+    let mut world = SimWorld::new(&config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let reset = time_us(1, samples.clamp(3, 10), || {
+        world.reset_random(1234, 30);
+        Ok(())
+    })?;
+    let mut camera = Camera::new(&config.camera);
+    let render = time_us(3, samples, || {
+        std::hint::black_box(camera.render(&world));
+        Ok(())
+    })?;
+    // A tick with the arm moving a little, so the arm bodies and contacts are updated.
+    let home = config.robot.home_joint_positions_rad;
+    let mut k = 0usize;
+    let tick = time_us(10, samples * 10, || {
+        k += 1;
+        let mut q = home;
+        q[0] += 0.001 * (k % 100) as f64;
+        std::hint::black_box(world.step_tick(q));
+        Ok(())
+    })?;
+    let period_us = config.clock.servo_period_s() * 1e6;
+    Ok(vec![
+        row("render_640x480_30_objects", render, "us", Some(target("target_10ms", 10_000.0))),
+        row("physics_tick_125hz_30_objects", tick, "us", Some(target("real_time_tick_8ms", period_us))),
+        row("reset_drop_30_objects", reset, "us", Some(target("target_1s", 1_000_000.0))),
+    ])
+}
+
+/// IK and ruckig planning.
+pub fn controller_rows(samples: usize) -> Result<Vec<BenchRow>> {
+    use controller::kinematics::GraspPose;
+    use controller::primitives::planner_from_config;
+    use controller::trajectory::JointSample;
+    let config = ipc_types::Config::default();
+    let mut planner = planner_from_config(&config);
+    let home = JointSample::at_rest(config.robot.home_joint_positions_rad);
+    let pose = GraspPose::new(0.55, 0.1, 0.2, 0.8).isometry();
+    let n = samples * 100;
+    let ik = time_us(100, n, || {
+        std::hint::black_box(planner.kin.ik_nearest(std::hint::black_box(&pose), &home.q).ok());
+        Ok(())
+    })?;
+    let above = planner
+        .kin
+        .ik_nearest(&pose, &home.q)
+        .map_err(|e| anyhow::anyhow!("bench pose: {e}"))?;
+    let plan = time_us(100, n, || {
+        std::hint::black_box(planner.plan_joint(&home, std::hint::black_box(&above)).ok());
+        Ok(())
+    })?;
+    Ok(vec![
+        row("ik_nearest_ur5", ik, "us", Some(target("target_10us", 10.0))),
+        row("ruckig_plan_6dof_segment", plan, "us", Some(target("target_20us", 20.0))),
+    ])
+}
+
+/// Heightmap projection of a rendered frame, beside the naive per-point version.
+pub fn perception_rows(samples: usize) -> Result<Vec<BenchRow>> {
+    use sim_server::camera::Camera;
+    use sim_server::world::SimWorld;
+    let config = ipc_types::Config::default();
+    let mut world = SimWorld::new(&config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    world.reset_random(77, 20);
+    let mut camera = Camera::new(&config.camera);
+    let header = camera.next_header(1, 1, 0);
+    let (rgb, depth) = camera.render(&world);
+    let layout = FrameLayout::new(header.width as usize, header.height as usize);
+    let mut payload = vec![0u8; layout.total_len];
+    payload[..rgb.len()].copy_from_slice(rgb);
+    payload[layout.depth_offset..].copy_from_slice(transport::f32_as_bytes(depth));
+    let ws = config.workspace.bounds;
+    let cell = config.workspace.cell_m;
+    let mut projector = perception::Projector::new();
+    let mut out = perception::Heightmap::zeros(0, 0);
+    let fast = time_us(5, samples, || {
+        projector.project_into(&header, &payload, &ws, cell, &mut out)?;
+        Ok(())
+    })?;
+    let naive = time_us(2, samples.min(30), || {
+        std::hint::black_box(perception::project_naive(&header, &payload, &ws, cell)?);
+        Ok(())
+    })?;
+    Ok(vec![
+        row("heightmap_projection_640x480", fast, "us", Some(("naive_per_point_projection", naive))),
+        row("heightmap_projection_vs_target", fast, "us", Some(target("target_3ms", 3_000.0))),
+        row("naive_per_point_projection", naive, "us", None),
+    ])
+}
+
+/// Rows for the whole suite.
 pub fn run_suite(quick: bool) -> Result<Vec<BenchRow>> {
-    let n = if quick { 50 } else { 300 };
-    ipc_rows(n)
+    let n = if quick { 20 } else { 200 };
+    let mut rows = ipc_rows(n)?;
+    rows.extend(sim_rows(n)?);
+    rows.extend(controller_rows(n)?);
+    rows.extend(perception_rows(n)?);
+    Ok(rows)
 }
 
 pub fn write_json(rows: &[BenchRow], out: &mut impl Write) -> Result<()> {
