@@ -549,3 +549,24 @@ mod tests {
         }
     }
 }
+#[cfg(test)]
+mod tmp_breakdown {
+    use super::*;
+    use crate::servo::fake::FakeRobot;
+    #[test]
+    fn breakdown() {
+        let config = Config::default();
+        let robot = FakeRobot::new(config.robot.home_joint_positions_rad, config.clock.servo_period_s(), config.robot.joint_velocity_limit_rad_s, config.robot.joint_acceleration_limit_rad_s2);
+        let mut arm = Arm::new(robot, &config);
+        arm.servo.link.object_width_m = Some(0.05);
+        let start = arm.servo.start_sample().unwrap();
+        let (_, segs) = arm.plan_grasp(&start, 0.5, -0.05, 0.05, 0.0).unwrap();
+        for s in &segs { println!("seg {:.3}", s.duration_s()); }
+        let t = arm.motion_time_s;
+        arm.grasp(0.5, -0.05, 0.05, 0.0).unwrap();
+        println!("grasp {:.3}", arm.motion_time_s - t);
+        let t = arm.motion_time_s;
+        arm.place(0).unwrap();
+        println!("place {:.3}", arm.motion_time_s - t);
+    }
+}

@@ -460,14 +460,22 @@ impl Learner {
             }
             return Ok(None);
         };
-        let step = model.train_step(
+        // An action the network cannot score (out of range, or a pixel outside the view of its
+        // rotation) is remembered but not trained on: a bad message must not stop the learner.
+        let step = match model.train_step(
             &mut self.optimizer,
             hm.view(),
             e.rotation as usize,
             e.row as usize,
             e.col as usize,
             e.label,
-        )?;
+        ) {
+            Ok(step) => step,
+            Err(err) => {
+                tracing::warn!(iteration, "transition not trained: {err:#}");
+                return Ok(None);
+            }
+        };
         if let Some(m) = self.memory.get_mut(iteration) {
             m.surprise = (step.predicted - e.label).abs();
         }

@@ -222,10 +222,18 @@ impl QModel {
         let per = 4 * rows * cols;
         let mut data = vec![0f32; indices.len() * per];
         let fill = self.fill_values();
-        for (b, &i) in indices.iter().enumerate() {
-            self.rotations
-                .rotate_input(i, planes, 4, &fill, &mut data[b * per..(b + 1) * per]);
-        }
+        let rot = &self.rotations;
+        // Two threads (this machine's cores) over the rotations; pure gathers, no contention.
+        let half = indices.len().div_ceil(2).max(1);
+        std::thread::scope(|s| {
+            for (chunk_idx, chunk) in indices.chunks(half).zip(data.chunks_mut(half * per)) {
+                s.spawn(move || {
+                    for (&i, out) in chunk_idx.iter().zip(chunk.chunks_mut(per)) {
+                        rot.rotate_input(i, planes, 4, &fill, out);
+                    }
+                });
+            }
+        });
         Tensor::from_vec(data, (indices.len(), 4, rows, cols), &Device::Cpu)
     }
 
@@ -257,13 +265,19 @@ impl QModel {
         let out = to_vec_f32(&self.forward(&batch, false)?)?;
         let n = hm.rows * hm.cols;
         let mut values = vec![0f32; r * n];
-        for i in 0..r {
-            self.rotations.unrotate_map(
-                i,
-                &out[i * n..(i + 1) * n],
-                &mut values[i * n..(i + 1) * n],
-            );
-        }
+        let rot = &self.rotations;
+        let half = r.div_ceil(2).max(1);
+        std::thread::scope(|s| {
+            for (k, chunk) in values.chunks_mut(half * n).enumerate() {
+                let out = &out;
+                s.spawn(move || {
+                    for (j, dst) in chunk.chunks_mut(n).enumerate() {
+                        let i = k * half + j;
+                        rot.unrotate_map(i, &out[i * n..(i + 1) * n], dst);
+                    }
+                });
+            }
+        });
         Ok(QMaps {
             num_rotations: r,
             rows: hm.rows,
@@ -283,6 +297,14 @@ impl QModel {
         train: bool,
     ) -> anyhow::Result<Tensor> {
         self.check_size(&hm)?;
+        let r = &self.rotations;
+        anyhow::ensure!(
+            rotation < r.num_rotations && row < r.rows && col < r.cols,
+            "action (rotation {rotation}, row {row}, col {col}) is outside {} rotations × {}×{}",
+            r.num_rotations,
+            r.rows,
+            r.cols
+        );
         let mut indices = vec![rotation];
         if let Some(t) = self.rotations.twin(rotation) {
             indices.push(t);

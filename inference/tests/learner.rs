@@ -235,3 +235,31 @@ fn session_persists_acks_watermark_ignores_duplicates_and_resumes() {
     assert_eq!(r.ack().trained_updates, 8);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_action_outside_the_view_or_range_is_kept_but_not_trained() {
+    let model = QModel::new(&ModelConfig::default(), 40, 40).unwrap();
+    let mut l = Learner::open(&LearningConfig::default(), &model, serde_json::Value::Null).unwrap();
+    l.observe_heightmap(100, heightmap(0)).unwrap();
+    let mut corner = transition(0, 100, 0.0);
+    // Rotation 4 (45°) cannot see the corner pixel.
+    corner.action = Action {
+        rotation_index: 4,
+        row: 0,
+        col: 0,
+        _pad: 0,
+    };
+    let mut wild = transition(1, 100, 0.0);
+    wild.action = Action {
+        rotation_index: 99,
+        row: 1000,
+        col: 0,
+        _pad: 0,
+    };
+    l.receive(&corner).unwrap();
+    l.receive(&wild).unwrap();
+    assert_eq!(l.train_next(&model).unwrap(), Some(0));
+    assert_eq!(l.train_next(&model).unwrap(), Some(1));
+    assert_eq!(l.ack().persisted_through, 2);
+    assert_eq!(l.ack().trained_updates, 0);
+}

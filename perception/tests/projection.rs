@@ -137,3 +137,37 @@ fn malformed_frames_are_rejected_naming_the_fault() {
     let err = project(&nan, &payload, &WS, CELL).unwrap_err();
     assert!(err.to_string().contains("camera_to_world"), "{err}");
 }
+
+#[test]
+fn any_intrinsics_and_pose_fast_matches_naive_and_finds_the_box() {
+    use support::render::{header, BoxShape};
+    let b = BoxShape {
+        center: [0.45, -0.08],
+        size: [0.05, 0.05, 0.03],
+        yaw: -0.9,
+    };
+    // Non-square pixels, off-centre principal point, rolled camera (image up along −y + x).
+    let mut h = header(
+        [0.62, 0.12, 0.5],
+        [0.45, -0.05, 0.0],
+        [0.3, -1.0, 0.0],
+        320,
+        260,
+        300.0,
+    );
+    h.fy = 260.0;
+    h.cx = 150.3;
+    h.cy = 141.7;
+    let payload = render(&h, &[b]);
+    let fast = project(&h, &payload, &WS, CELL).unwrap();
+    let naive = project_naive(&h, &payload, &WS, CELL).unwrap();
+    let differ = fast
+        .depth
+        .iter()
+        .zip(&naive.depth)
+        .filter(|(a, b)| (**a - **b).abs() > 1e-4)
+        .count();
+    assert!(differ < 30, "{differ} cells differ");
+    let (row, col) = ipc_types::conventions::world_to_pixel(&WS, CELL, 0.45, -0.08).unwrap();
+    assert!((fast.depth_at(row, col) as f64 - 0.03).abs() <= 0.002);
+}
