@@ -178,7 +178,10 @@ pub struct TransitionRecord {
     pub row: u32,
     pub col: u32,
     pub reward: f32,
+    /// Q at the action; NaN (JSON `null`) where the network cannot see that pixel.
+    #[serde(deserialize_with = "f32_or_nan")]
     pub predicted_q: f32,
+    #[serde(deserialize_with = "f32_or_nan")]
     pub next_max_q: f32,
     pub epsilon: f32,
     pub outcome: u32,
@@ -189,6 +192,11 @@ pub struct TransitionRecord {
     /// Simulated/robot time of the grasp and place (s).
     pub motion_time_s: f64,
     pub stamp_ns: u64,
+}
+
+/// JSON has no NaN or ∞: serde_json writes them as `null`, which reads back as NaN.
+fn f32_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::NAN))
 }
 
 /// Names of the outcome bits, in bit order.
@@ -824,6 +832,15 @@ mod tests {
         let back = read_records(&path).unwrap();
         assert_eq!(back, vec![rec.clone()]);
         assert_eq!(back[0].to_message().action.col, 3);
+        // A Q the network could not see (NaN / −∞) is written as null and read back as NaN.
+        let _ = std::fs::remove_file(&path);
+        let mut unseen = rec.clone();
+        unseen.predicted_q = f32::NEG_INFINITY;
+        unseen.next_max_q = f32::NAN;
+        append_record(&path, &unseen).unwrap();
+        let back = read_records(&path).unwrap();
+        assert_eq!(back.len(), 1, "a record with an unseen Q must not be dropped");
+        assert!(back[0].predicted_q.is_nan() && back[0].next_max_q.is_nan());
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -40,14 +40,23 @@ pub struct ReplayEntry {
     pub row: u32,
     pub col: u32,
     pub reward: f32,
+    /// NaN (JSON `null`) where the network could not see the pixel.
+    #[serde(deserialize_with = "f32_or_nan")]
     pub next_max_q: f32,
+    #[serde(deserialize_with = "f32_or_nan")]
     pub predicted_q: f32,
     pub label: f32,
     pub outcome: u32,
     pub epsilon: f32,
     /// |Q predicted at the last update − label|; the replay's priority.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "f32_or_nan")]
     pub surprise: f32,
+}
+
+/// JSON has no NaN or ∞: serde_json writes them as `null`, which reads back as NaN (not as a
+/// lost line: the replay memory must survive a restart whole).
+fn f32_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::NAN))
 }
 
 /// The training target of a transition (see the module docs).

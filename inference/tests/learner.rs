@@ -263,3 +263,26 @@ fn an_action_outside_the_view_or_range_is_kept_but_not_trained() {
     assert_eq!(l.ack().persisted_through, 2);
     assert_eq!(l.ack().trained_updates, 0);
 }
+
+#[test]
+fn a_transition_with_an_unseen_q_survives_a_restart() {
+    let dir = temp_dir("unseen");
+    let cfg = LearningConfig {
+        session_dir: dir.display().to_string(),
+        ..Default::default()
+    };
+    let model = QModel::new(&ModelConfig::default(), 40, 40).unwrap();
+    let mut l = Learner::open(&cfg, &model, serde_json::Value::Null).unwrap();
+    l.observe_heightmap(100, heightmap(0)).unwrap();
+    let mut t = transition(0, 100, 1.0);
+    // The network cannot see this pixel: Q there is −∞, written to JSON as null.
+    t.predicted_q = f32::NEG_INFINITY;
+    t.next_max_q = f32::NAN;
+    l.receive(&t).unwrap();
+    l.receive(&transition(1, 100, 0.0)).unwrap();
+    drop(l);
+    let r = Learner::open(&cfg, &model, serde_json::Value::Null).unwrap();
+    assert_eq!(r.memory.len(), 2, "the replay memory must come back whole");
+    assert_eq!(r.ack().persisted_through, 2);
+    let _ = std::fs::remove_dir_all(&dir);
+}

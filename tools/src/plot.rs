@@ -67,7 +67,92 @@ pub fn plot_session(session: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(&out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
     let path = out_dir.join("success.png");
     draw_curve(&curve, &path).map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", path.display()))?;
-    Ok(vec![path])
+    let mut written = vec![path];
+    let checkpoint = session.join("checkpoints/latest");
+    if inference::checkpoint::paths(&checkpoint).1.exists() {
+        let overlay = out_dir.join("qmap_overlay.png");
+        qmap_overlay(session, &checkpoint, &overlay)?;
+        written.push(overlay);
+    }
+    Ok(written)
+}
+
+/// The newest heightmap the session persisted (by frame id).
+fn newest_heightmap(session: &Path) -> Result<u64> {
+    let dir = session.join("heightmaps");
+    let newest = std::fs::read_dir(&dir)
+        .with_context(|| format!("cannot list {}", dir.display()))?
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().to_string();
+            name.strip_suffix(".color.png")?.parse::<u64>().ok()
+        })
+        .max();
+    newest.with_context(|| format!("{}: no heightmaps", dir.display()))
+}
+
+/// Colour of a normalised value on a blue → red ramp.
+fn heat(v: f32) -> [u8; 3] {
+    let v = v.clamp(0.0, 1.0);
+    [(255.0 * v) as u8, (255.0 * (1.0 - (2.0 * v - 1.0).abs())) as u8, (255.0 * (1.0 - v)) as u8]
+}
+
+/// Runs the session's latest checkpoint on its newest heightmap and writes the best Q over
+/// rotations per cell, blended over the colour heightmap, with the chosen grasp marked
+/// (a line along the closing axis).
+pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<()> {
+    use inference::checkpoint;
+    let meta = checkpoint::read_meta(checkpoint)?;
+    let frame = newest_heightmap(session)?;
+    let hm = inference::learner::load_heightmap_png(&session.join("heightmaps"), frame)?;
+    let model_config = ipc_types::config::ModelConfig {
+        backbone: meta.backbone,
+        num_rotations: meta.num_rotations as u32,
+        rotation_span_deg: meta.rotation_span_deg,
+        use_depth: meta.use_depth,
+        ..Default::default()
+    };
+    let model = inference::QModel::new(&model_config, meta.rows, meta.cols)?;
+    let mut opt = inference::optim::SgdMomentum::new(meta.learning_rate, meta.momentum, meta.weight_decay);
+    checkpoint::load(checkpoint, &model, &mut opt)?;
+    let q = model.infer(hm.view())?;
+    let (rows, cols) = (hm.rows, hm.cols);
+    let mut best = vec![f32::NEG_INFINITY; rows * cols];
+    for r in 0..q.num_rotations {
+        for i in 0..rows * cols {
+            best[i] = best[i].max(q.values[r * rows * cols + i]);
+        }
+    }
+    let finite: Vec<f32> = best.iter().copied().filter(|v| v.is_finite()).collect();
+    let (lo, hi) = finite
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+    let mut img = image::RgbImage::new(cols as u32, rows as u32);
+    for row in 0..rows {
+        for col in 0..cols {
+            let i = row * cols + col;
+            let base = [hm.color[3 * i], hm.color[3 * i + 1], hm.color[3 * i + 2]];
+            let h = if best[i].is_finite() { heat((best[i] - lo) / (hi - lo).max(1e-6)) } else { [0, 0, 0] };
+            let px: [u8; 3] = std::array::from_fn(|c| (0.5 * base[c] as f32 + 0.5 * h[c] as f32) as u8);
+            img.put_pixel(col as u32, row as u32, image::Rgb(px));
+        }
+    }
+    if let Some((rot, row, col, _)) = q.best() {
+        let yaw = ipc_types::rotation_to_yaw(rot, q.num_rotations, meta.rotation_span_deg);
+        let (dx, dy) = ipc_types::closing_axis(yaw);
+        for t in -15i32..=15 {
+            // Columns grow with world x, rows with world y.
+            let c = col as f64 + t as f64 * dx;
+            let r = row as f64 + t as f64 * dy;
+            if c >= 0.0 && r >= 0.0 && (c as usize) < cols && (r as usize) < rows {
+                img.put_pixel(c as u32, r as u32, image::Rgb([255, 255, 255]));
+            }
+        }
+    }
+    // Row 0 is y-min: flip so that +y points up in the picture, as seen from above.
+    image::imageops::flip_vertical_in_place(&mut img);
+    img.save(out).with_context(|| format!("cannot write {}", out.display()))?;
+    Ok(())
 }
 
 fn draw_curve(curve: &[CurvePoint], path: &Path) -> Result<(), Box<dyn std::error::Error>> {
