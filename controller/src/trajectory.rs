@@ -304,8 +304,11 @@ impl Planner {
             let n = ((duration / self.dt_s) - 1e-9).ceil().max(1.0) as usize;
             let mut samples = Vec::with_capacity(n);
             let mut prev = *start;
+            // Stretch the profile to a whole number of ticks, so the last tick is no shorter
+            // than the others (a short last step reads as an acceleration spike).
+            let stretch = duration / (n as f64 * self.dt_s);
             for k in 1..=n {
-                let t = (k as f64 * self.dt_s).min(duration);
+                let t = (k as f64 * self.dt_s * stretch).min(duration);
                 let u = if k == n {
                     1.0
                 } else {
@@ -349,6 +352,8 @@ impl Planner {
                             _ => 3.0,
                         };
                         let s = (limit / value).powf(1.0 / order).clamp(0.5, 0.99);
+                        #[cfg(test)]
+                        if std::env::var("TRACE_PLAY").is_ok() { println!("  {kind} {value:.3} > {limit:.3}: v {v:.3} a {a:.3} j {j:.3} dur {duration:.3}"); }
                         if order <= 1.0 {
                             v *= s;
                         }

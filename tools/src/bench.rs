@@ -363,13 +363,100 @@ pub fn perception_rows(samples: usize) -> Result<Vec<BenchRow>> {
     ])
 }
 
-/// Rows for the whole suite.
-pub fn run_suite(quick: bool) -> Result<Vec<BenchRow>> {
+/// All-rotation forward and one training step of a backbone on a rendered scene's heightmap.
+pub fn fcn_rows(backbone: ipc_types::config::Backbone, samples: usize) -> Result<Vec<BenchRow>> {
+    use sim_server::camera::Camera;
+    use sim_server::world::SimWorld;
+    let mut config = ipc_types::Config::default();
+    config.model.backbone = backbone;
+    let mut world = SimWorld::new(&config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    world.reset_random(78, 10);
+    let mut camera = Camera::new(&config.camera);
+    let header = camera.next_header(1, 1, 0);
+    let (rgb, depth) = camera.render(&world);
+    let layout = FrameLayout::new(header.width as usize, header.height as usize);
+    let mut payload = vec![0u8; layout.total_len];
+    payload[..rgb.len()].copy_from_slice(rgb);
+    payload[layout.depth_offset..].copy_from_slice(transport::f32_as_bytes(depth));
+    let hm = perception::project(&header, &payload, &config.workspace.bounds, config.workspace.cell_m)?;
+    let (rows, cols) = (hm.rows, hm.cols);
+    let data = inference::model::HeightmapData {
+        rows,
+        cols,
+        color: hm.color.clone(),
+        depth: hm.depth.clone(),
+    };
+    let model = inference::QModel::new(&config.model, rows, cols)?;
+    let l = &config.learning;
+    let mut opt = inference::optim::SgdMomentum::new(l.learning_rate, l.momentum, l.weight_decay);
+    let name = match backbone {
+        ipc_types::config::Backbone::Light => "light",
+        ipc_types::config::Backbone::Densenet121 => "densenet121",
+    };
+    let r = config.model.num_rotations;
+    let forward = time_us(1, samples, || {
+        std::hint::black_box(model.infer(data.view())?);
+        Ok(())
+    })?;
+    let step = time_us(1, samples, || {
+        std::hint::black_box(model.train_step(&mut opt, data.view(), 3, rows / 2, cols / 2, 1.0)?);
+        Ok(())
+    })?;
+    let ms = |s: Stats| Stats {
+        median: s.median / 1e3,
+        p90: s.p90 / 1e3,
+    };
+    Ok(vec![
+        row(&format!("fcn_{name}_forward_{r}_rotations"), ms(forward), "ms", Some(target("target_150ms", 150.0))),
+        row(&format!("fcn_{name}_training_step"), ms(step), "ms", Some(target("target_150ms", 150.0))),
+    ])
+}
+
+/// Median gap between consecutive transitions of a short real `qpick train` run (seconds),
+/// beside the paper's ≈ 30 s per iteration on a CPU.
+pub fn training_iteration_rows(iterations: u64) -> Result<Vec<BenchRow>> {
+    let dir = std::env::temp_dir().join(format!("qpick-bench-train-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let exe = std::env::current_exe()?;
+    let status = Command::new(&exe)
+        .args(["train", "--quiet", "--iterations", &iterations.to_string(), "--session"])
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .context("cannot run qpick train for the iteration benchmark")?;
+    if !status.success() {
+        bail!("qpick train for the iteration benchmark failed ({status}); logs in {}", dir.join("logs").display());
+    }
+    let records = controller::episode::read_records(&dir.join("transitions.jsonl"))?;
+    let mut gaps: Vec<f64> = records
+        .windows(2)
+        .map(|w| (w[1].stamp_ns.saturating_sub(w[0].stamp_ns)) as f64 / 1e9)
+        .collect();
+    if gaps.is_empty() {
+        bail!("the iteration benchmark produced fewer than two transitions");
+    }
+    let mut motion: Vec<f64> = records.iter().map(|r| r.motion_time_s).collect();
+    let _ = std::fs::remove_dir_all(&dir);
+    let wall = Stats::of(&mut gaps);
+    Ok(vec![
+        row("training_iteration_wall_125hz_lockstep", wall, "s", Some(target("paper_cpu_30s", 30.0))),
+        row("training_iteration_simulated_robot_time", Stats::of(&mut motion), "s", Some(target("target_cycle_6s", 6.0))),
+    ])
+}
+
+/// Rows for the whole suite; `full` adds the densenet121 backbone (minutes on this CPU).
+pub fn run_suite(quick: bool, full: bool) -> Result<Vec<BenchRow>> {
     let n = if quick { 20 } else { 200 };
     let mut rows = ipc_rows(n)?;
     rows.extend(sim_rows(n)?);
     rows.extend(controller_rows(n)?);
     rows.extend(perception_rows(n)?);
+    rows.extend(fcn_rows(ipc_types::config::Backbone::Light, if quick { 3 } else { 20 })?);
+    if full {
+        rows.extend(fcn_rows(ipc_types::config::Backbone::Densenet121, 2)?);
+    }
+    rows.extend(training_iteration_rows(if quick { 10 } else { 40 })?);
     Ok(rows)
 }
 

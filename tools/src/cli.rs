@@ -57,6 +57,9 @@ pub enum Cmd {
         /// Fewer samples (for smoke tests).
         #[arg(long)]
         quick: bool,
+        /// Also time the densenet121 backbone (seconds per sample on a CPU).
+        #[arg(long)]
+        full: bool,
     },
     /// Attach to a running deployment and report per-stage and servo-loop latencies.
     Profile {
@@ -254,8 +257,8 @@ pub fn run(cli: Cli) -> Result<()> {
             println!("{}: ok", config.display());
             Ok(())
         }
-        Cmd::Bench { json, quick } => {
-            let rows = bench::run_suite(quick)?;
+        Cmd::Bench { json, quick, full } => {
+            let rows = bench::run_suite(quick, full)?;
             if json {
                 bench::write_json(&rows, &mut std::io::stdout())?;
             } else {
