@@ -839,7 +839,11 @@ mod tests {
         unseen.next_max_q = f32::NAN;
         append_record(&path, &unseen).unwrap();
         let back = read_records(&path).unwrap();
-        assert_eq!(back.len(), 1, "a record with an unseen Q must not be dropped");
+        assert_eq!(
+            back.len(),
+            1,
+            "a record with an unseen Q must not be dropped"
+        );
         assert!(back[0].predicted_q.is_nan() && back[0].next_max_q.is_nan());
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -158,13 +158,6 @@ impl<L: RobotLink> Arm<L> {
         watch: impl FnMut(&RobotState),
     ) -> Result<MotionEnd, ServoError> {
         let t0 = self.servo.state.map(|s| s.tick).unwrap_or(0);
-        #[cfg(test)]
-        if std::env::var("TRACE_PLAY").is_ok() {
-            let a = seg.samples.first().map(|s| s.q).unwrap_or_default();
-            let b = seg.end().map(|s| s.q).unwrap_or_default();
-            let d: Vec<String> = (0..6).map(|i| format!("{:.2}", b[i] - a[i])).collect();
-            println!("play {:.3} s, dq {:?}", seg.duration_s(), d);
-        }
         let end = self.servo.execute(seg, |_| false, watch)?;
         self.account(t0);
         Ok(end)
@@ -554,34 +547,5 @@ mod tests {
                 assert!(d > 1e-3, "{i} and {j} coincide");
             }
         }
-    }
-}
-#[cfg(test)]
-mod tmp_breakdown {
-    use super::*;
-    use crate::servo::fake::FakeRobot;
-    #[test]
-    fn breakdown() {
-        let mut config = Config::default();
-        if let Ok(b) = std::env::var("HOME_BASE") { config.robot.home_joint_positions_rad[0] = b.parse().unwrap(); }
-        if let Ok(b) = std::env::var("LIFT") { config.controller.lift_height_m = b.parse().unwrap(); }
-        if let Ok(b) = std::env::var("CSPEED") { config.controller.cartesian_speed_m_s = b.parse().unwrap(); }
-        let k = Kinematics::from_config(&config.robot);
-        println!("home tool {:?}", k.fk(&config.robot.home_joint_positions_rad).translation.vector);
-        let robot = FakeRobot::new(config.robot.home_joint_positions_rad, config.clock.servo_period_s(), config.robot.joint_velocity_limit_rad_s, config.robot.joint_acceleration_limit_rad_s2);
-        let mut arm = Arm::new(robot, &config);
-        arm.servo.link.object_width_m = Some(0.05);
-        let start = arm.servo.start_sample().unwrap();
-        let (_, segs) = arm.plan_grasp(&start, 0.5, -0.05, 0.05, 0.0).unwrap();
-        for s in &segs { println!("seg {:.3}", s.duration_s()); }
-        let e = segs[0].end().unwrap().q;
-        println!("home {:?}\nabove {:?}", start.q, e);
-        let t = arm.motion_time_s;
-        arm.grasp(0.5, -0.05, 0.05, 0.0).unwrap();
-        println!("grasp {:.3}", arm.motion_time_s - t);
-        let t = arm.motion_time_s;
-        arm.place(0).unwrap();
-        println!("place {:.3}", arm.motion_time_s - t);
-        println!("total {:.3}", arm.motion_time_s);
     }
 }

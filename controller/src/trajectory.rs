@@ -294,12 +294,12 @@ impl Planner {
         }
         let (acc_per_speed, jerk_per_speed) =
             (c.acceleration_m_s2 / c.speed_m_s, c.jerk_m_s3 / c.speed_m_s);
-        // Limits on u; when the sampled joint motion breaks a joint limit, the matching path
-        // limit is lowered by the ratio it was broken by (a little more), and the path is
-        // planned again: each kind of limit only slows the move as much as it must.
-        let (mut v, mut a, mut j) = (ratio, ratio * acc_per_speed, ratio * jerk_per_speed);
+        let mut scale = 1.0;
         let mut last_err = None;
-        for _ in 0..16 {
+        for _ in 0..8 {
+            let v = ratio * scale;
+            let a = ratio * acc_per_speed * scale * scale;
+            let j = ratio * jerk_per_speed * scale * scale * scale;
             let duration = self.plan_path(v, a, j)?;
             let n = ((duration / self.dt_s) - 1e-9).ceil().max(1.0) as usize;
             let mut samples = Vec::with_capacity(n);
@@ -339,34 +339,9 @@ impl Planner {
                         dt_s: self.dt_s,
                     })
                 }
-                Err(e) => {
-                    if let PlanError::Limits {
-                        kind, value, limit, ..
-                    } = &e
-                    {
-                        // A uniform slow-down by time factor s scales v by s, a by s²,
-                        // j by s³; apply it to the broken limit and those above it.
-                        let order = match *kind {
-                            "velocity" => 1.0,
-                            "acceleration" => 2.0,
-                            _ => 3.0,
-                        };
-                        let s = (limit / value).powf(1.0 / order).clamp(0.5, 0.99);
-                        #[cfg(test)]
-                        if std::env::var("TRACE_PLAY").is_ok() { println!("  {kind} {value:.3} > {limit:.3}: v {v:.3} a {a:.3} j {j:.3} dur {duration:.3}"); }
-                        if order <= 1.0 {
-                            v *= s;
-                        }
-                        if order <= 2.0 {
-                            a *= s * s;
-                        }
-                        j *= s * s * s;
-                    } else {
-                        (v, a, j) = (v * 0.7, a * 0.49, j * 0.343);
-                    }
-                    last_err = Some(e);
-                }
+                Err(e) => last_err = Some(e),
             }
+            scale *= 0.7;
         }
         Err(last_err.unwrap_or(PlanError::NotAtRest))
     }

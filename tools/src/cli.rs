@@ -146,6 +146,36 @@ pub enum Cmd {
         #[command(subcommand)]
         sim: SimCmd,
     },
+    /// Evaluate a policy on scene files with the paper's protocol (Table I).
+    Eval {
+        /// Checkpoint (safetensors + JSON sidecar), e.g. models/qpick-light.safetensors.
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// `paper` (scenes/paper), a directory of scene files, or one scene file.
+        #[arg(long, default_value = "paper")]
+        suite: String,
+        #[arg(long, default_value_t = 5)]
+        runs: u32,
+        /// model | random | heuristic
+        #[arg(long, default_value = "model")]
+        policy: String,
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
+        /// Where results and logs go (default runs/eval/<policy>-<pid>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Start everything, load the shipped model, clear a medium scene, print the metrics.
+    Demo {
+        #[arg(long, default_value = "models/qpick-light.safetensors")]
+        model: PathBuf,
+        #[arg(long, default_value = "scenes/paper/medium-01.toml")]
+        scene: PathBuf,
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
+    },
     /// Internal: the echo process of the IPC benchmark.
     #[command(name = "__bench-echo", hide = true)]
     BenchEcho {
@@ -385,6 +415,43 @@ pub fn run(cli: Cli) -> Result<()> {
             for p in crate::scenes::generate_paper_suite(&cfg, &out, seed_base)? {
                 println!("wrote {}", p.display());
             }
+            Ok(())
+        }
+        Cmd::Eval {
+            model,
+            suite,
+            runs,
+            policy,
+            json,
+            config,
+            out,
+        } => {
+            let out_dir = out.unwrap_or_else(|| PathBuf::from(format!("runs/eval/{policy}-{}", std::process::id())));
+            let summary = crate::eval::eval(&crate::eval::EvalOptions {
+                config,
+                model,
+                suite,
+                runs,
+                policy,
+                out_dir,
+            })?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&summary)?);
+            } else {
+                print!("{}", crate::eval::format_table(&summary));
+            }
+            Ok(())
+        }
+        Cmd::Demo { model, scene, config } => {
+            let summary = crate::eval::eval(&crate::eval::EvalOptions {
+                config,
+                model: Some(model),
+                suite: scene.display().to_string(),
+                runs: 1,
+                policy: "model".into(),
+                out_dir: PathBuf::from(format!("runs/demo-{}", std::process::id())),
+            })?;
+            print!("{}", crate::eval::format_table(&summary));
             Ok(())
         }
         Cmd::BenchEcho { prefix } => bench::bench_echo(&prefix),

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod cli;
 pub mod conformance;
+pub mod eval;
 pub mod plot;
 pub mod profile;
 pub mod replay_driver;
