@@ -1089,6 +1089,56 @@ mod policy_tests {
         assert_eq!(arm.servo.stats.protective_stops, 0);
     }
 
+    /// A robot without the sim-only reset service.
+    struct NoSim {
+        inner: OneBlock,
+        asked: Vec<String>,
+    }
+
+    impl Environment for NoSim {
+        fn observe(&mut self) -> Result<Observation, ServoError> {
+            self.inner.observe()
+        }
+        fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
+            self.inner.publish(rec)
+        }
+        fn reset(&mut self, _seed: u64) -> Result<bool, ServoError> {
+            Ok(false)
+        }
+        fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
+            Ok(true)
+        }
+        fn ask_operator(&mut self, message: &str) -> Result<(), ServoError> {
+            self.asked.push(message.to_string());
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn without_a_reset_service_the_operator_is_asked_and_the_episode_carries_on() {
+        let mut config = Config::default();
+        config.controller.max_consecutive_failures = 2;
+        config.controller.iterations = 5;
+        let mut arm = arm(&config);
+        let mut env = NoSim {
+            inner: OneBlock {
+                frame: 0,
+                published: vec![],
+            },
+            asked: vec![],
+        };
+        let (mut ep, _) = Episode::new(&config).unwrap();
+        let stats = ep.run(&mut arm, &mut env).unwrap();
+        assert_eq!(stats.transitions, 5);
+        assert_eq!(
+            env.asked.len(),
+            2,
+            "after failures 2 and 4: {:?}",
+            env.asked
+        );
+        assert!(env.asked[0].contains("refill"));
+    }
+
     #[test]
     fn a_robot_restart_during_an_action_drops_its_transition_and_carries_on() {
         let mut config = Config::default();

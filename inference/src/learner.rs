@@ -53,6 +53,22 @@ pub struct ReplayEntry {
     pub surprise: f32,
 }
 
+/// Replay priorities as saved; a `null` (NaN written by an older version) becomes 0.
+fn surprises_or_zero<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<(u64, f32)>, D::Error> {
+    let raw = Vec::<(u64, Option<f32>)>::deserialize(d)?;
+    Ok(raw.into_iter().map(|(i, s)| (i, s.unwrap_or(0.0))).collect())
+}
+
+/// |error| as a replay priority; a Q the network cannot see (NaN, ±∞) gets the lowest
+/// priority, not the highest (`total_cmp` sorts NaN above every number).
+pub fn finite_surprise(error: f32) -> f32 {
+    if error.is_finite() {
+        error.abs()
+    } else {
+        0.0
+    }
+}
+
 /// JSON has no NaN or ∞: serde_json writes them as `null`, which reads back as NaN (not as a
 /// lost line: the replay memory must survive a restart whole).
 fn f32_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
@@ -171,6 +187,7 @@ pub struct LearnerState {
     pub trained_updates: u64,
     pub last_loss: f32,
     /// (iteration, surprise) of the replay memory.
+    #[serde(deserialize_with = "surprises_or_zero")]
     pub surprise: Vec<(u64, f32)>,
 }
 
@@ -414,8 +431,9 @@ impl Learner {
             label: target_value(t.reward, t.next_max_q, self.config.gamma),
             outcome: t.outcome,
             epsilon: t.epsilon,
-            surprise: (t.predicted_q - target_value(t.reward, t.next_max_q, self.config.gamma))
-                .abs(),
+            surprise: finite_surprise(
+                t.predicted_q - target_value(t.reward, t.next_max_q, self.config.gamma),
+            ),
         };
         if let Some(log) = &mut self.log {
             let mut line = serde_json::to_vec(&e)?;
@@ -482,11 +500,15 @@ impl Learner {
             Ok(step) => step,
             Err(err) => {
                 tracing::warn!(iteration, "transition not trained: {err:#}");
+                // Never the replay's favourite again: it cannot be trained.
+                if let Some(m) = self.memory.get_mut(iteration) {
+                    m.surprise = 0.0;
+                }
                 return Ok(None);
             }
         };
         if let Some(m) = self.memory.get_mut(iteration) {
-            m.surprise = (step.predicted - e.label).abs();
+            m.surprise = finite_surprise(step.predicted - e.label);
         }
         self.state.trained_updates += 1;
         self.state.last_loss = step.loss;

@@ -45,10 +45,13 @@ impl SgdMomentum {
             } else {
                 grad.clone()
             };
+            // Detached: a buffer that kept its op graph would chain every step's gradient
+            // (and through it that step's activations) into memory for the whole run.
             let buf = match self.buffers.get(name) {
                 Some(b) if self.momentum != 0.0 => ((b * self.momentum)? + &g)?,
                 _ => g,
-            };
+            }
+            .detach();
             var.set(&(w - (&buf * self.learning_rate)?)?)?;
             self.buffers.insert(name.clone(), buf);
         }

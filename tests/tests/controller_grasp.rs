@@ -45,7 +45,10 @@ fn ground_truth(prefix: &str) -> SimControlResponse {
             .unwrap();
         let until = Instant::now() + Duration::from_secs(1);
         while Instant::now() < until {
-            if let Some(r) = responses.receive_timeout(Duration::from_millis(100)).unwrap() {
+            if let Some(r) = responses
+                .receive_timeout(Duration::from_millis(100))
+                .unwrap()
+            {
                 if r.request_id == id {
                     assert_eq!(r.ok, 1, "ground truth refused: {}", r.error.as_str());
                     return r;
@@ -111,7 +114,10 @@ idle_when_done = true
     let sim_log = std::fs::read_to_string(d.dir.join("logs/sim-server.log")).unwrap_or_default();
     let prefix = d.prefix.clone();
     let status = d.stop().unwrap();
-    assert!(status.success(), "qpick run ({prefix}) stopped with {status}");
+    assert!(
+        status.success(),
+        "qpick run ({prefix}) stopped with {status}"
+    );
     Outcome {
         records: recs,
         truth,
@@ -178,8 +184,14 @@ fn a_grasp_on_the_edge_of_a_prism_touches_but_cannot_hold_and_gives_one_half() {
     let r = &o.records[0];
     assert_eq!(r["reward"].as_f64(), Some(0.5), "{r}");
     let f = flags(r);
-    assert!(f.contains(&"contact".to_string()), "the fingers touched it: {r}");
-    assert!(!f.contains(&"held".to_string()) && !f.contains(&"placed".to_string()), "{r}");
+    assert!(
+        f.contains(&"contact".to_string()),
+        "the fingers touched it: {r}"
+    );
+    assert!(
+        !f.contains(&"held".to_string()) && !f.contains(&"placed".to_string()),
+        "{r}"
+    );
     assert_eq!(o.truth.objects_in_bin, 0, "{:?}", o.truth);
     assert_eq!(o.truth.objects_in_workspace, 1, "{:?}", o.truth);
     assert_no_protective_stop(&o);
