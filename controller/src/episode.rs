@@ -389,6 +389,18 @@ impl Episode {
         env: &mut E,
     ) -> Result<EpisodeStats, ServoError> {
         let limit = self.config.controller.iterations;
+        // With a transitions log the target is the log's total, so a controller restarted
+        // mid-session (its iteration taken from the log) stops at the same place.
+        let limit = match (&self.log_path, limit) {
+            (Some(_), n) if n > 0 => {
+                let remaining = n.saturating_sub(self.iteration);
+                if remaining == 0 {
+                    return Ok(self.stats.clone());
+                }
+                remaining
+            }
+            (_, n) => n,
+        };
         self.run_until(arm, env, limit)
     }
 
@@ -897,6 +909,59 @@ mod tests {
         fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
             Ok(true)
         }
+    }
+
+    #[test]
+    fn with_a_log_the_iteration_target_is_the_logs_total_across_restarts() {
+        let dir = std::env::temp_dir().join(format!("ctl-target-{}", std::process::id()));
+        let _ = std::fs::create_dir_all(&dir);
+        let log = dir.join("t.jsonl");
+        let _ = std::fs::remove_file(&log);
+        let mut config = Config::default();
+        config.controller.epsilon_start = 0.0;
+        config.controller.epsilon_end = 0.0;
+        config.controller.iterations = 5;
+        config.controller.transitions_log = log.display().to_string();
+        let fresh_arm = |config: &Config| {
+            let robot = FakeRobot::new(
+                config.robot.home_joint_positions_rad,
+                config.clock.servo_period_s(),
+                config.robot.joint_velocity_limit_rad_s,
+                config.robot.joint_acceleration_limit_rad_s2,
+            );
+            Arm::new(robot, config)
+        };
+        let mut env = FakeEnv {
+            block: Some((112, 112)),
+            frame: 0,
+            published: vec![],
+            resets: 0,
+            grasp_holds: false,
+        };
+        // A first controller logs 3 transitions, then "dies".
+        let (mut ep, _) = Episode::new(&config).unwrap();
+        ep.run_until(&mut fresh_arm(&config), &mut env, 3).unwrap();
+        assert_eq!(read_records(&log).unwrap().len(), 3);
+        // Its restart continues from the log and stops at the same total.
+        let (mut ep, _) = Episode::new(&config).unwrap();
+        assert_eq!(ep.iteration, 3);
+        let stats = ep.run(&mut fresh_arm(&config), &mut env).unwrap();
+        assert_eq!(stats.transitions, 2);
+        let its: Vec<u64> = read_records(&log)
+            .unwrap()
+            .iter()
+            .map(|r| r.iteration)
+            .collect();
+        assert_eq!(its, vec![0, 1, 2, 3, 4]);
+        // A controller started on a complete log does nothing.
+        let (mut ep, _) = Episode::new(&config).unwrap();
+        assert_eq!(
+            ep.run(&mut fresh_arm(&config), &mut env)
+                .unwrap()
+                .transitions,
+            0
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

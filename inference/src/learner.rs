@@ -56,7 +56,10 @@ pub struct ReplayEntry {
 /// Replay priorities as saved; a `null` (NaN written by an older version) becomes 0.
 fn surprises_or_zero<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<(u64, f32)>, D::Error> {
     let raw = Vec::<(u64, Option<f32>)>::deserialize(d)?;
-    Ok(raw.into_iter().map(|(i, s)| (i, s.unwrap_or(0.0))).collect())
+    Ok(raw
+        .into_iter()
+        .map(|(i, s)| (i, s.unwrap_or(0.0)))
+        .collect())
 }
 
 /// |error| as a replay priority; a Q the network cannot see (NaN, ±∞) gets the lowest

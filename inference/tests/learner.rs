@@ -291,7 +291,10 @@ fn a_transition_with_an_unseen_q_survives_a_restart() {
 fn an_untrainable_transition_is_never_the_replays_favourite() {
     let mut corner = transition(0, 100, 1.0);
     corner.predicted_q = f32::NEG_INFINITY;
-    assert_eq!(inference::learner::finite_surprise(corner.predicted_q - 1.0), 0.0);
+    assert_eq!(
+        inference::learner::finite_surprise(corner.predicted_q - 1.0),
+        0.0
+    );
     assert_eq!(inference::learner::finite_surprise(f32::NAN), 0.0);
     assert_eq!(inference::learner::finite_surprise(-0.25), 0.25);
 }

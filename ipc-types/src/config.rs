@@ -365,7 +365,8 @@ pub struct ControllerConfig {
     /// What the episode loop does: learn, evaluate (greedy, no resets: stops when the
     /// workspace is clear or after `max_consecutive_failures`), or nothing.
     pub mode: ControllerMode,
-    /// Stop after this many transitions (0: run until terminated).
+    /// Stop after this many transitions (0: run until terminated). With a `transitions_log`
+    /// this is the log's total (a restarted controller stops at the same iteration).
     pub iterations: u64,
     /// Iteration number of the first transition (resume); a transitions log that already
     /// holds later iterations wins.

@@ -48,7 +48,11 @@ fn a_killed_training_session_resumes_with_nothing_lost_or_repeated() {
     let mut child = train(&session, false).process_group(0).spawn().unwrap();
     let deadline = Instant::now() + Duration::from_secs(240);
     while iterations_in(&log).len() < 8 {
-        assert!(Instant::now() < deadline, "training wrote {} transitions in 240 s", iterations_in(&log).len());
+        assert!(
+            Instant::now() < deadline,
+            "training wrote {} transitions in 240 s",
+            iterations_in(&log).len()
+        );
         if let Some(status) = child.try_wait().unwrap() {
             panic!("qpick train exited early: {status}");
         }
@@ -60,7 +64,12 @@ fn a_killed_training_session_resumes_with_nothing_lost_or_repeated() {
     let before = iterations_in(&log);
     assert!(before.len() >= 8 && before.len() < 20, "{before:?}");
     assert!(session.join("config.toml").exists());
-    assert!(session.join("heightmaps").read_dir().unwrap().next().is_some());
+    assert!(session
+        .join("heightmaps")
+        .read_dir()
+        .unwrap()
+        .next()
+        .is_some());
 
     // A second `train` without --resume refuses to overwrite the session.
     let out = train(&session, false).output().unwrap();
@@ -69,17 +78,37 @@ fn a_killed_training_session_resumes_with_nothing_lost_or_repeated() {
 
     // Resume to completion.
     let out = train(&session, true).output().unwrap();
-    assert!(out.status.success(), "resume failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "resume failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 
     let controller = iterations_in(&log);
     let expected: Vec<u64> = (0..20).collect();
-    assert_eq!(controller.keys().copied().collect::<Vec<_>>(), expected, "controller log iterations");
-    assert!(controller.values().all(|&n| n == 1), "an iteration was logged twice: {controller:?}");
+    assert_eq!(
+        controller.keys().copied().collect::<Vec<_>>(),
+        expected,
+        "controller log iterations"
+    );
+    assert!(
+        controller.values().all(|&n| n == 1),
+        "an iteration was logged twice: {controller:?}"
+    );
     let learner = iterations_in(&session.join("learner/transitions.jsonl"));
-    assert_eq!(learner.keys().copied().collect::<Vec<_>>(), expected, "replay memory iterations");
-    assert!(learner.values().all(|&n| n == 1), "the learner persisted a duplicate: {learner:?}");
-    let meta: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(session.join("checkpoints/latest.json")).unwrap()).unwrap();
+    assert_eq!(
+        learner.keys().copied().collect::<Vec<_>>(),
+        expected,
+        "replay memory iterations"
+    );
+    assert!(
+        learner.values().all(|&n| n == 1),
+        "the learner persisted a duplicate: {learner:?}"
+    );
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(session.join("checkpoints/latest.json")).unwrap(),
+    )
+    .unwrap();
     assert_eq!(meta["iteration"].as_u64(), Some(20), "{meta}");
     let metrics = std::fs::read_to_string(session.join("metrics.csv")).unwrap();
     let rows: Vec<&str> = metrics.lines().skip(1).collect();

@@ -266,7 +266,13 @@ pub fn bench_echo(prefix: &str) -> Result<()> {
 
 /// A fixed target from an issue, as a baseline.
 fn target(name: &str, median: f64) -> (&str, Stats) {
-    (name, Stats { median, p90: median })
+    (
+        name,
+        Stats {
+            median,
+            p90: median,
+        },
+    )
 }
 
 /// Render, physics step and reset of a 30-object scene, in-process.
@@ -296,9 +302,24 @@ pub fn sim_rows(samples: usize) -> Result<Vec<BenchRow>> {
     })?;
     let period_us = config.clock.servo_period_s() * 1e6;
     Ok(vec![
-        row("render_640x480_30_objects", render, "us", Some(target("target_10ms", 10_000.0))),
-        row("physics_tick_125hz_30_objects", tick, "us", Some(target("real_time_tick_8ms", period_us))),
-        row("reset_drop_30_objects", reset, "us", Some(target("target_1s", 1_000_000.0))),
+        row(
+            "render_640x480_30_objects",
+            render,
+            "us",
+            Some(target("target_10ms", 10_000.0)),
+        ),
+        row(
+            "physics_tick_125hz_30_objects",
+            tick,
+            "us",
+            Some(target("real_time_tick_8ms", period_us)),
+        ),
+        row(
+            "reset_drop_30_objects",
+            reset,
+            "us",
+            Some(target("target_1s", 1_000_000.0)),
+        ),
     ])
 }
 
@@ -313,7 +334,12 @@ pub fn controller_rows(samples: usize) -> Result<Vec<BenchRow>> {
     let pose = GraspPose::new(0.55, 0.1, 0.2, 0.8).isometry();
     let n = samples * 100;
     let ik = time_us(100, n, || {
-        std::hint::black_box(planner.kin.ik_nearest(std::hint::black_box(&pose), &home.q).ok());
+        std::hint::black_box(
+            planner
+                .kin
+                .ik_nearest(std::hint::black_box(&pose), &home.q)
+                .ok(),
+        );
         Ok(())
     })?;
     let above = planner
@@ -325,8 +351,18 @@ pub fn controller_rows(samples: usize) -> Result<Vec<BenchRow>> {
         Ok(())
     })?;
     Ok(vec![
-        row("ik_nearest_ur5", ik, "us", Some(target("target_10us", 10.0))),
-        row("ruckig_plan_6dof_segment", plan, "us", Some(target("target_20us", 20.0))),
+        row(
+            "ik_nearest_ur5",
+            ik,
+            "us",
+            Some(target("target_10us", 10.0)),
+        ),
+        row(
+            "ruckig_plan_6dof_segment",
+            plan,
+            "us",
+            Some(target("target_20us", 20.0)),
+        ),
     ])
 }
 
@@ -357,8 +393,18 @@ pub fn perception_rows(samples: usize) -> Result<Vec<BenchRow>> {
         Ok(())
     })?;
     Ok(vec![
-        row("heightmap_projection_640x480", fast, "us", Some(("naive_per_point_projection", naive))),
-        row("heightmap_projection_vs_target", fast, "us", Some(target("target_3ms", 3_000.0))),
+        row(
+            "heightmap_projection_640x480",
+            fast,
+            "us",
+            Some(("naive_per_point_projection", naive)),
+        ),
+        row(
+            "heightmap_projection_vs_target",
+            fast,
+            "us",
+            Some(target("target_3ms", 3_000.0)),
+        ),
         row("naive_per_point_projection", naive, "us", None),
     ])
 }
@@ -378,7 +424,12 @@ pub fn fcn_rows(backbone: ipc_types::config::Backbone, samples: usize) -> Result
     let mut payload = vec![0u8; layout.total_len];
     payload[..rgb.len()].copy_from_slice(rgb);
     payload[layout.depth_offset..].copy_from_slice(transport::f32_as_bytes(depth));
-    let hm = perception::project(&header, &payload, &config.workspace.bounds, config.workspace.cell_m)?;
+    let hm = perception::project(
+        &header,
+        &payload,
+        &config.workspace.bounds,
+        config.workspace.cell_m,
+    )?;
     let (rows, cols) = (hm.rows, hm.cols);
     let data = inference::model::HeightmapData {
         rows,
@@ -399,7 +450,14 @@ pub fn fcn_rows(backbone: ipc_types::config::Backbone, samples: usize) -> Result
         Ok(())
     })?;
     let step = time_us(1, samples, || {
-        std::hint::black_box(model.train_step(&mut opt, data.view(), 3, rows / 2, cols / 2, 1.0)?);
+        std::hint::black_box(model.train_step(
+            &mut opt,
+            data.view(),
+            3,
+            rows / 2,
+            cols / 2,
+            1.0,
+        )?);
         Ok(())
     })?;
     let ms = |s: Stats| Stats {
@@ -407,8 +465,18 @@ pub fn fcn_rows(backbone: ipc_types::config::Backbone, samples: usize) -> Result
         p90: s.p90 / 1e3,
     };
     Ok(vec![
-        row(&format!("fcn_{name}_forward_{r}_rotations"), ms(forward), "ms", Some(target("target_150ms", 150.0))),
-        row(&format!("fcn_{name}_training_step"), ms(step), "ms", Some(target("target_150ms", 150.0))),
+        row(
+            &format!("fcn_{name}_forward_{r}_rotations"),
+            ms(forward),
+            "ms",
+            Some(target("target_150ms", 150.0)),
+        ),
+        row(
+            &format!("fcn_{name}_training_step"),
+            ms(step),
+            "ms",
+            Some(target("target_150ms", 150.0)),
+        ),
     ])
 }
 
@@ -419,14 +487,23 @@ pub fn training_iteration_rows(iterations: u64) -> Result<Vec<BenchRow>> {
     let _ = std::fs::remove_dir_all(&dir);
     let exe = std::env::current_exe()?;
     let status = Command::new(&exe)
-        .args(["train", "--quiet", "--iterations", &iterations.to_string(), "--session"])
+        .args([
+            "train",
+            "--quiet",
+            "--iterations",
+            &iterations.to_string(),
+            "--session",
+        ])
         .arg(&dir)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .status()
         .context("cannot run qpick train for the iteration benchmark")?;
     if !status.success() {
-        bail!("qpick train for the iteration benchmark failed ({status}); logs in {}", dir.join("logs").display());
+        bail!(
+            "qpick train for the iteration benchmark failed ({status}); logs in {}",
+            dir.join("logs").display()
+        );
     }
     let records = controller::episode::read_records(&dir.join("transitions.jsonl"))?;
     let mut gaps: Vec<f64> = records
@@ -440,8 +517,18 @@ pub fn training_iteration_rows(iterations: u64) -> Result<Vec<BenchRow>> {
     let _ = std::fs::remove_dir_all(&dir);
     let wall = Stats::of(&mut gaps);
     Ok(vec![
-        row("training_iteration_wall_125hz_lockstep", wall, "s", Some(target("paper_cpu_30s", 30.0))),
-        row("training_iteration_simulated_robot_time", Stats::of(&mut motion), "s", Some(target("target_cycle_6s", 6.0))),
+        row(
+            "training_iteration_wall_125hz_lockstep",
+            wall,
+            "s",
+            Some(target("paper_cpu_30s", 30.0)),
+        ),
+        row(
+            "training_iteration_simulated_robot_time",
+            Stats::of(&mut motion),
+            "s",
+            Some(target("target_cycle_6s", 6.0)),
+        ),
     ])
 }
 
@@ -452,7 +539,10 @@ pub fn run_suite(quick: bool, full: bool) -> Result<Vec<BenchRow>> {
     rows.extend(sim_rows(n)?);
     rows.extend(controller_rows(n)?);
     rows.extend(perception_rows(n)?);
-    rows.extend(fcn_rows(ipc_types::config::Backbone::Light, if quick { 3 } else { 20 })?);
+    rows.extend(fcn_rows(
+        ipc_types::config::Backbone::Light,
+        if quick { 3 } else { 20 },
+    )?);
     if full {
         rows.extend(fcn_rows(ipc_types::config::Backbone::Densenet121, 2)?);
     }

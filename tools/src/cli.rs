@@ -409,7 +409,12 @@ pub fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Sim {
-            sim: SimCmd::GenerateSuite { out, seed_base, config },
+            sim:
+                SimCmd::GenerateSuite {
+                    out,
+                    seed_base,
+                    config,
+                },
         } => {
             let cfg = load_config(&config, None)?;
             for p in crate::scenes::generate_paper_suite(&cfg, &out, seed_base)? {
@@ -426,7 +431,9 @@ pub fn run(cli: Cli) -> Result<()> {
             config,
             out,
         } => {
-            let out_dir = out.unwrap_or_else(|| PathBuf::from(format!("runs/eval/{policy}-{}", std::process::id())));
+            let out_dir = out.unwrap_or_else(|| {
+                PathBuf::from(format!("runs/eval/{policy}-{}", std::process::id()))
+            });
             let summary = crate::eval::eval(&crate::eval::EvalOptions {
                 config,
                 model,
@@ -442,7 +449,11 @@ pub fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Demo { model, scene, config } => {
+        Cmd::Demo {
+            model,
+            scene,
+            config,
+        } => {
             let summary = crate::eval::eval(&crate::eval::EvalOptions {
                 config,
                 model: Some(model),

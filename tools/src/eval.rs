@@ -55,8 +55,9 @@ fn ratio(num: f64, den: f64) -> f64 {
 /// Two-sided 95 % Student-t quantile for `dof` degrees of freedom.
 fn t95(dof: usize) -> f64 {
     const TABLE: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
-        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
     ];
     match dof {
         0 => 0.0,
@@ -93,8 +94,12 @@ pub fn summarise(name: &str, runs: &[&RunResult]) -> SceneSummary {
         place_success_rate: ratio(placed, held),
         completion_rate: ratio(in_bin, total),
         grasp_success_ci95: ci95(&per_run(|r| ratio(r.grasps_held as f64, r.attempts as f64))),
-        place_success_ci95: ci95(&per_run(|r| ratio(r.places_ok as f64, r.grasps_held as f64))),
-        completion_ci95: ci95(&per_run(|r| ratio(r.objects_in_bin as f64, r.objects_total as f64))),
+        place_success_ci95: ci95(&per_run(|r| {
+            ratio(r.places_ok as f64, r.grasps_held as f64)
+        })),
+        completion_ci95: ci95(&per_run(|r| {
+            ratio(r.objects_in_bin as f64, r.objects_total as f64)
+        })),
         attempts: attempts as u64,
         errors: runs.iter().filter_map(|r| r.error.clone()).collect(),
     }
@@ -111,7 +116,13 @@ pub fn summarise_all(policy: &str, model: Option<String>, results: &[RunResult])
             let runs: Vec<&RunResult> = results.iter().filter(|r| &r.scene == n).collect();
             let label = runs
                 .first()
-                .map(|r| if r.scene_name.is_empty() { scene_label(n) } else { r.scene_name.clone() })
+                .map(|r| {
+                    if r.scene_name.is_empty() {
+                        scene_label(n)
+                    } else {
+                        r.scene_name.clone()
+                    }
+                })
                 .unwrap_or_default();
             summarise(&label, &runs)
         })
@@ -137,7 +148,9 @@ pub fn format_table(s: &EvalSummary) -> String {
     let mut out = format!(
         "policy {}{}\n| {:<16} | {:>4} | {:>18} | {:>18} | {:>18} |\n|{}|\n",
         s.policy,
-        s.model.as_ref().map_or(String::new(), |m| format!(", model {m}")),
+        s.model
+            .as_ref()
+            .map_or(String::new(), |m| format!(", model {m}")),
         "scene",
         "runs",
         "grasp success %",
@@ -186,7 +199,10 @@ pub fn resolve_suite(suite: &str) -> Result<Vec<PathBuf>> {
         bail!("--suite {suite:?}: expected `paper`, a directory of scene files or a scene file; {} does not exist", path.display());
     };
     if files.is_empty() {
-        bail!("--suite {suite:?}: {} holds no .toml scene files", path.display());
+        bail!(
+            "--suite {suite:?}: {} holds no .toml scene files",
+            path.display()
+        );
     }
     // Refuse a bad file before anything starts, with the scene parser's own error.
     for f in &files {
@@ -194,7 +210,10 @@ pub fn resolve_suite(suite: &str) -> Result<Vec<PathBuf>> {
     }
     files
         .into_iter()
-        .map(|f| f.canonicalize().with_context(|| format!("cannot resolve {}", f.display())))
+        .map(|f| {
+            f.canonicalize()
+                .with_context(|| format!("cannot resolve {}", f.display()))
+        })
         .collect()
 }
 
@@ -211,7 +230,10 @@ pub struct EvalOptions {
 
 pub fn eval(opts: &EvalOptions) -> Result<EvalSummary> {
     if !["model", "random", "heuristic"].contains(&opts.policy.as_str()) {
-        bail!("--policy {:?}: expected model, random or heuristic", opts.policy);
+        bail!(
+            "--policy {:?}: expected model, random or heuristic",
+            opts.policy
+        );
     }
     if opts.runs == 0 {
         bail!("--runs 0: expected at least one run per scene");
@@ -239,7 +261,8 @@ pub fn eval(opts: &EvalOptions) -> Result<EvalSummary> {
         config.model.use_depth = meta.use_depth;
         config.model.checkpoint = weights.canonicalize()?.display().to_string();
     }
-    std::fs::create_dir_all(&opts.out_dir).with_context(|| format!("cannot create {}", opts.out_dir.display()))?;
+    std::fs::create_dir_all(&opts.out_dir)
+        .with_context(|| format!("cannot create {}", opts.out_dir.display()))?;
     let out_dir = opts.out_dir.canonicalize()?;
     let results_path = out_dir.join("results.jsonl");
     let _ = std::fs::remove_file(&results_path);
@@ -253,7 +276,10 @@ pub fn eval(opts: &EvalOptions) -> Result<EvalSummary> {
     config.controller.eval_scenes = scenes.iter().map(|p| p.display().to_string()).collect();
     config.controller.eval_runs = opts.runs;
     config.controller.eval_results = results_path.display().to_string();
-    config.controller.policy = opts.policy.parse().map_err(|e: String| anyhow::anyhow!(e))?;
+    config.controller.policy = opts
+        .policy
+        .parse()
+        .map_err(|e: String| anyhow::anyhow!(e))?;
     let config_path = out_dir.join("config.toml");
     std::fs::write(&config_path, toml::to_string(&config)?)?;
     supervisor::run(&SupervisorOptions {
@@ -265,22 +291,40 @@ pub fn eval(opts: &EvalOptions) -> Result<EvalSummary> {
         log_dir: out_dir.join("logs"),
         primary: Some(ProcessKind::Controller),
     })?;
-    let text = std::fs::read_to_string(&results_path)
-        .with_context(|| format!("the controller wrote no results at {}", results_path.display()))?;
+    let text = std::fs::read_to_string(&results_path).with_context(|| {
+        format!(
+            "the controller wrote no results at {}",
+            results_path.display()
+        )
+    })?;
     let results: Vec<RunResult> = text
         .lines()
         .filter(|l| !l.trim().is_empty())
         .enumerate()
-        .map(|(i, l)| serde_json::from_str(l).with_context(|| format!("{}:{}: unreadable result", results_path.display(), i + 1)))
+        .map(|(i, l)| {
+            serde_json::from_str(l)
+                .with_context(|| format!("{}:{}: unreadable result", results_path.display(), i + 1))
+        })
         .collect::<Result<_>>()?;
-    Ok(summarise_all(&opts.policy, opts.model.as_ref().map(|m| m.display().to_string()), &results))
+    Ok(summarise_all(
+        &opts.policy,
+        opts.model.as_ref().map(|m| m.display().to_string()),
+        &results,
+    ))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn run(scene: &str, attempts: u64, held: u64, placed: u64, total: u32, in_bin: u32) -> RunResult {
+    fn run(
+        scene: &str,
+        attempts: u64,
+        held: u64,
+        placed: u64,
+        total: u32,
+        in_bin: u32,
+    ) -> RunResult {
         RunResult {
             scene: scene.into(),
             scene_name: String::new(),
@@ -317,7 +361,10 @@ mod tests {
         assert!((s.scenes[0].completion_rate - 13.0 / 16.0).abs() < 1e-12);
         assert!((s.overall.grasp_success_rate - 16.0 / 24.0).abs() < 1e-12);
         assert!(s.scenes[0].grasp_success_ci95 > 0.0);
-        assert_eq!(s.scenes[1].grasp_success_ci95, 0.0, "one run has no interval");
+        assert_eq!(
+            s.scenes[1].grasp_success_ci95, 0.0,
+            "one run has no interval"
+        );
     }
 
     #[test]

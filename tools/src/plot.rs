@@ -57,16 +57,24 @@ fn register_font() -> bool {
 pub fn plot_session(session: &Path) -> Result<Vec<PathBuf>> {
     let transitions = session.join("transitions.jsonl");
     if !transitions.exists() {
-        bail!("{}: no transitions.jsonl: not a training session", session.display());
+        bail!(
+            "{}: no transitions.jsonl: not a training session",
+            session.display()
+        );
     }
     let curve = success_curve(&transitions)?;
     if curve.is_empty() {
-        bail!("{}: the session holds no transitions yet", transitions.display());
+        bail!(
+            "{}: the session holds no transitions yet",
+            transitions.display()
+        );
     }
     let out_dir = session.join("plots");
-    std::fs::create_dir_all(&out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
+    std::fs::create_dir_all(&out_dir)
+        .with_context(|| format!("cannot create {}", out_dir.display()))?;
     let path = out_dir.join("success.png");
-    draw_curve(&curve, &path).map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", path.display()))?;
+    draw_curve(&curve, &path)
+        .map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", path.display()))?;
     let mut written = vec![path];
     let checkpoint = session.join("checkpoints/latest");
     if inference::checkpoint::paths(&checkpoint).1.exists() {
@@ -94,7 +102,11 @@ fn newest_heightmap(session: &Path) -> Result<u64> {
 /// Colour of a normalised value on a blue → red ramp.
 fn heat(v: f32) -> [u8; 3] {
     let v = v.clamp(0.0, 1.0);
-    [(255.0 * v) as u8, (255.0 * (1.0 - (2.0 * v - 1.0).abs())) as u8, (255.0 * (1.0 - v)) as u8]
+    [
+        (255.0 * v) as u8,
+        (255.0 * (1.0 - (2.0 * v - 1.0).abs())) as u8,
+        (255.0 * (1.0 - v)) as u8,
+    ]
 }
 
 /// Runs the session's latest checkpoint on its newest heightmap and writes the best Q over
@@ -113,7 +125,8 @@ pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<()>
         ..Default::default()
     };
     let model = inference::QModel::new(&model_config, meta.rows, meta.cols)?;
-    let mut opt = inference::optim::SgdMomentum::new(meta.learning_rate, meta.momentum, meta.weight_decay);
+    let mut opt =
+        inference::optim::SgdMomentum::new(meta.learning_rate, meta.momentum, meta.weight_decay);
     checkpoint::load(checkpoint, &model, &mut opt)?;
     let q = model.infer(hm.view())?;
     let (rows, cols) = (hm.rows, hm.cols);
@@ -126,14 +139,21 @@ pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<()>
     let finite: Vec<f32> = best.iter().copied().filter(|v| v.is_finite()).collect();
     let (lo, hi) = finite
         .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
     let mut img = image::RgbImage::new(cols as u32, rows as u32);
     for row in 0..rows {
         for col in 0..cols {
             let i = row * cols + col;
             let base = [hm.color[3 * i], hm.color[3 * i + 1], hm.color[3 * i + 2]];
-            let h = if best[i].is_finite() { heat((best[i] - lo) / (hi - lo).max(1e-6)) } else { [0, 0, 0] };
-            let px: [u8; 3] = std::array::from_fn(|c| (0.5 * base[c] as f32 + 0.5 * h[c] as f32) as u8);
+            let h = if best[i].is_finite() {
+                heat((best[i] - lo) / (hi - lo).max(1e-6))
+            } else {
+                [0, 0, 0]
+            };
+            let px: [u8; 3] =
+                std::array::from_fn(|c| (0.5 * base[c] as f32 + 0.5 * h[c] as f32) as u8);
             img.put_pixel(col as u32, row as u32, image::Rgb(px));
         }
     }
@@ -151,7 +171,8 @@ pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<()>
     }
     // Row 0 is y-min: flip so that +y points up in the picture, as seen from above.
     image::imageops::flip_vertical_in_place(&mut img);
-    img.save(out).with_context(|| format!("cannot write {}", out.display()))?;
+    img.save(out)
+        .with_context(|| format!("cannot write {}", out.display()))?;
     Ok(())
 }
 
@@ -176,15 +197,24 @@ fn draw_curve(curve: &[CurvePoint], path: &Path) -> Result<(), Box<dyn std::erro
             .y_desc("success rate")
             .draw()?;
     } else {
-        chart.configure_mesh().disable_x_mesh().disable_y_mesh().draw()?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .disable_y_mesh()
+            .draw()?;
     }
-    let all = chart.draw_series(LineSeries::new(curve.iter().map(|p| (p.iteration, p.success)), &BLUE))?;
+    let all = chart.draw_series(LineSeries::new(
+        curve.iter().map(|p| (p.iteration, p.success)),
+        &BLUE,
+    ))?;
     if with_text {
         all.label("all attempts (scaled by i/200 before 200)")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
     }
     let greedy = chart.draw_series(LineSeries::new(
-        curve.iter().filter_map(|p| p.greedy_success.map(|g| (p.iteration, g))),
+        curve
+            .iter()
+            .filter_map(|p| p.greedy_success.map(|g| (p.iteration, g))),
         &RED,
     ))?;
     if with_text {

@@ -55,12 +55,16 @@ pub fn generate(config: &Config, density: Density, seed: u64, name: &str) -> Res
     let mut world = SimWorld::new(config).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut rng = StdRng::seed_from_u64(seed);
     let ws = config.workspace.bounds;
-    let (cx, cy) = ((ws.x_min_m + ws.x_max_m) / 2.0, (ws.y_min_m + ws.y_max_m) / 2.0);
+    let (cx, cy) = (
+        (ws.x_min_m + ws.x_max_m) / 2.0,
+        (ws.y_min_m + ws.y_max_m) / 2.0,
+    );
     match density {
         Density::Sparse => {
             // Distinct cells of a 3 × 3 grid, jittered: spread out, never touching.
             let n = rng.random_range(6..=7);
-            let mut cells: Vec<(usize, usize)> = (0..3).flat_map(|i| (0..3).map(move |j| (i, j))).collect();
+            let mut cells: Vec<(usize, usize)> =
+                (0..3).flat_map(|i| (0..3).map(move |j| (i, j))).collect();
             for k in (1..cells.len()).rev() {
                 cells.swap(k, rng.random_range(0..=k));
             }
@@ -74,7 +78,10 @@ pub fn generate(config: &Config, density: Density, seed: u64, name: &str) -> Res
         Density::Medium => {
             // A cluster: objects side by side around a centre so that they touch.
             let n = rng.random_range(9..=10);
-            let (ox, oy) = (cx + rng.random_range(-0.05..0.05), cy + rng.random_range(-0.05..0.05));
+            let (ox, oy) = (
+                cx + rng.random_range(-0.05..0.05),
+                cy + rng.random_range(-0.05..0.05),
+            );
             for _ in 0..n {
                 let r = rng.random_range(0.0..0.09);
                 let a = rng.random_range(0.0..std::f64::consts::TAU);
@@ -89,13 +96,17 @@ pub fn generate(config: &Config, density: Density, seed: u64, name: &str) -> Res
     world.settle(3.0);
     let mut objects = Vec::new();
     for (i, o) in world.objects().iter().enumerate() {
-        let Some(p) = world.object_pose(i) else { continue };
+        let Some(p) = world.object_pose(i) else {
+            continue;
+        };
         let t = p.translation;
         if !ws.contains_xy(t.x as f64, t.y as f64) {
             continue;
         }
         let q = p.rotation;
-        let rot = UnitQuaternion::from_quaternion(Quaternion::new(q.w as f64, q.x as f64, q.y as f64, q.z as f64));
+        let rot = UnitQuaternion::from_quaternion(Quaternion::new(
+            q.w as f64, q.x as f64, q.y as f64, q.z as f64,
+        ));
         let (roll, pitch, yaw) = rot.euler_angles();
         objects.push(SceneObject {
             shape: o.shape,
@@ -154,7 +165,8 @@ pub fn generate_paper_suite(config: &Config, out: &Path, seed_base: u64) -> Resu
                 density.name(),
                 scene.objects.len()
             );
-            std::fs::write(&path, to_toml(&scene, &comment)).with_context(|| format!("cannot write {}", path.display()))?;
+            std::fs::write(&path, to_toml(&scene, &comment))
+                .with_context(|| format!("cannot write {}", path.display()))?;
             // The written file must read back through the simulator's own parser.
             Scene::load(&path).map_err(|e| anyhow::anyhow!("{e}"))?;
             paths.push(path);

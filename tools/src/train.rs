@@ -48,7 +48,8 @@ pub struct SessionPaths {
 
 impl SessionPaths {
     pub fn new(dir: &Path) -> Result<SessionPaths> {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create session directory {}", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create session directory {}", dir.display()))?;
         let dir = dir
             .canonicalize()
             .with_context(|| format!("cannot resolve {}", dir.display()))?;
@@ -86,7 +87,10 @@ pub fn prepare_session(opts: &TrainOptions, paths: &SessionPaths) -> Result<Conf
         );
     }
     if !exists && opts.resume {
-        bail!("--resume: {} holds no session (no config.toml)", paths.dir.display());
+        bail!(
+            "--resume: {} holds no session (no config.toml)",
+            paths.dir.display()
+        );
     }
     let config = if exists {
         Config::load(&paths.config)?
@@ -139,11 +143,14 @@ pub fn train(opts: &TrainOptions) -> Result<()> {
     let target = config.controller.iterations;
     let done = controller::episode::read_records(&paths.transitions)?.len() as u64;
     if target > 0 && done >= target {
-        println!("session {} already holds {done} of {target} iterations", paths.dir.display());
+        println!(
+            "session {} already holds {done} of {target} iterations",
+            paths.dir.display()
+        );
         return Ok(());
     }
-    let mut run_config = config.clone();
-    run_config.controller.iterations = target.saturating_sub(done);
+    // The controller counts `iterations` against its log's total, across restarts.
+    let run_config = config.clone();
     std::fs::write(&paths.run_config, toml::to_string(&run_config)?)?;
 
     let stop = Arc::new(AtomicBool::new(false));
@@ -153,7 +160,16 @@ pub fn train(opts: &TrainOptions) -> Result<()> {
         let metrics = paths.metrics.clone();
         let checkpoint = paths.dir.join("checkpoints/latest.json");
         let show = opts.progress;
-        std::thread::spawn(move || monitor(&paths_transitions, &metrics, &checkpoint, target, show, &stop))
+        std::thread::spawn(move || {
+            monitor(
+                &paths_transitions,
+                &metrics,
+                &checkpoint,
+                target,
+                show,
+                &stop,
+            )
+        })
     };
     let sup = SupervisorOptions {
         config_path: paths.run_config.clone(),
@@ -166,7 +182,9 @@ pub fn train(opts: &TrainOptions) -> Result<()> {
     };
     let result = supervisor::run(&sup);
     stop.store(true, Ordering::Relaxed);
-    let summary = monitor.join().map_err(|_| anyhow::anyhow!("progress monitor panicked"))??;
+    let summary = monitor
+        .join()
+        .map_err(|_| anyhow::anyhow!("progress monitor panicked"))??;
     result?;
     println!("{summary}");
     Ok(())
@@ -212,7 +230,8 @@ impl Rolling {
 
     /// Plain success rate of the greedy attempts in the window (not scaled).
     pub fn greedy_rate(&self) -> Option<f64> {
-        (!self.greedy.is_empty()).then(|| self.greedy.iter().filter(|h| **h).count() as f64 / self.greedy.len() as f64)
+        (!self.greedy.is_empty())
+            .then(|| self.greedy.iter().filter(|h| **h).count() as f64 / self.greedy.len() as f64)
     }
 
     pub fn attempts(&self) -> usize {
@@ -260,12 +279,16 @@ fn monitor(
         writeln!(metrics, "iteration,reward,held,placed,explored,epsilon,rolling_success_200,rolling_greedy_success_200,loss,motion_time_s,stamp_ns")?;
     }
     // Rows already in the CSV (resume): do not write them again.
-    let rows_written = std::fs::read_to_string(metrics_path).map(|t| t.lines().count().saturating_sub(1) as u64).unwrap_or(0);
+    let rows_written = std::fs::read_to_string(metrics_path)
+        .map(|t| t.lines().count().saturating_sub(1) as u64)
+        .unwrap_or(0);
     let bar = if show {
         let b = indicatif::ProgressBar::new(target.max(1));
         b.set_style(
-            indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} it | {msg} | {per_sec} | eta {eta}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template(
+                "{bar:30} {pos}/{len} it | {msg} | {per_sec} | eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         Some(b)
     } else {
@@ -323,7 +346,9 @@ fn monitor(
             b.set_message(format!(
                 "grasp {:.1}% (greedy {}) | ε {:.2} | loss {loss}",
                 100.0 * rolling.success(),
-                rolling.greedy_rate().map_or("-".into(), |r| format!("{:.1}%", 100.0 * r)),
+                rolling
+                    .greedy_rate()
+                    .map_or("-".into(), |r| format!("{:.1}%", 100.0 * r)),
                 last_epsilon
             ));
         }
