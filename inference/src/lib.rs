@@ -13,7 +13,7 @@ pub mod server;
 
 pub use backbone::QNetwork;
 pub use model::{HeightmapData, HeightmapRef, QMaps, QModel};
-pub use server::{run, serve, Args, InferenceNode};
+pub use server::{run, serve, InferenceNode};
 
 /// The `densenet121` backbone behind the pinned interface.
 pub(crate) fn densenet_backbone(

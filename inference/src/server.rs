@@ -272,42 +272,6 @@ pub fn serve(bus: &Bus, config: &Config, stop: &AtomicBool) -> anyhow::Result<()
     Ok(())
 }
 
-/// Command-line options: `--config <path> [--prefix <p>]`.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Args {
-    pub config: Option<std::path::PathBuf>,
-    pub prefix: Option<String>,
-}
-
-impl Args {
-    pub fn parse(args: impl IntoIterator<Item = String>) -> anyhow::Result<Args> {
-        let mut out = Args::default();
-        let mut it = args.into_iter();
-        while let Some(a) = it.next() {
-            match a.as_str() {
-                "--config" => out.config = Some(it.next().context("--config needs a path")?.into()),
-                "--prefix" => out.prefix = Some(it.next().context("--prefix needs a value")?),
-                other => anyhow::bail!(
-                    "unknown argument {other:?}; usage: inference --config <path> [--prefix <p>]"
-                ),
-            }
-        }
-        Ok(out)
-    }
-
-    /// The config named by `--config` (defaults when absent), with `--prefix` applied.
-    pub fn load_config(&self) -> anyhow::Result<Config> {
-        let mut config = match &self.config {
-            Some(p) => Config::load(p)?,
-            None => Config::default(),
-        };
-        if let Some(p) = &self.prefix {
-            services::validate_prefix(p)?;
-            config.deployment.prefix = p.clone();
-        }
-        Ok(config)
-    }
-}
 
 /// The inference process: opens the bus on the config's prefix and serves until signalled.
 pub fn run(config: Config) -> anyhow::Result<()> {

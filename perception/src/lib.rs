@@ -6,11 +6,9 @@
 
 pub mod project;
 
-use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use anyhow::Context;
 use iceoryx2::prelude::*;
 use ipc_types::config::Config;
 use ipc_types::messages::{
@@ -166,45 +164,6 @@ fn publish(
     })
 }
 
-/// Command-line options shared by the process binaries: `--config <path> [--prefix <p>]`.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Args {
-    pub config: Option<PathBuf>,
-    pub prefix: Option<String>,
-}
-
-impl Args {
-    pub fn parse(args: impl IntoIterator<Item = String>) -> anyhow::Result<Args> {
-        let mut out = Args::default();
-        let mut it = args.into_iter();
-        while let Some(a) = it.next() {
-            match a.as_str() {
-                "--config" => out.config = Some(it.next().context("--config needs a path")?.into()),
-                "--prefix" => out.prefix = Some(it.next().context("--prefix needs a value")?),
-                "-h" | "--help" => {
-                    anyhow::bail!("usage: perception --config <path> [--prefix <p>]")
-                }
-                other => anyhow::bail!(
-                    "unknown argument {other:?}; usage: --config <path> [--prefix <p>]"
-                ),
-            }
-        }
-        Ok(out)
-    }
-
-    /// The config named by `--config` (defaults when absent), with `--prefix` applied.
-    pub fn load_config(&self) -> anyhow::Result<Config> {
-        let mut config = match &self.config {
-            Some(p) => Config::load(p)?,
-            None => Config::default(),
-        };
-        if let Some(p) = &self.prefix {
-            services::validate_prefix(p)?;
-            config.deployment.prefix = p.clone();
-        }
-        Ok(config)
-    }
-}
 
 /// The perception process: opens the bus on the config's prefix and serves until signalled.
 pub fn run(config: Config) -> anyhow::Result<()> {

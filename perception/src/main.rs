@@ -1,19 +1,5 @@
-use tracing_subscriber::EnvFilter;
+//! `perception --config F [--prefix P]`: RGB-D frames in, heightmaps out.
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
-        .with_writer(std::io::stderr)
-        .init();
-    let result = perception::Args::parse(std::env::args().skip(1))
-        .and_then(|args| args.load_config())
-        .and_then(perception::run);
-    match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!("perception failed: {e:#}");
-            eprintln!("perception: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    ipc_types::process::main("perception", perception::run)
 }

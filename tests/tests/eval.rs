@@ -1,0 +1,66 @@
+//! `qpick eval --json` on a two-object scene file: the paper's three rates per scene and
+//! overall, fractions in [0, 1], through the real processes.
+
+use qpick_system_tests::{qpick, scratch_dir, unique_prefix, workspace_root};
+
+const TWO_OBJECTS: &str = r#"name = "two-objects"
+[[object]]
+shape = "cube"
+position = [0.45, -0.08, 0.03]
+orientation = [0.0, 0.0, 0.2]
+color = [78, 121, 167]
+
+[[object]]
+shape = "brick"
+position = [0.58, 0.09, 0.03]
+orientation = [0.0, 0.0, 1.1]
+"#;
+
+fn check_rates(v: &serde_json::Value) {
+    for key in ["grasp_success_rate", "place_success_rate", "completion_rate"] {
+        let x = v[key].as_f64().unwrap_or_else(|| panic!("no {key} in {v}"));
+        assert!((0.0..=1.0).contains(&x), "{key} = {x}");
+    }
+}
+
+fn eval_json(args: &[&str]) -> serde_json::Value {
+    let dir = scratch_dir(&unique_prefix(&format!("eval{}", args.join("")))).unwrap();
+    let scene = dir.join("two.toml");
+    std::fs::write(&scene, TWO_OBJECTS).unwrap();
+    let out = dir.join("out");
+    let mut all = vec!["eval", "--suite", scene.to_str().unwrap(), "--runs", "1", "--json", "--out", out.to_str().unwrap()];
+    all.extend_from_slice(args);
+    let (status, stdout, stderr) = qpick(&all).unwrap();
+    assert!(status.success(), "{stderr}");
+    serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{e}: {stdout}"))
+}
+
+#[test]
+fn eval_json_reports_the_three_rates_per_scene_and_overall() {
+    let v = eval_json(&["--policy", "heuristic"]);
+    let scenes = v["scenes"].as_array().unwrap();
+    assert_eq!(scenes.len(), 1);
+    assert_eq!(scenes[0]["scene"], "two-objects");
+    check_rates(&scenes[0]);
+    check_rates(&v["overall"]);
+    assert!(scenes[0]["attempts"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn eval_with_the_shipped_model_loads_it_and_reports() {
+    let model = workspace_root().join("models/qpick-light.safetensors");
+    assert!(model.exists(), "the shipped model is missing: {}", model.display());
+    let v = eval_json(&["--model", model.to_str().unwrap()]);
+    check_rates(&v["scenes"][0]);
+    check_rates(&v["overall"]);
+}
+
+#[test]
+fn eval_refuses_a_bad_scene_file_naming_it() {
+    let dir = scratch_dir(&unique_prefix("evalbad")).unwrap();
+    let scene = dir.join("bad.toml");
+    std::fs::write(&scene, "[[object]]\nshape = \"dodecahedron\"\nposition = [0.5, 0.0, 0.05]\n").unwrap();
+    let (status, _, stderr) = qpick(&["eval", "--policy", "random", "--suite", scene.to_str().unwrap()]).unwrap();
+    assert!(!status.success());
+    assert!(stderr.contains("bad.toml") && stderr.contains("shape"), "{stderr}");
+}
