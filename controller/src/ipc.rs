@@ -465,7 +465,14 @@ pub fn run(config: &Config) -> anyhow::Result<()> {
                 episode.stats.clone()
             })
         } else {
-            let left = limit.saturating_sub(episode.stats.transitions);
+            // With a transitions log, `iterations` is the log's total: a restarted controller
+            // (its iteration read from the log) stops where the first one would have.
+            let done = if episode.log_path.is_some() {
+                episode.iteration
+            } else {
+                episode.stats.transitions
+            };
+            let left = limit.saturating_sub(done);
             if limit > 0 && left == 0 {
                 break Ok(episode.stats.clone());
             }

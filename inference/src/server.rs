@@ -272,7 +272,6 @@ pub fn serve(bus: &Bus, config: &Config, stop: &AtomicBool) -> anyhow::Result<()
     Ok(())
 }
 
-
 /// The inference process: opens the bus on the config's prefix and serves until signalled.
 pub fn run(config: Config) -> anyhow::Result<()> {
     let bus = Bus::open(&config.deployment.prefix, "inference")?;

@@ -17,7 +17,10 @@ pub struct ProcessArgs {
 }
 
 impl ProcessArgs {
-    pub fn parse(name: &str, args: impl IntoIterator<Item = String>) -> anyhow::Result<ProcessArgs> {
+    pub fn parse(
+        name: &str,
+        args: impl IntoIterator<Item = String>,
+    ) -> anyhow::Result<ProcessArgs> {
         let mut out = ProcessArgs::default();
         let mut it = args.into_iter();
         while let Some(a) = it.next() {
@@ -25,7 +28,9 @@ impl ProcessArgs {
                 "--config" => out.config = Some(it.next().context("--config needs a path")?.into()),
                 "--prefix" => out.prefix = Some(it.next().context("--prefix needs a value")?),
                 "-h" | "--help" => out.help = true,
-                other => bail!("unknown argument {other:?}; usage: {name} --config <path> [--prefix <p>]"),
+                other => bail!(
+                    "unknown argument {other:?}; usage: {name} --config <path> [--prefix <p>]"
+                ),
             }
         }
         Ok(out)
@@ -77,13 +82,30 @@ mod tests {
 
     #[test]
     fn arguments_parse_and_bad_ones_are_named() {
-        let a = ProcessArgs::parse("x", ["--config".into(), "c.toml".into(), "--prefix".into(), "p1".into()]).unwrap();
+        let a = ProcessArgs::parse(
+            "x",
+            [
+                "--config".into(),
+                "c.toml".into(),
+                "--prefix".into(),
+                "p1".into(),
+            ],
+        )
+        .unwrap();
         assert_eq!(a.config, Some(PathBuf::from("c.toml")));
-        assert_eq!(a.load_config().unwrap_err().to_string().contains("c.toml"), true);
-        let err = ProcessArgs::parse("x", ["--bogus".into()]).unwrap_err().to_string();
+        assert_eq!(
+            a.load_config().unwrap_err().to_string().contains("c.toml"),
+            true
+        );
+        let err = ProcessArgs::parse("x", ["--bogus".into()])
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("--bogus") && err.contains("usage: x"), "{err}");
         assert!(ProcessArgs::parse("x", ["--config".into()]).is_err());
-        let bad_prefix = ProcessArgs { prefix: Some("a/b".into()), ..Default::default() };
+        let bad_prefix = ProcessArgs {
+            prefix: Some("a/b".into()),
+            ..Default::default()
+        };
         assert!(bad_prefix.load_config().is_err());
     }
 }

@@ -164,7 +164,6 @@ fn publish(
     })
 }
 
-
 /// The perception process: opens the bus on the config's prefix and serves until signalled.
 pub fn run(config: Config) -> anyhow::Result<()> {
     let bus = Bus::open(&config.deployment.prefix, "perception")?;

@@ -117,15 +117,23 @@ proptest! {
 
 #[test]
 fn a_truncated_checkpoint_is_refused_with_a_clear_error() {
-    let dir = qpick_system_tests::scratch_dir(&qpick_system_tests::unique_prefix("truncck")).unwrap();
+    let dir =
+        qpick_system_tests::scratch_dir(&qpick_system_tests::unique_prefix("truncck")).unwrap();
     let shipped = workspace_root().join("models/qpick-light");
     let bytes = std::fs::read(shipped.with_extension("safetensors")).unwrap();
     std::fs::write(dir.join("cut.safetensors"), &bytes[..bytes.len() / 2]).unwrap();
     std::fs::copy(shipped.with_extension("json"), dir.join("cut.json")).unwrap();
     let model = dir.join("cut.safetensors");
     let (status, _, err) = qpick(&[
-        "eval", "--model", model.to_str().unwrap(), "--suite", "scenes/examples/sparse-01.toml", "--runs", "1",
-        "--out", dir.join("out").to_str().unwrap(),
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--suite",
+        "scenes/examples/sparse-01.toml",
+        "--runs",
+        "1",
+        "--out",
+        dir.join("out").to_str().unwrap(),
     ])
     .unwrap();
     assert!(!status.success(), "a truncated checkpoint was accepted");
@@ -135,9 +143,11 @@ fn a_truncated_checkpoint_is_refused_with_a_clear_error() {
 
 #[test]
 fn a_corrupted_session_is_refused_naming_the_file() {
-    let dir = qpick_system_tests::scratch_dir(&qpick_system_tests::unique_prefix("badsession")).unwrap();
+    let dir =
+        qpick_system_tests::scratch_dir(&qpick_system_tests::unique_prefix("badsession")).unwrap();
     std::fs::write(dir.join("config.toml"), "[learning\ngamma = \n").unwrap();
-    let (status, _, err) = qpick(&["train", "--resume", "--session", dir.to_str().unwrap()]).unwrap();
+    let (status, _, err) =
+        qpick(&["train", "--resume", "--session", dir.to_str().unwrap()]).unwrap();
     assert!(!status.success());
     assert!(err.contains("config.toml"), "{err}");
     assert!(!err.contains("panicked"), "{err}");

@@ -17,7 +17,11 @@ orientation = [0.0, 0.0, 1.1]
 "#;
 
 fn check_rates(v: &serde_json::Value) {
-    for key in ["grasp_success_rate", "place_success_rate", "completion_rate"] {
+    for key in [
+        "grasp_success_rate",
+        "place_success_rate",
+        "completion_rate",
+    ] {
         let x = v[key].as_f64().unwrap_or_else(|| panic!("no {key} in {v}"));
         assert!((0.0..=1.0).contains(&x), "{key} = {x}");
     }
@@ -28,7 +32,16 @@ fn eval_json(args: &[&str]) -> serde_json::Value {
     let scene = dir.join("two.toml");
     std::fs::write(&scene, TWO_OBJECTS).unwrap();
     let out = dir.join("out");
-    let mut all = vec!["eval", "--suite", scene.to_str().unwrap(), "--runs", "1", "--json", "--out", out.to_str().unwrap()];
+    let mut all = vec![
+        "eval",
+        "--suite",
+        scene.to_str().unwrap(),
+        "--runs",
+        "1",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ];
     all.extend_from_slice(args);
     let (status, stdout, stderr) = qpick(&all).unwrap();
     assert!(status.success(), "{stderr}");
@@ -49,7 +62,11 @@ fn eval_json_reports_the_three_rates_per_scene_and_overall() {
 #[test]
 fn eval_with_the_shipped_model_loads_it_and_reports() {
     let model = workspace_root().join("models/qpick-light.safetensors");
-    assert!(model.exists(), "the shipped model is missing: {}", model.display());
+    assert!(
+        model.exists(),
+        "the shipped model is missing: {}",
+        model.display()
+    );
     let v = eval_json(&["--model", model.to_str().unwrap()]);
     check_rates(&v["scenes"][0]);
     check_rates(&v["overall"]);
@@ -59,8 +76,22 @@ fn eval_with_the_shipped_model_loads_it_and_reports() {
 fn eval_refuses_a_bad_scene_file_naming_it() {
     let dir = scratch_dir(&unique_prefix("evalbad")).unwrap();
     let scene = dir.join("bad.toml");
-    std::fs::write(&scene, "[[object]]\nshape = \"dodecahedron\"\nposition = [0.5, 0.0, 0.05]\n").unwrap();
-    let (status, _, stderr) = qpick(&["eval", "--policy", "random", "--suite", scene.to_str().unwrap()]).unwrap();
+    std::fs::write(
+        &scene,
+        "[[object]]\nshape = \"dodecahedron\"\nposition = [0.5, 0.0, 0.05]\n",
+    )
+    .unwrap();
+    let (status, _, stderr) = qpick(&[
+        "eval",
+        "--policy",
+        "random",
+        "--suite",
+        scene.to_str().unwrap(),
+    ])
+    .unwrap();
     assert!(!status.success());
-    assert!(stderr.contains("bad.toml") && stderr.contains("shape"), "{stderr}");
+    assert!(
+        stderr.contains("bad.toml") && stderr.contains("shape"),
+        "{stderr}"
+    );
 }

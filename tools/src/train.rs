@@ -64,17 +64,25 @@ impl SessionPaths {
     }
 }
 
-/// A deployment prefix for a session, from its directory name.
+/// A deployment prefix for a session: its directory name and a hash of its full path, so that
+/// two sessions never share services (even `a/run` and `b/run`).
 pub fn session_prefix(dir: &Path) -> String {
+    use std::hash::{Hash, Hasher};
     let name: String = dir
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_default()
         .chars()
         .filter(|c| c.is_ascii_alphanumeric() || *c == '-' || *c == '_')
-        .take(24)
+        .take(16)
         .collect();
-    format!("tr-{}", if name.is_empty() { "session" } else { &name })
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    dir.hash(&mut h);
+    format!(
+        "tr-{}-{:08x}",
+        if name.is_empty() { "session" } else { &name },
+        h.finish() as u32
+    )
 }
 
 /// Creates (or, with `--resume`, reopens) the session and returns its config.
@@ -413,6 +421,10 @@ mod tests {
     fn session_prefix_is_a_valid_prefix() {
         let p = session_prefix(Path::new("runs/my session!/"));
         assert!(ipc_types::services::validate_prefix(&p).is_ok(), "{p}");
-        assert_eq!(session_prefix(Path::new("runs/a")), "tr-a");
+        assert!(session_prefix(Path::new("runs/a")).starts_with("tr-a-"));
+        assert_ne!(
+            session_prefix(Path::new("x/run")),
+            session_prefix(Path::new("y/run"))
+        );
     }
 }
