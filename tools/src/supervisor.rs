@@ -68,10 +68,19 @@ pub fn run(opts: &SupervisorOptions) -> Result<()> {
         .map(ProcessKind::name)
         .chain(["supervisor"])
         .collect();
-    let in_use: Vec<String> = transport::alive_nodes(&prefix)?
-        .into_iter()
-        .filter(|n| ours.contains(&n.as_str()))
-        .collect();
+    let in_use_now = || -> Result<Vec<String>> {
+        Ok(transport::alive_nodes(&prefix)?
+            .into_iter()
+            .filter(|n| ours.contains(&n.as_str()))
+            .collect())
+    };
+    // Processes of a deployment that was just killed may take a moment to exit.
+    let mut in_use = in_use_now()?;
+    let grace = Instant::now() + Duration::from_secs(3);
+    while !in_use.is_empty() && Instant::now() < grace {
+        std::thread::sleep(Duration::from_millis(100));
+        in_use = in_use_now()?;
+    }
     if !in_use.is_empty() {
         bail!(
             "deployment prefix {prefix:?} is already in use by live processes ({}); stop them or choose another deployment.prefix",
