@@ -93,10 +93,7 @@ mod tests {
         )
         .unwrap();
         assert_eq!(a.config, Some(PathBuf::from("c.toml")));
-        assert_eq!(
-            a.load_config().unwrap_err().to_string().contains("c.toml"),
-            true
-        );
+        assert!(a.load_config().unwrap_err().to_string().contains("c.toml"));
         let err = ProcessArgs::parse("x", ["--bogus".into()])
             .unwrap_err()
             .to_string();

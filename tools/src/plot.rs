@@ -131,9 +131,9 @@ pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<()>
     let q = model.infer(hm.view())?;
     let (rows, cols) = (hm.rows, hm.cols);
     let mut best = vec![f32::NEG_INFINITY; rows * cols];
-    for r in 0..q.num_rotations {
-        for i in 0..rows * cols {
-            best[i] = best[i].max(q.values[r * rows * cols + i]);
+    for map in q.values.chunks_exact(rows * cols) {
+        for (b, v) in best.iter_mut().zip(map) {
+            *b = b.max(*v);
         }
     }
     let finite: Vec<f32> = best.iter().copied().filter(|v| v.is_finite()).collect();
