@@ -366,13 +366,16 @@ pub fn controller_rows(samples: usize) -> Result<Vec<BenchRow>> {
     ])
 }
 
-/// Heightmap projection of a rendered frame, beside the naive per-point version.
-pub fn perception_rows(samples: usize) -> Result<Vec<BenchRow>> {
+/// A frame of `objects` dropped blocks rendered by the simulator's camera, as it travels.
+fn rendered_frame(
+    config: &ipc_types::Config,
+    seed: u64,
+    objects: usize,
+) -> Result<(FrameHeader, Vec<u8>)> {
     use sim_server::camera::Camera;
     use sim_server::world::SimWorld;
-    let config = ipc_types::Config::default();
-    let mut world = SimWorld::new(&config).map_err(|e| anyhow::anyhow!("{e}"))?;
-    world.reset_random(77, 20);
+    let mut world = SimWorld::new(config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    world.reset_random(seed, objects);
     let mut camera = Camera::new(&config.camera);
     let header = camera.next_header(1, 1, 0);
     let (rgb, depth) = camera.render(&world);
@@ -380,6 +383,13 @@ pub fn perception_rows(samples: usize) -> Result<Vec<BenchRow>> {
     let mut payload = vec![0u8; layout.total_len];
     payload[..rgb.len()].copy_from_slice(rgb);
     payload[layout.depth_offset..].copy_from_slice(transport::f32_as_bytes(depth));
+    Ok((header, payload))
+}
+
+/// Heightmap projection of a rendered frame, beside the naive per-point version.
+pub fn perception_rows(samples: usize) -> Result<Vec<BenchRow>> {
+    let config = ipc_types::Config::default();
+    let (header, payload) = rendered_frame(&config, 77, 20)?;
     let ws = config.workspace.bounds;
     let cell = config.workspace.cell_m;
     let mut projector = perception::Projector::new();
@@ -411,19 +421,9 @@ pub fn perception_rows(samples: usize) -> Result<Vec<BenchRow>> {
 
 /// All-rotation forward and one training step of a backbone on a rendered scene's heightmap.
 pub fn fcn_rows(backbone: ipc_types::config::Backbone, samples: usize) -> Result<Vec<BenchRow>> {
-    use sim_server::camera::Camera;
-    use sim_server::world::SimWorld;
     let mut config = ipc_types::Config::default();
     config.model.backbone = backbone;
-    let mut world = SimWorld::new(&config).map_err(|e| anyhow::anyhow!("{e}"))?;
-    world.reset_random(78, 10);
-    let mut camera = Camera::new(&config.camera);
-    let header = camera.next_header(1, 1, 0);
-    let (rgb, depth) = camera.render(&world);
-    let layout = FrameLayout::new(header.width as usize, header.height as usize);
-    let mut payload = vec![0u8; layout.total_len];
-    payload[..rgb.len()].copy_from_slice(rgb);
-    payload[layout.depth_offset..].copy_from_slice(transport::f32_as_bytes(depth));
+    let (header, payload) = rendered_frame(&config, 78, 10)?;
     let hm = perception::project(
         &header,
         &payload,
