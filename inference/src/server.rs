@@ -205,6 +205,10 @@ pub fn serve(bus: &Bus, config: &Config, stop: &AtomicBool) -> anyhow::Result<()
     let tr_guard = waitset.attach_notification(transitions.listener())?;
     let _tick = waitset.attach_interval(Duration::from_millis(50))?;
     heartbeat.set_ready();
+    heartbeat.watch_main_loop(
+        config.main_loop_stall_limit(),
+        config.injected_hang(ProcessKind::Inference.name()),
+    );
     tracing::info!("inference ready");
 
     let mut fatal: Option<anyhow::Error> = None;
@@ -234,6 +238,7 @@ pub fn serve(bus: &Bus, config: &Config, stop: &AtomicBool) -> anyhow::Result<()
         Ok(())
     };
     let result = waitset.wait_and_process(|id| {
+        heartbeat.progress();
         if stop.load(Ordering::Relaxed) {
             return CallbackProgression::Stop;
         }
@@ -249,6 +254,7 @@ pub fn serve(bus: &Bus, config: &Config, stop: &AtomicBool) -> anyhow::Result<()
                 if let Some(ack) = node.train_pending()? {
                     acks.send(ack)?;
                 }
+                heartbeat.progress();
                 step(&mut node)?;
                 if stop.load(Ordering::Relaxed) {
                     break;

@@ -561,6 +561,10 @@ pub struct TestingConfig {
     pub delay_stage: String,
     /// Extra processing delay of that stage per message (ms).
     pub delay_ms: u64,
+    /// Process whose main loop hangs (heartbeat silent, process alive): "" or a process name.
+    pub hang_stage: String,
+    /// Seconds after start-up at which it hangs.
+    pub hang_after_s: f64,
 }
 
 impl Config {
@@ -807,6 +811,13 @@ impl Config {
             ));
         }
         let stages = ["", "sim-server", "perception", "inference", "controller"];
+        if !stages.contains(&self.testing.hang_stage.as_str()) {
+            return Err(range(
+                "testing.hang_stage",
+                format!("{:?}", self.testing.hang_stage),
+                "one of \"\", sim-server, perception, inference, controller",
+            ));
+        }
         if !stages.contains(&self.testing.delay_stage.as_str()) {
             return Err(range(
                 "testing.delay_stage",
@@ -815,6 +826,17 @@ impl Config {
             ));
         }
         Ok(())
+    }
+
+    /// The test-only hang of `stage`, if configured.
+    pub fn injected_hang(&self, stage: &str) -> Option<std::time::Duration> {
+        (self.testing.hang_stage == stage)
+            .then(|| std::time::Duration::from_secs_f64(self.testing.hang_after_s.max(0.0)))
+    }
+
+    /// How long a main loop may go without progress before its heartbeat stops.
+    pub fn main_loop_stall_limit(&self) -> std::time::Duration {
+        std::time::Duration::from_secs_f64(self.supervisor.heartbeat_timeout_s)
     }
 
     /// Extra delay (ms) the test knob injects into `stage`'s processing.

@@ -100,6 +100,8 @@ pub fn remove_deployment_residue(prefix: &str) -> Result<(), TransportError> {
 pub struct Bus {
     node: std::mem::ManuallyDrop<Node<Svc>>,
     prefix: String,
+    /// iceoryx2 reports a signal once; remember it.
+    terminated: AtomicBool,
 }
 
 impl Drop for Bus {
@@ -129,6 +131,7 @@ impl Bus {
         Ok(Bus {
             node: std::mem::ManuallyDrop::new(node),
             prefix: prefix.to_string(),
+            terminated: AtomicBool::new(false),
         })
     }
 
@@ -142,7 +145,10 @@ impl Bus {
 
     /// True once SIGINT or SIGTERM arrived.
     pub fn termination_requested(&self) -> bool {
-        self.node.wait(Duration::ZERO).is_err()
+        if self.node.wait(Duration::ZERO).is_err() {
+            self.terminated.store(true, Ordering::Relaxed);
+        }
+        self.terminated.load(Ordering::Relaxed)
     }
 
     /// Removes the resources of dead nodes of this deployment (after a SIGKILL).
@@ -328,7 +334,9 @@ impl Bus {
             state: AtomicU32::new(process_state::STARTING),
             handled: AtomicU64::new(0),
             stop: AtomicBool::new(false),
-            paused: AtomicBool::new(false),
+            last_progress_ns: AtomicU64::new(monotonic_ns()),
+            stall_limit_ns: AtomicU64::new(0),
+            hang_at_ns: AtomicU64::new(0),
         });
         let thread_shared = Arc::clone(&shared);
         let pid = std::process::id();
@@ -337,7 +345,12 @@ impl Bus {
             .spawn(move || {
                 let mut seq = 0u64;
                 while !thread_shared.stop.load(Ordering::Relaxed) {
-                    if !thread_shared.paused.load(Ordering::Relaxed) {
+                    // A watched main loop that made no progress within its limit is hung:
+                    // stop beating so that the supervisor kills and restarts the process.
+                    let limit = thread_shared.stall_limit_ns.load(Ordering::Relaxed);
+                    let since = monotonic_ns()
+                        .saturating_sub(thread_shared.last_progress_ns.load(Ordering::Relaxed));
+                    if limit == 0 || since <= limit {
                         let beat = Heartbeat {
                             process: process as u32,
                             pid,
@@ -376,7 +389,12 @@ struct HeartbeatShared {
     state: AtomicU32,
     handled: AtomicU64,
     stop: AtomicBool,
-    paused: AtomicBool,
+    /// Last [`HeartbeatHandle::progress`] of the main loop (monotonic ns).
+    last_progress_ns: AtomicU64,
+    /// 0: the main loop is not watched.
+    stall_limit_ns: AtomicU64,
+    /// Test-only: the main loop hangs at its first progress after this time (0: never).
+    hang_at_ns: AtomicU64,
 }
 
 /// Controls a running heartbeat; stops it on drop.
@@ -398,9 +416,34 @@ impl HeartbeatHandle {
         self.shared.handled.fetch_add(1, Ordering::Relaxed);
     }
 
-    /// Test-only hang simulation: stops beating without exiting.
-    pub fn pause(&self) {
-        self.shared.paused.store(true, Ordering::Relaxed);
+    /// Ties the heartbeat to the main loop: from now on it beats only while the loop calls
+    /// [`HeartbeatHandle::progress`] at least every `stall_limit` (the longest legitimate step;
+    /// the heartbeat thread keeps beating during one). `simulated_hang_after` (a test-only
+    /// config knob) makes the loop hang for good that long after this call.
+    pub fn watch_main_loop(&self, stall_limit: Duration, simulated_hang_after: Option<Duration>) {
+        let now = monotonic_ns();
+        self.shared.last_progress_ns.store(now, Ordering::Relaxed);
+        self.shared
+            .stall_limit_ns
+            .store(stall_limit.as_nanos().max(1) as u64, Ordering::Relaxed);
+        if let Some(after) = simulated_hang_after {
+            self.shared
+                .hang_at_ns
+                .store(now + after.as_nanos() as u64, Ordering::Relaxed);
+        }
+    }
+
+    /// The main loop is alive (call once per iteration, wake-ups included).
+    pub fn progress(&self) {
+        let now = monotonic_ns();
+        let hang_at = self.shared.hang_at_ns.load(Ordering::Relaxed);
+        if hang_at != 0 && now >= hang_at {
+            tracing::warn!("testing.hang: the main loop hangs now (test-only knob)");
+            loop {
+                std::thread::sleep(Duration::from_secs(3600));
+            }
+        }
+        self.shared.last_progress_ns.store(now, Ordering::Relaxed);
     }
 }
 

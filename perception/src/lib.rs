@@ -96,11 +96,16 @@ pub fn serve(bus: &Bus, config: &Config, stop: &AtomicBool) -> anyhow::Result<Se
     let frame_guard = waitset.attach_notification(frames.listener())?;
     let _tick = waitset.attach_interval(Duration::from_millis(50))?;
     heartbeat.set_ready();
+    heartbeat.watch_main_loop(
+        config.main_loop_stall_limit(),
+        config.injected_hang(ProcessKind::Perception.name()),
+    );
     tracing::info!(service = frames.service(), "perception ready");
 
     let mut stats = ServeStats::default();
     let mut fatal: Option<anyhow::Error> = None;
     let result = waitset.wait_and_process(|id| {
+        heartbeat.progress();
         if stop.load(Ordering::Relaxed) {
             return CallbackProgression::Stop;
         }

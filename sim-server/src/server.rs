@@ -101,6 +101,10 @@ pub fn serve(bus: &Bus, config: &Config, stop: &AtomicBool) -> anyhow::Result<Se
     let mut last_publish = Instant::now();
     states.send(robot.state())?;
     heartbeat.set_ready();
+    heartbeat.watch_main_loop(
+        config.main_loop_stall_limit(),
+        config.injected_hang(ProcessKind::SimServer.name()),
+    );
     tracing::info!(
         prefix = bus.prefix(),
         mode = ?config.clock.mode,
@@ -110,6 +114,7 @@ pub fn serve(bus: &Bus, config: &Config, stop: &AtomicBool) -> anyhow::Result<Se
     );
 
     let result = waitset.wait_and_process(|id| {
+        heartbeat.progress();
         if stop.load(Ordering::Relaxed) {
             return CallbackProgression::Stop;
         }

@@ -252,6 +252,15 @@ impl Deployment {
         out
     }
 
+    /// [`Deployment::stop`], also returning everything the supervisor printed.
+    pub fn stop_with_output(self) -> Result<(ExitStatus, Vec<String>)> {
+        let stderr = Arc::clone(&self.stderr);
+        let status = self.stop()?;
+        std::thread::sleep(Duration::from_millis(100));
+        let lines = stderr.lock().map(|s| s.clone()).unwrap_or_default();
+        Ok((status, lines))
+    }
+
     /// SIGINT to the supervisor (as Ctrl-C), then wait for it to exit.
     pub fn stop(mut self) -> Result<ExitStatus> {
         let mut child = self.child.take().context("already stopped")?;

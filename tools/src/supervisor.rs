@@ -338,7 +338,17 @@ fn watch(
                         restart = procs[i].restarts,
                         "restarting"
                     );
-                    start_one(opts, bus, heartbeats, procs, i)?;
+                    if let Err(e) = start_one(opts, bus, heartbeats, procs, i) {
+                        // Ctrl-C while a restarted process comes up is a clean stop.
+                        if termination_requested(bus) {
+                            eprintln!(
+                                "qpick: stopping deployment {:?}",
+                                opts.config.deployment.prefix
+                            );
+                            return Ok(());
+                        }
+                        return Err(e);
+                    }
                 }
                 continue;
             }
