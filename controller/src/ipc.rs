@@ -419,7 +419,11 @@ fn wait_for_termination(bus: &Bus) -> anyhow::Result<()> {
         .attach_interval(Duration::from_secs(1))
         .map_err(|e| anyhow::anyhow!("waitset interval: {e:?}"))?;
     let r = ws
-        .wait_and_process(|_| CallbackProgression::Continue)
+        .wait_and_process(|_| {
+            // Alive while idle (the heartbeat watches the main loop).
+            bus.termination_requested();
+            CallbackProgression::Continue
+        })
         .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
     tracing::info!(?r, "controller stopping");
     Ok(())
@@ -437,6 +441,11 @@ pub fn run(config: &Config) -> anyhow::Result<()> {
     )?;
     let mut env = IpcEnv::open(&bus, config, &heartbeat)?;
     heartbeat.set_ready();
+    // Every wait slice of the controller asks the bus whether to stop: that is its progress.
+    heartbeat.watch_main_loop(
+        config.main_loop_stall_limit(),
+        config.injected_hang(ProcessKind::Controller.name()),
+    );
     let idle = !config.controller.autorun || config.controller.mode == ControllerMode::Idle;
     if idle {
         return wait_for_termination(&bus);

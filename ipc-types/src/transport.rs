@@ -102,6 +102,8 @@ pub struct Bus {
     prefix: String,
     /// iceoryx2 reports a signal once; remember it.
     terminated: AtomicBool,
+    /// The heartbeat, once started: asking whether to stop is a main loop's liveness point.
+    liveness: std::sync::OnceLock<Arc<HeartbeatShared>>,
 }
 
 impl Drop for Bus {
@@ -132,6 +134,7 @@ impl Bus {
             node: std::mem::ManuallyDrop::new(node),
             prefix: prefix.to_string(),
             terminated: AtomicBool::new(false),
+            liveness: std::sync::OnceLock::new(),
         })
     }
 
@@ -144,7 +147,12 @@ impl Bus {
     }
 
     /// True once SIGINT or SIGTERM arrived.
+    /// Every wait slice of a main loop asks this, so it also counts as the loop's progress
+    /// for [`HeartbeatHandle::watch_main_loop`].
     pub fn termination_requested(&self) -> bool {
+        if let Some(shared) = self.liveness.get() {
+            shared.progress();
+        }
         if self.node.wait(Duration::ZERO).is_err() {
             self.terminated.store(true, Ordering::Relaxed);
         }
@@ -339,6 +347,7 @@ impl Bus {
             hang_at_ns: AtomicU64::new(0),
         });
         let thread_shared = Arc::clone(&shared);
+        let _ = self.liveness.set(Arc::clone(&shared));
         let pid = std::process::id();
         let thread = std::thread::Builder::new()
             .name("heartbeat".into())
@@ -397,6 +406,20 @@ struct HeartbeatShared {
     hang_at_ns: AtomicU64,
 }
 
+impl HeartbeatShared {
+    fn progress(&self) {
+        let now = monotonic_ns();
+        let hang_at = self.hang_at_ns.load(Ordering::Relaxed);
+        if hang_at != 0 && now >= hang_at {
+            tracing::warn!("testing.hang: the main loop hangs now (test-only knob)");
+            loop {
+                std::thread::sleep(Duration::from_secs(3600));
+            }
+        }
+        self.last_progress_ns.store(now, Ordering::Relaxed);
+    }
+}
+
 /// Controls a running heartbeat; stops it on drop.
 pub struct HeartbeatHandle {
     shared: Arc<HeartbeatShared>,
@@ -435,15 +458,7 @@ impl HeartbeatHandle {
 
     /// The main loop is alive (call once per iteration, wake-ups included).
     pub fn progress(&self) {
-        let now = monotonic_ns();
-        let hang_at = self.shared.hang_at_ns.load(Ordering::Relaxed);
-        if hang_at != 0 && now >= hang_at {
-            tracing::warn!("testing.hang: the main loop hangs now (test-only knob)");
-            loop {
-                std::thread::sleep(Duration::from_secs(3600));
-            }
-        }
-        self.shared.last_progress_ns.store(now, Ordering::Relaxed);
+        self.shared.progress();
     }
 }
 

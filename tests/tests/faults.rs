@@ -173,20 +173,19 @@ fn a_second_deployment_on_a_prefix_in_use_is_refused() {
     assert!(d.stop().unwrap().success());
 }
 
-#[test]
-fn a_hung_process_is_killed_and_restarted() {
-    // perception's main loop hangs 2 s after start (test-only knob): it stays alive but its
-    // heartbeat stops, so the supervisor must kill it and start a new one.
+/// `process`'s main loop hangs 2 s after start (test-only knob): it stays alive but its
+/// heartbeat stops, so the supervisor must kill it and start a new one.
+fn hung_process_is_killed_and_restarted(process: &str) {
     let mut d = Deployment::start(
-        "hang",
-        "[learning]\nenabled = false\n[supervisor]\nheartbeat_timeout_s = 2.0\n[testing]\nhang_stage = \"perception\"\nhang_after_s = 2.0\n",
+        &format!("hang{process}"),
+        &format!("[learning]\nenabled = false\n[supervisor]\nheartbeat_timeout_s = 2.0\n[testing]\nhang_stage = \"{process}\"\nhang_after_s = 2.0\n"),
         &[],
     )
     .unwrap();
-    let hung = d.pid_of("perception").unwrap();
+    let hung = d.pid_of(process).unwrap();
     d.wait_for_line("heartbeat silent", Duration::from_secs(30))
         .unwrap();
-    d.wait_for_line("perception died", Duration::from_secs(10))
+    d.wait_for_line(&format!("{process} died"), Duration::from_secs(10))
         .unwrap();
     let deadline = Instant::now() + Duration::from_secs(10);
     while pid_alive(hung) && Instant::now() < deadline {
@@ -194,10 +193,20 @@ fn a_hung_process_is_killed_and_restarted() {
     }
     assert!(
         !pid_alive(hung),
-        "the hung perception process was not killed"
+        "the hung {process} process was not killed"
     );
     d.wait_for_line("restarting", Duration::from_secs(10))
         .unwrap();
     let (status, out) = d.stop_with_output().unwrap();
     assert!(status.success(), "{status}: {out:?}");
+}
+
+#[test]
+fn a_hung_perception_is_killed_and_restarted() {
+    hung_process_is_killed_and_restarted("perception");
+}
+
+#[test]
+fn a_hung_controller_is_killed_and_restarted() {
+    hung_process_is_killed_and_restarted("controller");
 }
