@@ -531,8 +531,10 @@ pub struct SupervisorConfig {
     /// How long a process may take to report ready (s).
     pub ready_timeout_s: f64,
     pub heartbeat_period_ms: u64,
-    /// Silence after which a process counts as hung and is killed (s). Above the longest
-    /// legitimate step; the heartbeat beats on its own thread during long computation.
+    /// Silence after which a process counts as hung and is killed (s); also how long a main
+    /// loop may go without progress. Above the longest legitimate step: a densenet121 training
+    /// iteration (update + replay) takes ≈ 10 s on a 2-core CPU; the heartbeat thread keeps
+    /// beating during it.
     pub heartbeat_timeout_s: f64,
     /// Grace period between SIGTERM and SIGKILL on stop (s).
     pub stop_timeout_s: f64,
@@ -547,7 +549,7 @@ impl Default for SupervisorConfig {
             backoff_max_ms: 5000,
             ready_timeout_s: 60.0,
             heartbeat_period_ms: 200,
-            heartbeat_timeout_s: 10.0,
+            heartbeat_timeout_s: 30.0,
             stop_timeout_s: 5.0,
         }
     }

@@ -12,7 +12,7 @@ fn seeds() -> Vec<String> {
     for dir in [
         root.join("../scenes/examples"),
         root.join("../scenes/paper"),
-        root.join("tests/scenes/bad"),
+        root.join("../tests/corpus/scenes/bad"),
     ] {
         for e in std::fs::read_dir(&dir)
             .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))

@@ -1,4 +1,4 @@
-//! The malformed-scene corpus (`tests/scenes/bad/`): every file gets its error, naming the
+//! The malformed-scene corpus (`tests/corpus/scenes/bad/` at the workspace root): every file gets its error, naming the
 //! file, the object index and the field its first line expects. The shipped examples load.
 
 use std::path::{Path, PathBuf};
@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use sim_server::scene::Scene;
 
 fn corpus() -> Vec<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes/bad");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/corpus/scenes/bad");
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().path())

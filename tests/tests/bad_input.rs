@@ -152,3 +152,46 @@ fn a_corrupted_session_is_refused_naming_the_file() {
     assert!(err.contains("config.toml"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn every_malformed_scene_file_is_refused_by_qpick_naming_file_index_and_field() {
+    let dir = workspace_root().join("tests/corpus/scenes/bad");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap().flatten() {
+        let path = entry.path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let expect = text
+            .lines()
+            .next()
+            .unwrap()
+            .strip_prefix("# expect: ")
+            .unwrap()
+            .to_string();
+        let out = qpick_system_tests::scratch_dir(&qpick_system_tests::unique_prefix("badscene"))
+            .unwrap();
+        let (status, _, err) = qpick(&[
+            "sim",
+            "snapshot",
+            "--scene",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .unwrap();
+        assert!(!status.success(), "{} was accepted", path.display());
+        let file = path.file_name().unwrap().to_string_lossy().to_string();
+        assert!(err.contains(&file), "{file}: {err}");
+        for part in expect.split_whitespace() {
+            let value = part.split_once('=').map_or(part, |(_, v)| v);
+            if value != "none" {
+                assert!(
+                    err.contains(value),
+                    "{file}: error {err:?} does not mention {value:?}"
+                );
+            }
+        }
+        assert!(!err.contains("panicked"), "{err}");
+        n += 1;
+    }
+    assert!(n >= 10, "scene corpus too small: {n}");
+}
