@@ -7,9 +7,10 @@ use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 use rapier3d::math::{Pose, Rotation, Vector};
 use rapier3d::parry::shape::{ConvexPolyhedron, Cuboid, Cylinder, RoundCuboid, Shape};
+use sim_server::objects::COLORS;
 use sim_server::render::{mesh_from_shape, RenderInstance, RenderMesh, Renderer};
 
-const COLORS: [[u8; 3]; 10] = [
+10] = [
     [78, 121, 167],
     [89, 161, 79],
     [156, 117, 95],
