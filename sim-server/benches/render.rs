@@ -10,19 +10,6 @@ use rapier3d::parry::shape::{ConvexPolyhedron, Cuboid, Cylinder, RoundCuboid, Sh
 use sim_server::objects::COLORS;
 use sim_server::render::{mesh_from_shape, RenderInstance, RenderMesh, Renderer};
 
-10] = [
-    [78, 121, 167],
-    [89, 161, 79],
-    [156, 117, 95],
-    [242, 142, 43],
-    [237, 201, 72],
-    [186, 176, 172],
-    [255, 87, 89],
-    [176, 122, 161],
-    [118, 183, 178],
-    [255, 157, 167],
-];
-
 fn prism() -> ConvexPolyhedron {
     // Triangular prism 0.093 (base) × 0.05 (length) × 0.049 (height), centred.
     let (hx, hy, hz) = (0.0465, 0.025, 0.0245);
