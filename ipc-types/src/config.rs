@@ -306,6 +306,8 @@ pub struct LearningConfig {
     /// Learn from transitions (false: inference only, e.g. evaluation).
     pub enabled: bool,
     pub gamma: f64,
+    /// SGD learning rate. 1e-3 for the light backbone trained from scratch: VPG's 1e-4 assumes an
+    /// ImageNet-pretrained trunk and barely moved the light network in 3,000 iterations (README).
     pub learning_rate: f64,
     pub momentum: f64,
     pub weight_decay: f64,
@@ -324,7 +326,7 @@ impl Default for LearningConfig {
         Self {
             enabled: true,
             gamma: 0.5,
-            learning_rate: 1e-4,
+            learning_rate: 1e-3,
             momentum: 0.9,
             weight_decay: 2e-5,
             replay_updates_per_iteration: 1,
