@@ -611,15 +611,7 @@ impl SimWorld {
     fn check_collisions(&self) -> Option<Collision> {
         let limit = self.config.robot.collision_force_limit_n;
         for &c in &self.finger_colliders {
-            for pair in self.phys.narrow_phase.contact_pairs_with(c) {
-                let other = if pair.collider1 == c {
-                    pair.collider2
-                } else {
-                    pair.collider1
-                };
-                if !self.is_static(other) {
-                    continue;
-                }
+            for (pair, other) in self.static_contacts(c) {
                 let force = pair.total_impulse_magnitude() as f64 / self.step_dt;
                 if force > limit {
                     return Some(Collision {
@@ -633,15 +625,7 @@ impl SimWorld {
             }
         }
         for &(c, part) in &self.rigid_parts {
-            for pair in self.phys.narrow_phase.contact_pairs_with(c) {
-                let other = if pair.collider1 == c {
-                    pair.collider2
-                } else {
-                    pair.collider1
-                };
-                if !self.is_static(other) {
-                    continue;
-                }
+            for (pair, other) in self.static_contacts(c) {
                 let deepest = pair
                     .manifolds()
                     .iter()
@@ -661,6 +645,25 @@ impl SimWorld {
             }
         }
         None
+    }
+
+    /// Contact pairs of collider `c` with the table or bin, each with the static collider.
+    fn static_contacts(
+        &self,
+        c: ColliderHandle,
+    ) -> impl Iterator<Item = (&rapier3d::geometry::ContactPair, ColliderHandle)> + '_ {
+        self.phys
+            .narrow_phase
+            .contact_pairs_with(c)
+            .map(move |pair| {
+                let other = if pair.collider1 == c {
+                    pair.collider2
+                } else {
+                    pair.collider1
+                };
+                (pair, other)
+            })
+            .filter(|(_, other)| self.is_static(*other))
     }
 
     fn static_name(&self, h: ColliderHandle) -> &'static str {

@@ -4,7 +4,6 @@
 
 use std::io::{Read, Write};
 use std::os::unix::net::UnixStream;
-use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -548,20 +547,6 @@ pub fn run_suite(quick: bool, full: bool) -> Result<Vec<BenchRow>> {
     }
     rows.extend(training_iteration_rows(if quick { 10 } else { 40 })?);
     Ok(rows)
-}
-
-pub fn write_json(rows: &[BenchRow], out: &mut impl Write) -> Result<()> {
-    serde_json::to_writer_pretty(&mut *out, rows)?;
-    writeln!(out)?;
-    Ok(())
-}
-
-/// Reads a JSON bench output (for comparisons against BENCHMARKS.md).
-pub fn read_json(path: &Path) -> Result<Vec<BenchRow>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    serde_json::from_str(&text)
-        .with_context(|| format!("{}: not a qpick bench JSON array", path.display()))
 }
 
 #[cfg(test)]

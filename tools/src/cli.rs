@@ -242,6 +242,20 @@ fn parse_processes(names: &[String], flag: &str) -> Result<Vec<ProcessKind>> {
         .collect()
 }
 
+/// Prints a command's result as pretty JSON (`--json`) or as its human-readable table.
+fn emit<T: serde::Serialize + ?Sized>(
+    json: bool,
+    value: &T,
+    table: impl Fn(&T) -> String,
+) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(value)?);
+    } else {
+        print!("{}", table(value));
+    }
+    Ok(())
+}
+
 /// Loads a config (with `--prefix` applied), naming the file in errors.
 pub fn load_config(path: &Path, prefix: Option<&str>) -> Result<Config> {
     let mut config = Config::load(path)?;
@@ -289,12 +303,7 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Bench { json, quick, full } => {
             let rows = bench::run_suite(quick, full)?;
-            if json {
-                bench::write_json(&rows, &mut std::io::stdout())?;
-            } else {
-                print!("{}", bench::format_table(&rows));
-            }
-            Ok(())
+            emit(json, rows.as_slice(), bench::format_table)
         }
         Cmd::Profile {
             config,
@@ -310,12 +319,7 @@ pub fn run(cli: Cli) -> Result<()> {
             if let Some(path) = csv {
                 crate::profile::write_csv(&report, &path)?;
             }
-            if json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
-            } else {
-                print!("{}", crate::profile::format_report(&report));
-            }
-            Ok(())
+            emit(json, &report, crate::profile::format_report)
         }
         Cmd::Conformance {
             config,
@@ -324,11 +328,7 @@ pub fn run(cli: Cli) -> Result<()> {
         } => {
             let cfg = load_config(&config, prefix.as_deref())?;
             let results = crate::conformance::run(&cfg)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&results)?);
-            } else {
-                print!("{}", crate::conformance::format_results(&results));
-            }
+            emit(json, results.as_slice(), crate::conformance::format_results)?;
             let failed = results.iter().filter(|r| !r.passed).count();
             if failed > 0 {
                 anyhow::bail!("{failed} of {} conformance checks failed", results.len());
@@ -442,12 +442,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 policy,
                 out_dir,
             })?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&summary)?);
-            } else {
-                print!("{}", crate::eval::format_table(&summary));
-            }
-            Ok(())
+            emit(json, &summary, crate::eval::format_table)
         }
         Cmd::Demo {
             model,
