@@ -5,9 +5,9 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::CallbackProgression;
 use ipc_types::config::{Config, ControllerMode};
 use ipc_types::messages::{
-    FixedText, HeightmapHeader, ProcessKind, ProposalHeader, RobotRequest, RobotRequestKind,
-    RobotResponse, RobotState, ServoCommand, SimControlRequest, SimControlResponse, SimRequestKind,
-    Transition, TransitionAck,
+    FixedText, HeightmapHeader, ObjectTruth, ProcessKind, ProposalHeader, RobotRequest,
+    RobotRequestKind, RobotResponse, RobotState, ServoCommand, SimControlRequest,
+    SimControlResponse, SimRequestKind, Transition, TransitionAck,
 };
 use ipc_types::services;
 use ipc_types::time::monotonic_ns;
@@ -227,6 +227,38 @@ impl<'b> IpcEnv<'b> {
                 elsewhere: r.objects_elsewhere,
             }),
         }
+    }
+
+    /// The objects of an answer (sim-only ground truth for the oracle ceiling).
+    fn object_truth_of(r: Option<SimControlResponse>) -> Result<Vec<ObjectTruth>, String> {
+        match r {
+            None => Err("no answer from the sim-only control service".into()),
+            Some(r) if r.ok == 0 => Err(r.error.as_str().to_string()),
+            Some(r) => {
+                if r.objects_total > r.object_count {
+                    tracing::warn!(
+                        total = r.objects_total,
+                        reported = r.object_count,
+                        "the simulator reports only some objects' ground truth"
+                    );
+                }
+                Ok(r.truth().to_vec())
+            }
+        }
+    }
+
+    /// Sim-only, for the oracle ceiling in evaluation, never for a deployable policy: every
+    /// object's pose and size, from a `GroundTruth` request (at most
+    /// [`MAX_TRUTH_OBJECTS`](ipc_types::messages::MAX_TRUTH_OBJECTS)).
+    /// The inner error says why there is no answer (no simulator, or it refused).
+    pub fn object_truth(&mut self) -> Result<Result<Vec<ObjectTruth>, String>, ServoError> {
+        let req = SimControlRequest {
+            kind: SimRequestKind::GroundTruth as u32,
+            ..Default::default()
+        };
+        Ok(Self::object_truth_of(
+            self.sim_call(req, SIM_QUERY_TIMEOUT)?,
+        ))
     }
 
     fn copy_heightmap(
@@ -535,5 +567,56 @@ pub fn run(config: &Config) -> anyhow::Result<()> {
             Ok(())
         }
         Err(e) => Err(anyhow::anyhow!("controller: {e}")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_types::messages::object_shape;
+
+    fn answer(ok: u8, objects: &[ObjectTruth]) -> SimControlResponse {
+        let mut r = SimControlResponse {
+            ok,
+            objects_total: objects.len() as u32,
+            objects_in_workspace: objects.len() as u32,
+            object_count: objects.len() as u32,
+            error: FixedText::new(if ok == 1 { "" } else { "refused" }),
+            ..Default::default()
+        };
+        r.objects[..objects.len()].copy_from_slice(objects);
+        r
+    }
+
+    #[test]
+    fn object_truth_reads_the_answers_objects_and_counts_still_read() {
+        let cube = ObjectTruth {
+            position_m: [0.5, 0.0, 0.025],
+            orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            half_extents_m: [0.025; 3],
+            shape: object_shape::CUBE,
+            _pad: 0,
+        };
+        let brick = ObjectTruth {
+            shape: object_shape::BRICK,
+            half_extents_m: [0.05, 0.025, 0.025],
+            ..cube
+        };
+        let r = answer(1, &[cube, brick]);
+        assert_eq!(IpcEnv::object_truth_of(Some(r)), Ok(vec![cube, brick]));
+        let gt = IpcEnv::ground_truth_of(Some(r)).unwrap();
+        assert_eq!((gt.total, gt.in_workspace), (2, 2));
+        assert_eq!(
+            IpcEnv::object_truth_of(Some(answer(0, &[cube]))),
+            Err("refused".to_string())
+        );
+        assert!(IpcEnv::object_truth_of(None).is_err());
+        // A corrupt count reads no further than the array.
+        let mut corrupt = r;
+        corrupt.object_count = u32::MAX;
+        assert_eq!(
+            IpcEnv::object_truth_of(Some(corrupt)).map(|v| v.len()),
+            Ok(ipc_types::messages::MAX_TRUTH_OBJECTS)
+        );
     }
 }

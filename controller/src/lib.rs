@@ -8,6 +8,7 @@ pub mod episode;
 pub mod eval;
 pub mod ipc;
 pub mod kinematics;
+pub mod oracle;
 pub mod policy;
 pub mod primitives;
 pub mod servo;

@@ -4,6 +4,7 @@
 use std::collections::HashMap;
 
 use ipc_types::config::Config;
+use ipc_types::messages::ObjectTruth;
 use ipc_types::WorkspaceBounds;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use rand::rngs::StdRng;
@@ -160,6 +161,21 @@ pub fn check_bin(config: &Config) -> Result<(), WorldError> {
         return Err(bad("the bin overlaps the robot base".into()));
     }
     Ok(())
+}
+
+/// The contract's code of a shape ([`ipc_types::messages::object_shape`]).
+pub fn shape_code(shape: ShapeKind) -> u32 {
+    use ipc_types::messages::object_shape as code;
+    match shape {
+        ShapeKind::Cube => code::CUBE,
+        ShapeKind::Brick => code::BRICK,
+        ShapeKind::Plank => code::PLANK,
+        ShapeKind::Pillar => code::PILLAR,
+        ShapeKind::Slab => code::SLAB,
+        ShapeKind::Cylinder => code::CYLINDER,
+        ShapeKind::Prism => code::PRISM,
+        ShapeKind::HalfDisc => code::HALF_DISC,
+    }
 }
 
 fn iso_to_pose(iso: &Isometry3<f64>) -> Pose {
@@ -884,6 +900,27 @@ impl SimWorld {
         gt
     }
 
+    /// Every block's pose and local bounding-box half sizes, in world order (sim-only ground
+    /// truth for evaluation and the oracle ceiling). The body frame is the block's frame,
+    /// centred on its bounding box ([`ShapeKind::collider_shape`]).
+    pub fn object_truth(&self) -> Vec<ObjectTruth> {
+        self.objects
+            .iter()
+            .filter_map(|o| {
+                let b = self.phys.bodies.get(o.body)?;
+                let p = b.translation();
+                let r = b.rotation();
+                Some(ObjectTruth {
+                    position_m: [p.x, p.y, p.z],
+                    orientation_xyzw: [r.x, r.y, r.z, r.w],
+                    half_extents_m: o.shape.size_m().map(|v| (v * o.scale / 2.0) as f32),
+                    shape: shape_code(o.shape),
+                    _pad: 0,
+                })
+            })
+            .collect()
+    }
+
     /// World pose of a block's body.
     pub fn object_pose(&self, index: usize) -> Option<Pose> {
         let o = self.objects.get(index)?;
@@ -909,6 +946,43 @@ mod tests {
         assert!(check_bin(&c).unwrap_err().to_string().contains("workspace"));
         c.workspace.bin_center_m = [0.0, -0.75];
         assert!(check_bin(&c).is_err());
+    }
+
+    #[test]
+    fn shape_codes_name_the_shapes() {
+        for k in ShapeKind::ALL {
+            assert_eq!(
+                ipc_types::messages::object_shape::name(shape_code(k)),
+                k.name()
+            );
+        }
+    }
+
+    #[test]
+    fn object_truth_reports_pose_and_scaled_half_extents() {
+        let mut w = SimWorld::new(&Config::default()).unwrap();
+        assert!(w.object_truth().is_empty());
+        let obj = SceneObject {
+            shape: ShapeKind::Brick,
+            position_m: [0.5, 0.05, 0.2],
+            orientation_rpy: [0.0, 0.0, 0.7],
+            color: COLORS[0],
+            scale: 1.5,
+        };
+        w.add_object(&obj);
+        let t = w.object_truth();
+        assert_eq!(t.len(), 1);
+        let t = t[0];
+        assert_eq!(t.shape, ipc_types::messages::object_shape::BRICK);
+        assert_eq!(t.half_extents_m, [0.075, 0.0375, 0.0375]);
+        for (got, want) in t.position_m.iter().zip(obj.position_m) {
+            assert!((*got as f64 - want).abs() < 1e-6, "{t:?}");
+        }
+        let half = 0.35f32;
+        let want = [0.0, 0.0, half.sin(), half.cos()];
+        for (got, want) in t.orientation_xyzw.iter().zip(want) {
+            assert!((got - want).abs() < 1e-5, "{t:?}");
+        }
     }
 
     #[test]
