@@ -1,50 +1,22 @@
-//! The episode: observe → choose (ε-greedy) → grasp (and place) → reward once s′ is seen →
-//! log and publish the transition → reset when the workspace looks empty or after repeated
-//! failures. The loop is generic over its environment so that it runs in-process in tests.
+//! The episode loop: observe → choose → grasp (and place) → reward once s′ is seen → log and
+//! publish the transition → reset when the workspace looks empty or after repeated failures.
+//! The loop is generic over its environment so that it runs in-process in tests; what it is
+//! built from lives beside it (observation types, policies, reward, the transitions log).
 
-use std::io::Write;
-use std::path::Path;
-
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 use ipc_types::config::{Config, ControllerMode, ControllerPolicy};
-use ipc_types::messages::{outcome, Action, ProposalHeader, StageStamps, Transition};
-use ipc_types::{
-    pixel_to_world, rotation_to_yaw, world_to_pixel, yaw_to_rotation, WorkspaceBounds,
-};
+use ipc_types::messages::{outcome, Action, ObjectTruth};
+use ipc_types::{pixel_to_world, rotation_to_yaw, world_to_pixel};
 
+use crate::policy::{self, Policy};
 use crate::primitives::{Arm, GraspOutcome};
 use crate::servo::{MotionTag, RobotLink, ServoError};
 
-/// A depth heightmap (m above the table, row-major, row 0 at y_min).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Heightmap {
-    pub rows: usize,
-    pub cols: usize,
-    pub cell_m: f64,
-    pub workspace: WorkspaceBounds,
-    pub depth: Vec<f32>,
-}
-
-impl Heightmap {
-    pub fn at(&self, row: usize, col: usize) -> f32 {
-        self.depth[row * self.cols + col]
-    }
-}
-
-/// One observation: the heightmap and proposal answering one camera trigger.
-#[derive(Debug, Clone)]
-pub struct Observation {
-    pub trigger_id: u64,
-    pub frame_id: u64,
-    pub heightmap: Heightmap,
-    pub proposal: ProposalHeader,
-    /// `num_rotations × rows × cols` Q values (may be empty when the proposer sent none).
-    pub qmaps: Vec<f32>,
-    /// Stage stamps with `proposal_received_ns` set.
-    pub stamps: StageStamps,
-}
+pub use crate::observation::{Heightmap, Observation};
+pub use crate::reward::{heightmap_changed, reward, workspace_empty};
+pub use crate::transition_log::{append_record, read_records, TransitionRecord, OUTCOME_NAMES};
 
 /// ε of an iteration: linear from start to end over the decay iterations, then constant.
 /// Zero outside training and for every policy but the model's.
@@ -57,35 +29,6 @@ pub fn epsilon(iteration: u64, c: &ipc_types::config::ControllerConfig) -> f64 {
     }
     let f = (iteration as f64 / c.epsilon_decay_iterations as f64).min(1.0);
     c.epsilon_start + (c.epsilon_end - c.epsilon_start) * f
-}
-
-/// VPG's change test: more than `cells` cells differ by more than `height_m`.
-pub fn heightmap_changed(a: &[f32], b: &[f32], height_m: f64, cells: u32) -> bool {
-    if a.len() != b.len() {
-        return true;
-    }
-    let n = a
-        .iter()
-        .zip(b)
-        .filter(|(x, y)| ((**x - **y).abs() as f64) > height_m)
-        .count();
-    n > cells as usize
-}
-
-/// The workspace looks empty: fewer than `cells` cells stand above 2 cm.
-pub fn workspace_empty(depth: &[f32], cells: u32) -> bool {
-    depth.iter().filter(|d| **d > 0.02).count() < cells as usize
-}
-
-/// Reward: 1 held and placed; 0.5 contact or scene change without a place; 0 otherwise.
-pub fn reward(contact: bool, placed: bool, changed: bool) -> f32 {
-    if placed {
-        1.0
-    } else if contact || changed {
-        0.5
-    } else {
-        0.0
-    }
 }
 
 /// World grasp target (x, y, surface z, yaw) of a heightmap action.
@@ -102,179 +45,23 @@ pub fn grasp_target(
         return None;
     }
     let (x, y) = pixel_to_world(&hm.workspace, hm.cell_m, r, c);
-    let d = hm.at(r, c);
-    let d = if d.is_finite() {
-        d.max(0.0) as f64
-    } else {
-        0.0
-    };
     let yaw = rotation_to_yaw(
         action.rotation_index as usize,
         num_rotations as usize,
         span_deg,
     );
-    Some((x, y, table_z + d, yaw))
+    Some((x, y, surface_z(hm, r, c, table_z), yaw))
 }
 
-/// The chosen action, its predicted Q and whether it explored.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Choice {
-    pub action: Action,
-    pub predicted_q: f32,
-    pub explored: bool,
-}
-
-/// ε-greedy: with probability ε a random rotation and a random cell among those above 1 cm
-/// (any cell when none is), else the proposal's best action.
-pub fn choose(obs: &Observation, eps: f64, rng: &mut impl Rng) -> Choice {
-    let p = &obs.proposal;
-    let greedy = Choice {
-        action: Action {
-            rotation_index: p.rotation_index,
-            row: p.row,
-            col: p.col,
-            _pad: 0,
-        },
-        predicted_q: p.q,
-        explored: false,
-    };
-    if eps <= 0.0 || !rng.random_bool(eps.clamp(0.0, 1.0)) {
-        return greedy;
-    }
-    let hm = &obs.heightmap;
-    let objects: Vec<usize> = (0..hm.depth.len())
-        .filter(|i| hm.depth[*i] > 0.01)
-        .collect();
-    let cell = if objects.is_empty() {
-        rng.random_range(0..hm.depth.len().max(1))
-    } else {
-        objects[rng.random_range(0..objects.len())]
-    };
-    let rot = rng.random_range(0..p.num_rotations.max(1));
-    let (row, col) = (
-        (cell / hm.cols.max(1)) as u32,
-        (cell % hm.cols.max(1)) as u32,
-    );
-    let idx = (rot as usize * hm.rows + row as usize) * hm.cols + col as usize;
-    Choice {
-        action: Action {
-            rotation_index: rot,
-            row,
-            col,
-            _pad: 0,
-        },
-        predicted_q: obs.qmaps.get(idx).copied().unwrap_or(f32::NAN),
-        explored: true,
-    }
-}
-
-/// One line of the transitions log (JSON lines, append-only, flushed per transition).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TransitionRecord {
-    pub iteration: u64,
-    pub frame_id_s: u64,
-    pub frame_id_s_next: u64,
-    pub rotation_index: u32,
-    pub row: u32,
-    pub col: u32,
-    pub reward: f32,
-    /// Q at the action; NaN (JSON `null`) where the network cannot see that pixel.
-    #[serde(deserialize_with = "f32_or_nan")]
-    pub predicted_q: f32,
-    #[serde(deserialize_with = "f32_or_nan")]
-    pub next_max_q: f32,
-    pub epsilon: f32,
-    pub outcome: u32,
-    /// Outcome flags by name, for people and scripts.
-    pub flags: Vec<String>,
-    /// Grasp target (x, y, surface z, yaw), m and rad; absent for an invalid action.
-    pub target: Option<[f64; 4]>,
-    /// Simulated/robot time of the grasp and place (s).
-    pub motion_time_s: f64,
-    pub stamp_ns: u64,
-}
-
-/// JSON has no NaN or ∞: serde_json writes them as `null`, which reads back as NaN.
-fn f32_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
-    Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::NAN))
-}
-
-/// Names of the outcome bits, in bit order.
-pub const OUTCOME_NAMES: [(u32, &str); 9] = [
-    (outcome::CONTACT, "contact"),
-    (outcome::HELD, "held"),
-    (outcome::PLACED, "placed"),
-    (outcome::SLIPPED, "slipped"),
-    (outcome::INVALID, "invalid"),
-    (outcome::EXPLORED, "explored"),
-    (outcome::SCENE_CHANGED, "scene_changed"),
-    (outcome::PROTECTIVE_STOP, "protective_stop"),
-    (outcome::RESET_AFTER, "reset_after"),
-];
-
-impl TransitionRecord {
-    pub fn to_message(&self) -> Transition {
-        Transition {
-            iteration: self.iteration,
-            frame_id_s: self.frame_id_s,
-            frame_id_s_next: self.frame_id_s_next,
-            action: Action {
-                rotation_index: self.rotation_index,
-                row: self.row,
-                col: self.col,
-                _pad: 0,
-            },
-            reward: self.reward,
-            predicted_q: self.predicted_q,
-            next_max_q: self.next_max_q,
-            epsilon: self.epsilon,
-            outcome: self.outcome,
-            _pad: 0,
-            stamp_ns: self.stamp_ns,
+/// The table height plus the heightmap's (finite, non-negative) height at a cell.
+fn surface_z(hm: &Heightmap, row: usize, col: usize, table_z: f64) -> f64 {
+    let d = hm.at(row, col);
+    table_z
+        + if d.is_finite() {
+            d.max(0.0) as f64
+        } else {
+            0.0
         }
-    }
-
-    pub fn set_flags(&mut self) {
-        self.flags = OUTCOME_NAMES
-            .iter()
-            .filter(|(bit, _)| self.outcome & bit != 0)
-            .map(|(_, n)| n.to_string())
-            .collect();
-    }
-}
-
-/// Appends a record as one JSON line and flushes it to disk.
-pub fn append_record(path: &Path, rec: &TransitionRecord) -> anyhow::Result<()> {
-    let mut f = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .map_err(|e| anyhow::anyhow!("{}: cannot open transitions log: {e}", path.display()))?;
-    let mut line = serde_json::to_string(rec)?;
-    line.push('\n');
-    f.write_all(line.as_bytes())?;
-    f.sync_data()?;
-    Ok(())
-}
-
-/// Every record of a log; a torn last line (killed mid-write) is skipped.
-pub fn read_records(path: &Path) -> anyhow::Result<Vec<TransitionRecord>> {
-    let text = match std::fs::read_to_string(path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => anyhow::bail!("{}: {e}", path.display()),
-    };
-    let mut out = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        match serde_json::from_str(line) {
-            Ok(r) => out.push(r),
-            Err(e) => tracing::warn!("{}:{}: skipped unreadable line: {e}", path.display(), i + 1),
-        }
-    }
-    Ok(out)
 }
 
 /// What the episode needs from the rest of the system besides the arm.
@@ -299,8 +86,12 @@ pub trait Environment {
         let _ = path;
         Ok(Err("no scene service".into()))
     }
-    /// Sim-only, evaluation only: where the objects are. Never used for a decision.
+    /// Sim-only, evaluation scoring only: where the objects are. Never used for a decision.
     fn ground_truth(&mut self) -> Result<Result<GroundTruth, String>, ServoError> {
+        Ok(Err("no ground-truth service".into()))
+    }
+    /// Sim-only: every object's pose and size, for the oracle ceiling (not deployable).
+    fn object_truth(&mut self) -> Result<Result<Vec<ObjectTruth>, String>, ServoError> {
         Ok(Err("no ground-truth service".into()))
     }
 }
@@ -329,10 +120,15 @@ struct Pending {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct EpisodeStats {
     pub transitions: u64,
-    /// Grasp attempts: transitions whose action was not refused as invalid.
+    /// Grasp attempts: every transition, an unexecutable (invalid) action included, which
+    /// counts as a failed attempt.
     pub attempts: u64,
     pub grasps_held: u64,
+    /// Places the robot judged done (the object still held above the bin when released).
     pub places: u64,
+    /// Sim-only, evaluation only: places after which the simulator's ground truth shows one
+    /// more object resting in the bin.
+    pub places_in_bin_sim_truth: u64,
     pub resets: u64,
     pub invalid: u64,
     pub protective_stops: u64,
@@ -346,8 +142,10 @@ pub struct Episode {
     pub place_index: u64,
     pub stats: EpisodeStats,
     pub log_path: Option<std::path::PathBuf>,
-    /// Next entry of `controller.scripted_actions` (policy `scripted`).
-    pub script_index: usize,
+    policy: Box<dyn Policy>,
+    /// Actions that failed or could not be planned on the scene as it is now (cleared when
+    /// the scene changes): greedy policies do not repeat them.
+    failed_here: Vec<Action>,
     rng: rand::rngs::StdRng,
 }
 
@@ -374,11 +172,19 @@ impl Episode {
                 place_index: 0,
                 stats: EpisodeStats::default(),
                 log_path,
-                script_index: 0,
+                policy: policy::for_config(c, config.robot.gripper_max_width_m),
+                failed_here: Vec::new(),
                 rng: rand::rngs::StdRng::seed_from_u64(c.seed ^ iteration.wrapping_mul(0x9e37)),
             },
             tail,
         ))
+    }
+
+    /// Forgets the previous run's failure history (a new evaluation run on a fresh scene).
+    pub fn start_run(&mut self) {
+        self.consecutive_failures = 0;
+        self.stats = EpisodeStats::default();
+        self.failed_here.clear();
     }
 
     /// Runs until `iterations` transitions were published (0: forever), or in eval mode until
@@ -406,8 +212,7 @@ impl Episode {
 
     /// Whether the scripted policy has no action left.
     pub fn script_done(&self) -> bool {
-        let c = &self.config.controller;
-        c.policy == ControllerPolicy::Scripted && self.script_index >= c.scripted_actions.len()
+        self.policy.finished()
     }
 
     /// The stop rule on consecutive failures: training resets after
@@ -463,12 +268,21 @@ impl Episode {
                 rec.next_max_q = obs.proposal.max_q;
                 if changed {
                     rec.outcome |= outcome::SCENE_CHANGED;
+                    self.failed_here.clear();
                 }
-                rec.reward = reward(p.contact, p.placed, changed);
+                rec.reward = reward(p.contact, p.placed);
                 if p.placed {
                     self.consecutive_failures = 0;
                 } else {
                     self.consecutive_failures += 1;
+                    if !changed {
+                        self.failed_here.push(Action {
+                            rotation_index: rec.rotation_index,
+                            row: rec.row,
+                            col: rec.col,
+                            _pad: 0,
+                        });
+                    }
                 }
                 let failures_out = self.failures_out();
                 let reset = !eval && (empty || failures_out);
@@ -488,9 +302,7 @@ impl Episode {
                     "transition"
                 );
                 self.stats.transitions += 1;
-                if rec.outcome & outcome::INVALID == 0 {
-                    self.stats.attempts += 1;
-                }
+                self.stats.attempts += 1;
                 published += 1;
                 self.iteration += 1;
                 if limit > 0 && published >= limit {
@@ -512,6 +324,7 @@ impl Episode {
                 if reset {
                     self.stats.resets += 1;
                     self.consecutive_failures = 0;
+                    self.failed_here.clear();
                     let seed = c.seed.wrapping_add(self.iteration);
                     if !env.reset(seed)? {
                         env.ask_operator(
@@ -527,6 +340,14 @@ impl Episode {
         }
     }
 
+    /// Sim-only, evaluation only: objects resting in the bin now (scoring, never a decision).
+    fn in_bin_sim_truth<E: Environment>(&self, env: &mut E) -> Result<Option<u32>, ServoError> {
+        if self.config.controller.mode != ControllerMode::Eval {
+            return Ok(None);
+        }
+        Ok(env.ground_truth()?.ok().map(|gt| gt.in_bin))
+    }
+
     fn act<L: RobotLink, E: Environment>(
         &mut self,
         arm: &mut Arm<L>,
@@ -540,58 +361,26 @@ impl Episode {
         } else {
             (c.model.num_rotations, c.model.rotation_span_deg)
         };
-        let q_at = |a: &Action| {
-            let hm = &obs.heightmap;
-            let idx =
-                (a.rotation_index as usize * hm.rows + a.row as usize) * hm.cols + a.col as usize;
-            obs.qmaps.get(idx).copied().unwrap_or(f32::NAN)
-        };
-        let baseline = |action: Action| Choice {
-            action,
-            predicted_q: q_at(&action),
-            explored: false,
-        };
-        // A scripted world target (x, y, yaw), executed exactly; None: from the action.
-        let mut scripted: Option<[f64; 3]> = None;
-        let choice = match c.controller.policy {
-            ControllerPolicy::Model => choose(obs, eps, &mut self.rng),
-            ControllerPolicy::Random => baseline(crate::policy::random_action(
-                &obs.heightmap,
-                rotations,
-                &mut self.rng,
-            )),
-            ControllerPolicy::Heuristic => {
-                match crate::policy::heuristic_action(&obs.heightmap, rotations, span) {
-                    Some(g) => baseline(g.action),
-                    // Nothing above 1 cm: the proposal (eval stops on an empty workspace anyway).
-                    None => choose(obs, 0.0, &mut self.rng),
+        let truth = if self.policy.needs_ground_truth() {
+            match env.object_truth()? {
+                Ok(t) => Some(t),
+                Err(e) => {
+                    tracing::warn!("oracle without ground truth: {e}");
+                    None
                 }
             }
-            ControllerPolicy::Scripted => {
-                let t = c
-                    .controller
-                    .scripted_actions
-                    .get(self.script_index)
-                    .copied()
-                    .unwrap_or([f64::NAN; 3]);
-                self.script_index += 1;
-                scripted = Some(t);
-                let hm = &obs.heightmap;
-                let (row, col) =
-                    world_to_pixel(&hm.workspace, hm.cell_m, t[0], t[1]).unwrap_or((0, 0));
-                let rot = if t[2].is_finite() {
-                    yaw_to_rotation(t[2], rotations.max(1) as usize, span) as u32
-                } else {
-                    0
-                };
-                baseline(Action {
-                    rotation_index: rot,
-                    row: row as u32,
-                    col: col as u32,
-                    _pad: 0,
-                })
-            }
+        } else {
+            None
         };
+        let ctx = policy::Context {
+            obs,
+            epsilon: eps,
+            num_rotations: rotations,
+            span_deg: span,
+            excluded: &self.failed_here,
+            truth: truth.as_deref(),
+        };
+        let choice = self.policy.choose(&ctx, &mut self.rng);
         let mut rec = TransitionRecord {
             iteration: self.iteration,
             frame_id_s: obs.frame_id,
@@ -613,28 +402,13 @@ impl Episode {
             motion_time_s: 0.0,
             stamp_ns: 0,
         };
-        let target = match scripted {
-            None => grasp_target(
-                &obs.heightmap,
-                &choice.action,
-                rotations,
-                span,
-                c.controller.table_height_m,
-            ),
-            Some([x, y, yaw]) => {
-                let hm = &obs.heightmap;
-                world_to_pixel(&hm.workspace, hm.cell_m, x, y)
-                    .filter(|_| yaw.is_finite())
-                    .map(|(r, col)| {
-                        let d = hm.at(r, col);
-                        let d = if d.is_finite() {
-                            d.max(0.0) as f64
-                        } else {
-                            0.0
-                        };
-                        (x, y, c.controller.table_height_m + d, yaw)
-                    })
-            }
+        let hm = &obs.heightmap;
+        let table_z = c.controller.table_height_m;
+        let target = match choice.world_target {
+            None => grasp_target(hm, &choice.action, rotations, span, table_z),
+            Some([x, y, yaw]) => world_to_pixel(&hm.workspace, hm.cell_m, x, y)
+                .filter(|_| yaw.is_finite())
+                .map(|(r, col)| (x, y, surface_z(hm, r, col, table_z), yaw)),
         };
         let mut pending = Pending {
             rec: rec.clone(),
@@ -678,6 +452,7 @@ impl Episode {
                 if held && !protective_stop {
                     rec.outcome |= outcome::HELD;
                     self.stats.grasps_held += 1;
+                    let in_bin_before = self.in_bin_sim_truth(env)?;
                     let p = arm.place(self.place_index)?;
                     self.place_index += 1;
                     stop |= p.protective_stop;
@@ -690,6 +465,13 @@ impl Episode {
                         self.stats.places += 1;
                     } else if !p.protective_stop && !arm.retreat()? {
                         stop = true;
+                    }
+                    if let (Some(before), Some(after)) =
+                        (in_bin_before, self.in_bin_sim_truth(env)?)
+                    {
+                        if after > before {
+                            self.stats.places_in_bin_sim_truth += 1;
+                        }
                     }
                 } else if !protective_stop && !arm.retreat()? {
                     stop = true;
@@ -731,6 +513,8 @@ impl Episode {
 mod tests {
     use super::*;
     use crate::servo::fake::FakeRobot;
+    use ipc_types::messages::{ProposalHeader, StageStamps};
+    use ipc_types::WorkspaceBounds;
 
     fn hm_with_block(row: usize, col: usize, half: usize, h: f32) -> Heightmap {
         let mut depth = vec![0.0f32; 224 * 224];
@@ -759,39 +543,6 @@ mod tests {
     }
 
     #[test]
-    fn change_detection_counts_cells_above_the_height_threshold() {
-        let a = vec![0.0f32; 1000];
-        let mut b = a.clone();
-        for v in b.iter_mut().take(300) {
-            *v = 0.02;
-        }
-        assert!(
-            !heightmap_changed(&a, &b, 0.01, 300),
-            "exactly 300 is not more"
-        );
-        b[300] = 0.02;
-        assert!(heightmap_changed(&a, &b, 0.01, 300));
-        let small: Vec<f32> = a.iter().map(|_| 0.009).collect();
-        assert!(!heightmap_changed(&a, &small, 0.01, 300), "below 1 cm");
-    }
-
-    #[test]
-    fn rewards() {
-        assert_eq!(reward(false, false, false), 0.0);
-        assert_eq!(reward(true, false, false), 0.5);
-        assert_eq!(reward(false, false, true), 0.5);
-        assert_eq!(reward(true, true, true), 1.0);
-    }
-
-    #[test]
-    fn workspace_emptiness() {
-        let hm = hm_with_block(100, 100, 5, 0.04); // 121 cells
-        assert!(workspace_empty(&hm.depth, 300));
-        let hm = hm_with_block(100, 100, 10, 0.04); // 441 cells
-        assert!(!workspace_empty(&hm.depth, 300));
-    }
-
-    #[test]
     fn pixel_and_rotation_map_to_a_grasp_target() {
         let hm = hm_with_block(100, 120, 8, 0.04);
         let a = Action {
@@ -807,57 +558,6 @@ mod tests {
         assert!((yaw - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
         let bad = Action { row: 224, ..a };
         assert!(grasp_target(&hm, &bad, 16, 180.0, 0.0).is_none());
-    }
-
-    #[test]
-    fn records_round_trip_and_a_torn_line_is_skipped() {
-        let dir = std::env::temp_dir().join(format!("ctl-log-{}", std::process::id()));
-        let _ = std::fs::create_dir_all(&dir);
-        let path = dir.join("t.jsonl");
-        let _ = std::fs::remove_file(&path);
-        let mut rec = TransitionRecord {
-            iteration: 3,
-            frame_id_s: 1,
-            frame_id_s_next: 2,
-            rotation_index: 1,
-            row: 2,
-            col: 3,
-            reward: 0.5,
-            predicted_q: 0.1,
-            next_max_q: 0.2,
-            epsilon: 0.5,
-            outcome: outcome::CONTACT | outcome::EXPLORED,
-            flags: vec![],
-            target: Some([0.5, 0.0, 0.02, 0.0]),
-            motion_time_s: 3.0,
-            stamp_ns: 9,
-        };
-        rec.set_flags();
-        assert_eq!(rec.flags, vec!["contact", "explored"]);
-        append_record(&path, &rec).unwrap();
-        std::fs::OpenOptions::new()
-            .append(true)
-            .open(&path)
-            .unwrap()
-            .write_all(b"{\"iteration\": 4, \"fra")
-            .unwrap();
-        let back = read_records(&path).unwrap();
-        assert_eq!(back, vec![rec.clone()]);
-        assert_eq!(back[0].to_message().action.col, 3);
-        // A Q the network could not see (NaN / −∞) is written as null and read back as NaN.
-        let _ = std::fs::remove_file(&path);
-        let mut unseen = rec.clone();
-        unseen.predicted_q = f32::NEG_INFINITY;
-        unseen.next_max_q = f32::NAN;
-        append_record(&path, &unseen).unwrap();
-        let back = read_records(&path).unwrap();
-        assert_eq!(
-            back.len(),
-            1,
-            "a record with an unseen Q must not be dropped"
-        );
-        assert!(back[0].predicted_q.is_nan() && back[0].next_max_q.is_nan());
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// A scene of one block that a grasp at its centre removes.
@@ -1049,6 +749,8 @@ mod tests {
 mod policy_tests {
     use super::*;
     use crate::servo::fake::FakeRobot;
+    use ipc_types::messages::{ProposalHeader, StageStamps};
+    use ipc_types::{yaw_to_rotation, WorkspaceBounds};
 
     /// One 5 cm block at cells (100..=124, 100..=124), 4 cm high; it never moves.
     struct OneBlock {
@@ -1149,7 +851,11 @@ mod policy_tests {
             "outside the workspace"
         );
         assert!(p[1].target.is_none());
-        assert_eq!(stats.attempts, 2);
+        assert_eq!(
+            stats.attempts, 3,
+            "the unexecutable action counts as a failed attempt"
+        );
+        assert_eq!(stats.invalid, 1);
         assert_eq!(p[2].target.unwrap()[2], 0.0, "empty table");
         assert_eq!(arm.servo.stats.protective_stops, 0);
     }
@@ -1229,5 +935,94 @@ mod policy_tests {
         assert!(p[0].frame_id_s >= 2, "{:?}", p[0]);
         assert!(p.iter().all(|r| r.outcome & outcome::PROTECTIVE_STOP == 0));
         assert_eq!(arm.servo.link.state.protective_stop, 0);
+    }
+
+    /// [`OneBlock`] whose proposal is an empty corner, with Q-maps that rank the block's
+    /// centre second; optionally the block shifts after every action (a change without
+    /// contact).
+    struct MappedBlock {
+        inner: OneBlock,
+        shift_each_frame: bool,
+    }
+
+    impl Environment for MappedBlock {
+        fn observe(&mut self) -> Result<Observation, ServoError> {
+            let mut o = self.inner.observe()?;
+            if self.shift_each_frame {
+                let k = (o.frame_id as usize % 2) * 40;
+                o.heightmap.depth.iter_mut().for_each(|d| *d = 0.0);
+                for r in (40 + k)..(70 + k) {
+                    for c in 20..50 {
+                        o.heightmap.depth[r * 224 + c] = 0.04;
+                    }
+                }
+            }
+            let n = 224 * 224;
+            let mut q = vec![0.0f32; 16 * n];
+            q[3 * 224 + 3] = 0.9; // rotation 0, (3, 3): the proposal, empty table
+            q[112 * 224 + 112] = 0.8; // rotation 0, the block's centre
+            o.qmaps = q;
+            o.proposal.q = 0.9;
+            Ok(o)
+        }
+        fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
+            self.inner.publish(rec)
+        }
+        fn reset(&mut self, s: u64) -> Result<bool, ServoError> {
+            self.inner.reset(s)
+        }
+        fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
+            Ok(true)
+        }
+    }
+
+    #[test]
+    fn a_greedy_action_that_failed_on_an_unchanged_scene_is_not_repeated() {
+        let mut config = Config::default();
+        config.controller.iterations = 3;
+        config.controller.epsilon_start = 0.0;
+        config.controller.epsilon_end = 0.0;
+        let mut arm = arm(&config);
+        let mut env = MappedBlock {
+            inner: OneBlock {
+                frame: 0,
+                published: vec![],
+            },
+            shift_each_frame: false,
+        };
+        let (mut ep, _) = Episode::new(&config).unwrap();
+        ep.run(&mut arm, &mut env).unwrap();
+        let p = &env.inner.published;
+        assert_eq!((p[0].row, p[0].col), (3, 3), "the proposal first");
+        assert_eq!(p[0].reward, 0.0);
+        assert!(p[0].outcome & outcome::SCENE_CHANGED == 0);
+        // Before the fix the same argmax came back until the failure limit ended the run.
+        assert_eq!(
+            (p[1].row, p[1].col),
+            (112, 112),
+            "then the next best elsewhere"
+        );
+        assert!((p[1].predicted_q - 0.8).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_scene_change_without_contact_earns_no_reward_but_is_flagged() {
+        let mut config = Config::default();
+        config.controller.iterations = 2;
+        let mut arm = arm(&config);
+        let mut env = MappedBlock {
+            inner: OneBlock {
+                frame: 0,
+                published: vec![],
+            },
+            shift_each_frame: true,
+        };
+        let (mut ep, _) = Episode::new(&config).unwrap();
+        ep.run(&mut arm, &mut env).unwrap();
+        let p = &env.inner.published;
+        assert!(p[0].outcome & outcome::SCENE_CHANGED != 0, "{:?}", p[0]);
+        assert!(p[0].outcome & outcome::CONTACT == 0);
+        // The paper: 0.5 only for a failed grasp that touched an object (was 0.5 here).
+        assert_eq!(p[0].reward, 0.0);
     }
 }

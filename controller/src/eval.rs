@@ -4,6 +4,11 @@
 //! `eval_max_consecutive_failures` consecutive failures. Ground truth is read before and after
 //! each run only to score it; no decision of the robot depends on it.
 //!
+//! Scoring (sim-only ground truth, named as such): completion counts the objects that were
+//! in the workspace when the run began; a place counts when one more object rests in the bin
+//! afterwards (`places_in_bin_sim_truth`), not when the gripper merely opened over it; every
+//! action is an attempt, an unexecutable one included.
+//!
 //! Results file: JSON lines, one [`RunResult`] per run, appended and flushed as each run ends.
 //! Runs already in the file (same scene path and run index) are skipped, so a restarted
 //! controller continues an evaluation instead of repeating it.
@@ -28,18 +33,24 @@ pub struct RunResult {
     /// Run index within the scene, from 0.
     pub run: u32,
     pub policy: String,
-    /// Ground truth after loading (evaluation only).
+    /// Ground truth after loading (evaluation only): every object of the scene ...
     pub objects_total: u32,
+    /// ... and those inside the workspace when the run began (completion's denominator).
+    #[serde(default)]
+    pub objects_at_start_in_workspace: u32,
     /// Ground truth at the end of the run.
     pub objects_in_bin: u32,
     pub objects_in_workspace: u32,
     pub objects_elsewhere: u32,
-    /// Grasp attempts: transitions whose action was not refused as invalid.
+    /// Grasp attempts: every action, an unexecutable (invalid) one counted as a failure.
     pub attempts: u64,
     /// Attempts judged held after the lift.
     pub grasps_held: u64,
-    /// Held objects released above the bin while still held.
+    /// Held objects released above the bin while still held (the robot's own judgement).
     pub places_ok: u64,
+    /// Sim-only: places after which ground truth shows one more object resting in the bin.
+    #[serde(default)]
+    pub places_in_bin_sim_truth: u64,
     pub transitions: u64,
     pub invalid: u64,
     pub protective_stops: u64,
@@ -129,12 +140,14 @@ pub fn run_eval<L: RobotLink, E: Environment>(
                 run,
                 policy: c.policy.name().to_string(),
                 objects_total: 0,
+                objects_at_start_in_workspace: 0,
                 objects_in_bin: 0,
                 objects_in_workspace: 0,
                 objects_elsewhere: 0,
                 attempts: 0,
                 grasps_held: 0,
                 places_ok: 0,
+                places_in_bin_sim_truth: 0,
                 transitions: 0,
                 invalid: 0,
                 protective_stops: 0,
@@ -155,10 +168,10 @@ pub fn run_eval<L: RobotLink, E: Environment>(
                 }
                 Ok(gt) => {
                     result.objects_total = gt.total;
+                    result.objects_at_start_in_workspace = gt.in_workspace;
                     // Forget the motion and failure history of the previous run.
                     arm.servo.commanded = None;
-                    episode.consecutive_failures = 0;
-                    episode.stats = Default::default();
+                    episode.start_run();
                     let t0 = sim_time_s(arm)?;
                     let stats = episode.run_until(arm, env, 0)?;
                     let t1 = sim_time_s(arm)?;
@@ -175,6 +188,7 @@ pub fn run_eval<L: RobotLink, E: Environment>(
                     result.attempts = stats.attempts;
                     result.grasps_held = stats.grasps_held;
                     result.places_ok = stats.places;
+                    result.places_in_bin_sim_truth = stats.places_in_bin_sim_truth;
                     result.transitions = stats.transitions;
                     result.invalid = stats.invalid;
                     result.protective_stops = stats.protective_stops;
@@ -225,6 +239,8 @@ mod tests {
         miss: bool,
         /// The gripper closes on an object wherever it grasps (else on nothing).
         holds: bool,
+        /// A released block never reaches the bin (it falls off on the way, unseen by the robot).
+        lose_in_transit: bool,
         published: Vec<TransitionRecord>,
         loads: Vec<String>,
     }
@@ -249,8 +265,10 @@ mod tests {
         }
     }
 
-    impl Environment for Table {
-        fn observe(&mut self) -> Result<Observation, ServoError> {
+    impl Table {
+        /// A block the robot closed on and released leaves the table (into the bin unless
+        /// `lose_in_transit`).
+        fn settle(&mut self) {
             {
                 let robot = self.robot.borrow();
                 let new = &robot.commands[self.seen_commands.min(robot.commands.len())..];
@@ -259,13 +277,21 @@ mod tests {
                     .is_some_and(|i| new[i..].iter().any(|c| c.gripper_target_width_m > 0.08));
                 if reopened && robot.object_width_m.is_some() && !self.blocks.is_empty() {
                     self.blocks.remove(0);
-                    self.in_bin += 1;
+                    if !self.lose_in_transit {
+                        self.in_bin += 1;
+                    }
                 }
                 self.seen_commands = robot.commands.len();
             }
             if self.blocks.is_empty() {
                 self.robot.borrow_mut().object_width_m = None;
             }
+        }
+    }
+
+    impl Environment for Table {
+        fn observe(&mut self) -> Result<Observation, ServoError> {
+            self.settle();
             self.frame += 1;
             let (row, col) = match (self.miss, self.blocks.first()) {
                 (false, Some(b)) => *b,
@@ -310,6 +336,7 @@ mod tests {
             self.ground_truth()
         }
         fn ground_truth(&mut self) -> Result<Result<GroundTruth, String>, ServoError> {
+            self.settle();
             Ok(Ok(GroundTruth {
                 total: self.total,
                 in_workspace: self.blocks.len() as u32,
@@ -336,6 +363,7 @@ mod tests {
             frame: 0,
             miss,
             holds,
+            lose_in_transit: false,
             published: vec![],
             loads: vec![],
         };
@@ -376,6 +404,8 @@ mod tests {
             assert_eq!(r.policy, "model");
             assert_eq!((r.objects_total, r.objects_in_bin), (2, 2), "{r:?}");
             assert_eq!((r.attempts, r.grasps_held, r.places_ok), (2, 2, 2), "{r:?}");
+            assert_eq!(r.places_in_bin_sim_truth, 2, "{r:?}");
+            assert_eq!(r.objects_at_start_in_workspace, 2);
             assert!(r.error.is_none());
             assert!(r.sim_time_s > 4.0, "two cycles of robot time: {r:?}");
         }
@@ -402,6 +432,24 @@ mod tests {
         let again = run_eval(&mut episode, &mut arm, &mut table).unwrap();
         assert!(again.is_empty());
         assert_eq!(arm.servo.stats.protective_stops, 0);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_place_counts_only_when_ground_truth_finds_the_object_in_the_bin() {
+        let (mut config, dir) = eval_config("transit");
+        config.controller.eval_scenes.truncate(1);
+        config.controller.eval_runs = 1;
+        let (mut arm, mut table) = setup(&config, false, true);
+        table.lose_in_transit = true;
+        let (mut episode, _) = Episode::new(&config).unwrap();
+        let r = run_eval(&mut episode, &mut arm, &mut table)
+            .unwrap()
+            .remove(0);
+        // The robot judged both places done (still held over the bin), but nothing is there.
+        assert_eq!(r.places_ok, 2, "{r:?}");
+        assert_eq!(r.places_in_bin_sim_truth, 0, "{r:?}");
+        assert_eq!(r.objects_in_bin, 0);
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -417,6 +417,10 @@ impl Environment for IpcEnv<'_> {
         ))
     }
 
+    fn object_truth(&mut self) -> Result<Result<Vec<ObjectTruth>, String>, ServoError> {
+        IpcEnv::object_truth(self)
+    }
+
     fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
         let request_id = monotonic_ns();
         self.robot_request

@@ -8,10 +8,12 @@ pub mod episode;
 pub mod eval;
 pub mod ipc;
 pub mod kinematics;
-pub mod oracle;
+pub mod observation;
 pub mod policy;
 pub mod primitives;
+pub mod reward;
 pub mod servo;
 pub mod trajectory;
+pub mod transition_log;
 
 pub use ipc::run;

@@ -372,13 +372,17 @@ impl<L: RobotLink> Arm<L> {
             slipped: false,
             protective_stop: false,
         };
+        let mut reached_bin = false;
         if let Some(seg) = seg {
             if self.play(&seg, |_| {})?.stopped() {
                 out.protective_stop = true;
                 return Ok(out);
             }
+            reached_bin = true;
         } else {
-            tracing::warn!("bin drop pose at ({dx:.3}, {dy:.3}) unreachable; releasing here");
+            tracing::warn!(
+                "bin drop pose at ({dx:.3}, {dy:.3}) unreachable; releasing here: a failed place"
+            );
         }
         let state = self.servo.sync()?;
         let held =
@@ -394,7 +398,8 @@ impl<L: RobotLink> Arm<L> {
             out.protective_stop = true;
             return Ok(out);
         }
-        out.placed = held;
+        // Released over the bin while still held; anywhere else is not a place.
+        out.placed = held && reached_bin;
         if self.go_home()?.stopped() {
             out.protective_stop = true;
         }
@@ -438,6 +443,23 @@ mod tests {
             config.robot.joint_acceleration_limit_rad_s2,
         );
         Arm::new(robot, &config)
+    }
+
+    #[test]
+    fn a_bin_out_of_reach_is_a_failed_place() {
+        let mut arm = arm();
+        // 3 m away: beyond the UR5's 0.85 m reach, so no drop pose can be planned.
+        arm.cfg.bin_center_m = [3.0, 0.0];
+        arm.servo.link.object_width_m = Some(0.04);
+        let out = arm.grasp(0.5, 0.05, 0.04, 0.3).unwrap();
+        assert!(
+            matches!(out, GraspOutcome::Done { held: true, .. }),
+            "{out:?}"
+        );
+        let p = arm.place(0).unwrap();
+        // Before the fix an object released over the workspace counted as placed.
+        assert!(!p.placed, "{p:?}");
+        assert!(!p.protective_stop);
     }
 
     #[test]

@@ -27,6 +27,9 @@ pub struct CheckpointMeta {
     pub use_depth: bool,
     pub rows: usize,
     pub cols: usize,
+    /// Rotated views padded to the diagonal (absent in sidecars written before padding).
+    #[serde(default)]
+    pub pad_rotations: bool,
     /// Training iterations the weights have learned from.
     pub iteration: u64,
     pub optimizer_steps: u64,
@@ -96,15 +99,18 @@ pub fn load(stem: &Path, model: &QModel, opt: &mut SgdMomentum) -> anyhow::Resul
     anyhow::ensure!(
         meta.backbone == model.backbone
             && meta.num_rotations == model.num_rotations()
-            && meta.use_depth == model.use_depth,
-        "checkpoint {} is {:?} with {} rotations (depth {}); the model is {:?} with {} (depth {})",
+            && meta.use_depth == model.use_depth
+            && meta.pad_rotations == model.rotations.is_padded(),
+        "checkpoint {} is {:?} with {} rotations (depth {}, padded views {}); the model is {:?} with {} (depth {}, padded views {}): set model.pad_rotations to match the sidecar",
         stem.display(),
         meta.backbone,
         meta.num_rotations,
         meta.use_depth,
+        meta.pad_rotations,
         model.backbone,
         model.num_rotations(),
-        model.use_depth
+        model.use_depth,
+        model.rotations.is_padded()
     );
     let (st, _) = paths(stem);
     let tensors = candle_core::safetensors::load(&st, &Device::Cpu)
@@ -142,6 +148,7 @@ pub fn meta_for(model: &QModel, iteration: u64) -> CheckpointMeta {
         use_depth: model.use_depth,
         rows: model.rotations.rows,
         cols: model.rotations.cols,
+        pad_rotations: model.rotations.is_padded(),
         iteration,
         optimizer_steps: 0,
         learning_rate: 0.0,

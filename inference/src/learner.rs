@@ -12,9 +12,14 @@
 //!
 //! # Target
 //! `y = r + γ · max Q(s′)` where `max Q(s′)` is the transition's `next_max_q` (the max of the
-//! Q-maps proposed for s′). As in VPG, the future value counts only when the action achieved
-//! something (`r > 0`): a grasp that changed nothing learns toward 0 rather than toward the
-//! value of the unchanged scene.
+//! Q-maps proposed for s′) when it arrives. As in VPG, the future value counts only when the
+//! action changed the scene (the controller's `SCENE_CHANGED` flag): a grasp that changed
+//! nothing has s′ ≈ s, and bootstrapping on it would let a touched-but-failed grasp
+//! (0.5 + 0.5·Q(s)) climb toward 1 and be repeated forever.
+//!
+//! With `learning.refresh_replay_targets`, a replayed transition's target is recomputed with
+//! the current network (`max Q(s′)` from a fresh forward pass on s′), so labels do not stay
+//! frozen at what an early, untrained network believed.
 
 use std::collections::{BTreeSet, HashMap, VecDeque};
 use std::io::Write;
@@ -78,9 +83,14 @@ fn f32_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
     Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::NAN))
 }
 
+/// Whether a transition's outcome flags say the action changed the scene.
+pub fn scene_changed(outcome_flags: u32) -> bool {
+    outcome_flags & ipc_types::messages::outcome::SCENE_CHANGED != 0
+}
+
 /// The training target of a transition (see the module docs).
-pub fn target_value(reward: f32, next_max_q: f32, gamma: f64) -> f32 {
-    let future = if reward > 0.0 && next_max_q.is_finite() {
+pub fn target_value(reward: f32, next_max_q: f32, changed: bool, gamma: f64) -> f32 {
+    let future = if changed && next_max_q.is_finite() {
         next_max_q
     } else {
         0.0
@@ -421,6 +431,12 @@ impl Learner {
         if self.memory.contains(t.iteration) {
             return Ok(Received::Duplicate);
         }
+        let label = target_value(
+            t.reward,
+            t.next_max_q,
+            scene_changed(t.outcome),
+            self.config.gamma,
+        );
         let e = ReplayEntry {
             iteration: t.iteration,
             frame_id_s: t.frame_id_s,
@@ -431,12 +447,10 @@ impl Learner {
             reward: t.reward,
             next_max_q: t.next_max_q,
             predicted_q: t.predicted_q,
-            label: target_value(t.reward, t.next_max_q, self.config.gamma),
+            label,
             outcome: t.outcome,
             epsilon: t.epsilon,
-            surprise: finite_surprise(
-                t.predicted_q - target_value(t.reward, t.next_max_q, self.config.gamma),
-            ),
+            surprise: finite_surprise(t.predicted_q - label),
         };
         if let Some(log) = &mut self.log {
             let mut line = serde_json::to_vec(&e)?;
@@ -470,9 +484,17 @@ impl Learner {
         iteration: u64,
         fresh: bool,
     ) -> anyhow::Result<Option<f32>> {
-        let Some(e) = self.memory.get_mut(iteration).cloned() else {
+        let Some(mut e) = self.memory.get_mut(iteration).cloned() else {
             return Ok(None);
         };
+        if !fresh && self.config.refresh_replay_targets {
+            if let Some(label) = self.refreshed_label(model, &e)? {
+                e.label = label;
+                if let Some(m) = self.memory.get_mut(iteration) {
+                    m.label = label;
+                }
+            }
+        }
         let Some(hm) = self.heightmap(e.frame_id_s) else {
             // Without a session only recent heightmaps are kept: replays of older ones skip.
             if fresh {
@@ -516,6 +538,25 @@ impl Learner {
         self.state.trained_updates += 1;
         self.state.last_loss = step.loss;
         Ok(Some(step.loss))
+    }
+
+    /// The target of a replayed transition with max Q(s′) from the current network; `None`
+    /// when nothing bootstraps (the scene did not change) or s′ is not available.
+    fn refreshed_label(&self, model: &QModel, e: &ReplayEntry) -> anyhow::Result<Option<f32>> {
+        if !scene_changed(e.outcome) {
+            return Ok(None);
+        }
+        let Some(next) = self.heightmap(e.frame_id_s_next) else {
+            return Ok(None);
+        };
+        let q = model.infer(next.view())?;
+        let max_q = q
+            .values
+            .iter()
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(f32::NEG_INFINITY, f32::max);
+        Ok(Some(target_value(e.reward, max_q, true, self.config.gamma)))
     }
 
     /// Trains on the oldest pending transition, then `replay_updates_per_iteration` replayed

@@ -132,12 +132,21 @@ impl QModel {
         let model = Self {
             varmap,
             net,
-            rotations: Rotations::new(
-                config.num_rotations as usize,
-                config.rotation_span_deg,
-                rows,
-                cols,
-            ),
+            rotations: if config.pad_rotations {
+                Rotations::padded(
+                    config.num_rotations as usize,
+                    config.rotation_span_deg,
+                    rows,
+                    cols,
+                )
+            } else {
+                Rotations::new(
+                    config.num_rotations as usize,
+                    config.rotation_span_deg,
+                    rows,
+                    cols,
+                )
+            },
             backbone: config.backbone,
             use_depth: config.use_depth,
         };
@@ -216,9 +225,9 @@ impl QModel {
         ]
     }
 
-    /// The rotated input batch `(len, 4, rows, cols)` for the given rotation indices.
+    /// The rotated input batch `(len, 4, view_rows, view_cols)` for the given rotations.
     pub fn rotated_batch(&self, planes: &[f32], indices: &[usize]) -> Result<Tensor> {
-        let (rows, cols) = (self.rotations.rows, self.rotations.cols);
+        let (rows, cols) = (self.rotations.view_rows, self.rotations.view_cols);
         let per = 4 * rows * cols;
         let mut data = vec![0f32; indices.len() * per];
         let fill = self.fill_values();
@@ -264,6 +273,7 @@ impl QModel {
         let batch = self.rotated_batch(&planes, &indices)?;
         let out = to_vec_f32(&self.forward(&batch, false)?)?;
         let n = hm.rows * hm.cols;
+        let v = self.rotations.view_rows * self.rotations.view_cols;
         let mut values = vec![0f32; r * n];
         let rot = &self.rotations;
         let half = r.div_ceil(2).max(1);
@@ -273,7 +283,7 @@ impl QModel {
                 s.spawn(move || {
                     for (j, dst) in chunk.chunks_mut(n).enumerate() {
                         let i = k * half + j;
-                        rot.unrotate_map(i, &out[i * n..(i + 1) * n], dst);
+                        rot.unrotate_map(i, &out[i * v..(i + 1) * v], dst);
                     }
                 });
             }

@@ -14,6 +14,14 @@
 //! * output: Q at heightmap pixel p is the rotated map sampled (bilinear) at
 //!   `c + Rot(−ψ_i)·(p − c)`. Pixels whose sample point lies outside the rotated map (the
 //!   corners that the rotated 224 × 224 view cuts off) are invalid: [`INVALID_Q`].
+//!
+//! # Padding
+//! With [`Rotations::padded`] the rotated view is larger than the heightmap (its diagonal,
+//! rounded up to a multiple of 32) and centred on it, so every heightmap pixel lies inside
+//! every rotated view: no action the arm can execute is invisible to the network, and none
+//! is executed but never trained. `c` above is then the view's centre on the output side and
+//! the heightmap's on the input side. [`Rotations::new`] keeps the unpadded layout of models
+//! trained before padding existed.
 
 use ipc_types::conventions::rotation_to_yaw;
 
@@ -29,36 +37,82 @@ type Taps = Option<[(usize, f32); 4]>;
 pub struct Rotations {
     pub num_rotations: usize,
     pub span_deg: f64,
+    /// Heightmap size.
     pub rows: usize,
     pub cols: usize,
+    /// Rotated view size (the network's input and output); the heightmap's without padding.
+    pub view_rows: usize,
+    pub view_cols: usize,
     /// Per rotation, per rotated pixel: where it samples the heightmap.
     forward: Vec<Vec<Taps>>,
     /// Per rotation, per heightmap pixel: where it samples the rotated map (None: invalid).
     backward: Vec<Vec<Taps>>,
 }
 
-/// Where image point (col, row) lands after rotating by `yaw` about the image centre.
-fn rotate_about_centre(rows: usize, cols: usize, r: f64, c: f64, yaw: f64) -> (f64, f64) {
-    let (cr, cc) = ((rows as f64 - 1.0) / 2.0, (cols as f64 - 1.0) / 2.0);
+/// The centre (row, col) of a `rows × cols` grid.
+fn centre(rows: usize, cols: usize) -> (f64, f64) {
+    ((rows as f64 - 1.0) / 2.0, (cols as f64 - 1.0) / 2.0)
+}
+
+/// Where point (row, col) of a grid centred at `from` lands in a grid centred at `to` after
+/// rotating by `yaw` about the centres.
+fn rotate_between(from: (f64, f64), to: (f64, f64), r: f64, c: f64, yaw: f64) -> (f64, f64) {
     let (s, co) = yaw.sin_cos();
-    let (dx, dy) = (c - cc, r - cr);
-    (cr + s * dx + co * dy, cc + co * dx - s * dy)
+    let (dx, dy) = (c - from.1, r - from.0);
+    (to.0 + s * dx + co * dy, to.1 + co * dx - s * dy)
+}
+
+/// Where image point (col, row) lands after rotating by `yaw` about the image centre.
+#[cfg(test)]
+fn rotate_about_centre(rows: usize, cols: usize, r: f64, c: f64, yaw: f64) -> (f64, f64) {
+    let c0 = centre(rows, cols);
+    rotate_between(c0, c0, r, c, yaw)
+}
+
+/// The padded view side for a heightmap: its diagonal, rounded up to a multiple of 32 (the
+/// coarsest backbone stride), so every rotation sees every pixel.
+pub fn padded_view_side(rows: usize, cols: usize) -> usize {
+    let diag = ((rows * rows + cols * cols) as f64).sqrt().ceil() as usize;
+    diag.div_ceil(32) * 32
 }
 
 impl Rotations {
+    /// Rotated views the size of the heightmap (corners cut off; the pre-padding layout).
     pub fn new(num_rotations: usize, span_deg: f64, rows: usize, cols: usize) -> Self {
+        Self::with_view(num_rotations, span_deg, rows, cols, rows, cols)
+    }
+
+    /// Rotated views padded to [`padded_view_side`]: every pixel valid for every rotation.
+    pub fn padded(num_rotations: usize, span_deg: f64, rows: usize, cols: usize) -> Self {
+        let side = padded_view_side(rows, cols);
+        Self::with_view(num_rotations, span_deg, rows, cols, side, side)
+    }
+
+    pub fn with_view(
+        num_rotations: usize,
+        span_deg: f64,
+        rows: usize,
+        cols: usize,
+        view_rows: usize,
+        view_cols: usize,
+    ) -> Self {
+        let (hm_c, view_c) = (centre(rows, cols), centre(view_rows, view_cols));
         let mut forward = Vec::with_capacity(num_rotations);
         let mut backward = Vec::with_capacity(num_rotations);
         for i in 0..num_rotations {
             let yaw = rotation_to_yaw(i, num_rotations, span_deg);
-            let mut f = Vec::with_capacity(rows * cols);
+            let mut f = Vec::with_capacity(view_rows * view_cols);
+            for r in 0..view_rows {
+                for c in 0..view_cols {
+                    let (sr, sc) = rotate_between(view_c, hm_c, r as f64, c as f64, yaw);
+                    f.push(bilinear_taps(rows, cols, sr, sc));
+                }
+            }
             let mut b = Vec::with_capacity(rows * cols);
             for r in 0..rows {
                 for c in 0..cols {
-                    let (sr, sc) = rotate_about_centre(rows, cols, r as f64, c as f64, yaw);
-                    f.push(bilinear_taps(rows, cols, sr, sc));
-                    let (br, bc) = rotate_about_centre(rows, cols, r as f64, c as f64, -yaw);
-                    b.push(bilinear_taps(rows, cols, br, bc));
+                    let (br, bc) = rotate_between(hm_c, view_c, r as f64, c as f64, -yaw);
+                    b.push(bilinear_taps(view_rows, view_cols, br, bc));
                 }
             }
             forward.push(f);
@@ -69,9 +123,16 @@ impl Rotations {
             span_deg,
             rows,
             cols,
+            view_rows,
+            view_cols,
             forward,
             backward,
         }
+    }
+
+    /// Whether the views are larger than the heightmap.
+    pub fn is_padded(&self) -> bool {
+        (self.view_rows, self.view_cols) != (self.rows, self.cols)
     }
 
     pub fn yaw(&self, i: usize) -> f64 {
@@ -86,7 +147,8 @@ impl Rotations {
     }
 
     /// Rotates `channels` planes of `rows · cols` (channel-major) into rotation `i`, writing
-    /// into `out` (same size). Points outside the heightmap read `fill[channel]`.
+    /// `channels` planes of `view_rows · view_cols` into `out`. Points outside the heightmap
+    /// read `fill[channel]`.
     pub fn rotate_input(
         &self,
         i: usize,
@@ -96,9 +158,10 @@ impl Rotations {
         out: &mut [f32],
     ) {
         let n = self.rows * self.cols;
+        let v = self.view_rows * self.view_cols;
         for ch in 0..channels {
             let src = &planes[ch * n..(ch + 1) * n];
-            let dst = &mut out[ch * n..(ch + 1) * n];
+            let dst = &mut out[ch * v..(ch + 1) * v];
             for (d, taps) in dst.iter_mut().zip(&self.forward[i]) {
                 *d = match taps {
                     Some(t) => t.iter().map(|&(k, w)| w * src[k]).sum(),
@@ -108,7 +171,8 @@ impl Rotations {
         }
     }
 
-    /// Maps a rotated Q-map of rotation `i` back to the heightmap frame; invalid → [`INVALID_Q`].
+    /// Maps a rotated Q-map (`view_rows · view_cols`) of rotation `i` back to the heightmap
+    /// frame; invalid → [`INVALID_Q`].
     pub fn unrotate_map(&self, i: usize, rotated: &[f32], out: &mut [f32]) {
         for (d, taps) in out.iter_mut().zip(&self.backward[i]) {
             *d = match taps {
@@ -118,7 +182,8 @@ impl Rotations {
         }
     }
 
-    /// The bilinear taps into rotated map `i` for heightmap pixel (row, col); `None` if invalid.
+    /// The bilinear taps into rotated map `i` (indices into its `view_rows · view_cols`) for
+    /// heightmap pixel (row, col); `None` if invalid.
     pub fn taps_for_pixel(&self, i: usize, row: usize, col: usize) -> Option<[(usize, f32); 4]> {
         self.backward[i][row * self.cols + col]
     }
@@ -223,6 +288,48 @@ mod tests {
                 assert_ne!(moved, r * cols + c);
             }
         }
+    }
+
+    #[test]
+    fn padded_views_see_every_pixel_and_round_trip_within_one_cell() {
+        assert_eq!(padded_view_side(224, 224), 320);
+        let rot = Rotations::padded(16, 180.0, 224, 224);
+        assert!(rot.is_padded() && !Rotations::new(16, 180.0, 224, 224).is_padded());
+        for i in 0..16 {
+            for &(r, c) in &[(0, 0), (0, 223), (223, 0), (223, 223), (112, 5)] {
+                assert!(rot.is_valid(i, r, c), "rotation {i} pixel ({r},{c})");
+            }
+        }
+        let (rows, cols) = (224, 224);
+        let v = rot.view_rows * rot.view_cols;
+        for &(r, c) in &[(2usize, 2usize), (221, 221), (3, 200)] {
+            let mut img = vec![0f32; rows * cols];
+            img[r * cols + c] = 1.0;
+            let mut rotated = vec![0f32; v];
+            rot.rotate_input(5, &img, 1, &[0.0], &mut rotated);
+            let s: f32 = rotated.iter().sum();
+            assert!(s > 0.5, "pixel ({r},{c}) near a corner is in the view: {s}");
+            let mut back = vec![0f32; rows * cols];
+            rot.unrotate_map(5, &rotated, &mut back);
+            let best = back
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.total_cmp(b.1))
+                .unwrap()
+                .0;
+            let (br, bc) = (best / cols, best % cols);
+            assert!(
+                br.abs_diff(r) <= 1 && bc.abs_diff(c) <= 1,
+                "({r},{c}) → ({br},{bc})"
+            );
+        }
+        // Rotation 0 of a padded view is the heightmap shifted into the view's centre.
+        let mut img = vec![0f32; rows * cols];
+        img[10 * cols + 20] = 1.0;
+        let mut rotated = vec![0f32; v];
+        rot.rotate_input(0, &img, 1, &[0.0], &mut rotated);
+        let off = (rot.view_rows - rows) / 2;
+        assert!((rotated[(10 + off) * rot.view_cols + 20 + off] - 1.0).abs() < 1e-5);
     }
 
     #[test]

@@ -93,11 +93,87 @@ fn replay_returns_the_ranked_entry_itself_not_its_neighbour() {
 }
 
 #[test]
-fn target_counts_the_future_only_after_progress() {
-    assert_eq!(target_value(1.0, 0.8, 0.5), 1.4);
-    assert_eq!(target_value(0.5, 0.8, 0.5), 0.9);
-    assert_eq!(target_value(0.0, 0.8, 0.5), 0.0);
-    assert_eq!(target_value(1.0, f32::NAN, 0.5), 1.0);
+fn target_counts_the_future_only_when_the_scene_changed() {
+    assert_eq!(target_value(1.0, 0.8, true, 0.5), 1.4);
+    assert_eq!(target_value(0.5, 0.8, true, 0.5), 0.9);
+    // A grasp that touched an object, held nothing and changed nothing: s′ ≈ s, so no
+    // bootstrap (before the fix this was 0.9 and climbed toward 1 with Q(s)).
+    assert_eq!(target_value(0.5, 0.8, false, 0.5), 0.5);
+    assert_eq!(target_value(0.0, 0.8, false, 0.5), 0.0);
+    // A push-like miss that moved something without contact still sees the future.
+    assert_eq!(target_value(0.0, 0.8, true, 0.5), 0.4);
+    assert_eq!(target_value(1.0, f32::NAN, true, 0.5), 1.0);
+}
+
+#[test]
+fn a_received_transition_bootstraps_only_on_its_scene_changed_flag() {
+    let model = QModel::new(&ModelConfig::default(), 40, 40).unwrap();
+    let mut l = Learner::open(&LearningConfig::default(), &model, serde_json::Value::Null).unwrap();
+    let touched = transition(0, 100, 0.5); // CONTACT, no SCENE_CHANGED
+    let mut moved = transition(1, 101, 0.5);
+    moved.outcome |= outcome::SCENE_CHANGED;
+    l.receive(&touched).unwrap();
+    l.receive(&moved).unwrap();
+    assert_eq!(l.memory.entries[0].label, 0.5);
+    assert_eq!(l.memory.entries[1].label, 0.5 + 0.5 * 0.4);
+}
+
+#[test]
+fn replayed_targets_are_recomputed_with_the_current_network() {
+    let model = QModel::new(&ModelConfig::default(), 40, 40).unwrap();
+    let cfg = LearningConfig {
+        replay_updates_per_iteration: 1,
+        ..Default::default()
+    };
+    let mut l = Learner::open(&cfg, &model, serde_json::Value::Null).unwrap();
+    for f in 0..3 {
+        l.observe_heightmap(100 + f, heightmap(f)).unwrap();
+    }
+    // Iteration 0 placed an object (changed the scene) and arrived with a stale max Q(s′).
+    let mut placed = transition(0, 100, 1.0);
+    placed.outcome |= outcome::SCENE_CHANGED | outcome::PLACED;
+    placed.next_max_q = 7.0;
+    l.receive(&placed).unwrap();
+    assert_eq!(l.memory.entries[0].label, 1.0 + 0.5 * 7.0);
+    l.train_next(&model).unwrap();
+    // What the current network says max Q(s′) is (BatchNorm statistics move with every
+    // training step, so this is read right before the replay that uses it).
+    let now = model.infer(heightmap(1).view()).unwrap();
+    let max_q = now
+        .values
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(f32::NEG_INFINITY, f32::max);
+    // Iteration 1 cannot be trained (its action is out of range: nothing moves), then it
+    // replays iteration 0, the only other entry.
+    let mut wild = transition(1, 101, 0.0);
+    wild.action.rotation_index = 99;
+    l.receive(&wild).unwrap();
+    l.train_next(&model).unwrap();
+    let label = l.memory.entries[0].label;
+    assert!(
+        (label - (1.0 + 0.5 * max_q)).abs() < 1e-4,
+        "label {label} vs 1 + 0.5 · {max_q} from the network (stale: 4.5)"
+    );
+    // With the knob off the label stays frozen.
+    let mut frozen = Learner::open(
+        &LearningConfig {
+            refresh_replay_targets: false,
+            ..cfg
+        },
+        &model,
+        serde_json::Value::Null,
+    )
+    .unwrap();
+    for f in 0..3 {
+        frozen.observe_heightmap(100 + f, heightmap(f)).unwrap();
+    }
+    frozen.receive(&placed).unwrap();
+    frozen.train_next(&model).unwrap();
+    frozen.receive(&transition(1, 101, 0.0)).unwrap();
+    frozen.train_next(&model).unwrap();
+    assert_eq!(frozen.memory.entries[0].label, 4.5);
 }
 
 #[test]
@@ -237,8 +313,30 @@ fn session_persists_acks_watermark_ignores_duplicates_and_resumes() {
 }
 
 #[test]
-fn an_action_outside_the_view_or_range_is_kept_but_not_trained() {
+fn with_padded_views_a_corner_action_is_trained() {
     let model = QModel::new(&ModelConfig::default(), 40, 40).unwrap();
+    let mut l = Learner::open(&LearningConfig::default(), &model, serde_json::Value::Null).unwrap();
+    l.observe_heightmap(100, heightmap(0)).unwrap();
+    let mut corner = transition(0, 100, 0.0);
+    corner.action = Action {
+        rotation_index: 4,
+        row: 0,
+        col: 0,
+        _pad: 0,
+    };
+    l.receive(&corner).unwrap();
+    assert_eq!(l.train_next(&model).unwrap(), Some(0));
+    assert_eq!(l.ack().trained_updates, 1);
+}
+
+#[test]
+fn an_action_outside_the_view_or_range_is_kept_but_not_trained() {
+    // The unpadded layout of older models cuts the corners off oblique rotations.
+    let unpadded = ModelConfig {
+        pad_rotations: false,
+        ..ModelConfig::default()
+    };
+    let model = QModel::new(&unpadded, 40, 40).unwrap();
     let mut l = Learner::open(&LearningConfig::default(), &model, serde_json::Value::Null).unwrap();
     l.observe_heightmap(100, heightmap(0)).unwrap();
     let mut corner = transition(0, 100, 0.0);

@@ -284,6 +284,9 @@ pub struct ModelConfig {
     pub pretrained_weights: String,
     /// Seed of the weight initialisation.
     pub seed: u64,
+    /// Pad each rotated view to the heightmap's diagonal so every rotation sees every pixel
+    /// (false: the unpadded layout of models trained before padding; corners unseen).
+    pub pad_rotations: bool,
 }
 
 impl Default for ModelConfig {
@@ -296,6 +299,7 @@ impl Default for ModelConfig {
             use_depth: true,
             pretrained_weights: String::new(),
             seed: 7,
+            pad_rotations: true,
         }
     }
 }
@@ -315,6 +319,11 @@ pub struct LearningConfig {
     pub replay_updates_per_iteration: u32,
     /// Power-law exponent of the surprise-biased replay sampling.
     pub replay_bias_exponent: f64,
+    /// Recompute a replayed transition's target with the current network (one 16-rotation
+    /// forward pass on s′ per replay of a scene-changing transition) instead of the label
+    /// frozen at arrival. Off by default: it took a training iteration from 0.39 s to 1.25 s
+    /// on the 2-core machine (README).
+    pub refresh_replay_targets: bool,
     /// Write a numbered checkpoint every this many iterations (the latest is written every iteration).
     pub checkpoint_every: u32,
     /// Session directory the learner persists into (empty: none).
@@ -331,6 +340,7 @@ impl Default for LearningConfig {
             weight_decay: 2e-5,
             replay_updates_per_iteration: 1,
             replay_bias_exponent: 2.0,
+            refresh_replay_targets: false,
             checkpoint_every: 100,
             session_dir: String::new(),
         }
@@ -431,6 +441,8 @@ pub enum ControllerPolicy {
     Heuristic,
     /// `scripted_actions`, in order (tests, demos).
     Scripted,
+    /// Sim-only ceiling, NOT deployable: plans from the simulator's ground-truth object poses.
+    Oracle,
 }
 
 impl ControllerPolicy {
@@ -440,6 +452,7 @@ impl ControllerPolicy {
             ControllerPolicy::Random => "random",
             ControllerPolicy::Heuristic => "heuristic",
             ControllerPolicy::Scripted => "scripted",
+            ControllerPolicy::Oracle => "oracle",
         }
     }
 }
@@ -452,11 +465,12 @@ impl std::str::FromStr for ControllerPolicy {
             ControllerPolicy::Random,
             ControllerPolicy::Heuristic,
             ControllerPolicy::Scripted,
+            ControllerPolicy::Oracle,
         ]
         .into_iter()
         .find(|p| p.name() == s)
         .ok_or_else(|| {
-            format!("unknown policy {s:?}: expected model, random, heuristic or scripted")
+            format!("unknown policy {s:?}: expected model, random, heuristic, scripted or oracle")
         })
     }
 }

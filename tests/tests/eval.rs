@@ -1,5 +1,6 @@
-//! `qpick eval --json` on a two-object scene file: the paper's three rates per scene and
-//! overall, fractions in [0, 1], through the real processes.
+//! `qpick eval --json` on a two-object scene file: the paper's rates per scene, per class
+//! and overall, fractions in [0, 1] (or null where nothing was there to rate), through the
+//! real processes.
 
 use qpick_system_tests::{qpick, scratch_dir, unique_prefix, workspace_root};
 
@@ -17,13 +18,16 @@ orientation = [0.0, 0.0, 1.1]
 "#;
 
 fn check_rates(v: &serde_json::Value) {
-    for key in [
-        "grasp_success_rate",
-        "place_success_rate",
-        "completion_rate",
-    ] {
-        let x = v[key].as_f64().unwrap_or_else(|| panic!("no {key} in {v}"));
+    for key in ["grasp_success", "completion", "cleared"] {
+        let x = v[key]["value"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("no {key} in {v}"));
         assert!((0.0..=1.0).contains(&x), "{key} = {x}");
+    }
+    // No held grasp: no place rate (null) rather than 0 %.
+    match v["place_success"]["value"].as_f64() {
+        Some(x) => assert!((0.0..=1.0).contains(&x), "place_success = {x}"),
+        None => assert!(v["place_success"].is_null(), "{v}"),
     }
 }
 
@@ -53,10 +57,23 @@ fn eval_json_reports_the_three_rates_per_scene_and_overall() {
     let v = eval_json(&["--policy", "heuristic"]);
     let scenes = v["scenes"].as_array().unwrap();
     assert_eq!(scenes.len(), 1);
-    assert_eq!(scenes[0]["scene"], "two-objects");
+    assert_eq!(scenes[0]["name"], "two-objects");
     check_rates(&scenes[0]);
     check_rates(&v["overall"]);
+    assert_eq!(v["classes"][0]["name"], "two");
     assert!(scenes[0]["attempts"].as_u64().unwrap() > 0);
+    assert_eq!(scenes[0]["objects_at_start"].as_u64(), Some(2));
+}
+
+#[test]
+fn the_oracle_reads_ground_truth_and_clears_two_separate_blocks() {
+    let v = eval_json(&["--policy", "oracle"]);
+    assert_eq!(v["policy"], "oracle");
+    let s = &v["scenes"][0];
+    check_rates(s);
+    // A cube and a brick lying apart: the ground-truth planner picks both into the bin.
+    assert_eq!(s["objects_in_bin"].as_u64(), Some(2), "{s}");
+    assert_eq!(s["placed_in_bin"].as_u64(), Some(2), "{s}");
 }
 
 #[test]

@@ -138,8 +138,15 @@ pub enum Cmd {
     },
     /// Plot a training session: grasp success over iterations (PNG in <session>/plots).
     Plot {
+        /// A training session (its curve and Q-map overlay into SESSION/plots/).
+        #[arg(long, required_unless_present = "training_log")]
+        session: Option<PathBuf>,
+        /// A training log (`training.csv`, e.g. models/qpick-light.training.csv): print its
+        /// figures and write its curve beside it.
+        #[arg(long, conflicts_with = "session")]
+        training_log: Option<PathBuf>,
         #[arg(long)]
-        session: PathBuf,
+        json: bool,
     },
     /// Simulator tools: snapshots and scene suites.
     Sim {
@@ -156,7 +163,7 @@ pub enum Cmd {
         suite: String,
         #[arg(long, default_value_t = 5)]
         runs: u32,
-        /// model | random | heuristic
+        /// model | random | heuristic | oracle (sim-only ceiling: reads ground truth)
         #[arg(long, default_value = "model")]
         policy: String,
         #[arg(long)]
@@ -217,12 +224,23 @@ pub enum SimCmd {
         #[arg(long, default_value = "configs/sim.toml")]
         config: PathBuf,
     },
-    /// Generate the paper's evaluation suite (3 sparse, 3 medium, 3 dense scene files).
+    /// Generate an evaluation suite: `--per-class` scene files per density (sparse, medium,
+    /// dense), settled in the simulator.
     GenerateSuite {
-        #[arg(long, default_value = "scenes/paper")]
-        out: PathBuf,
-        #[arg(long, default_value_t = crate::scenes::EVAL_SEED_BASE)]
-        seed_base: u64,
+        /// paper (scenes/paper, 3 per class) | flat (blocks lying flat at random yaw; dense a
+        /// training-style pile of 20) | tilted (the same, dropped at random roll, pitch, yaw)
+        #[arg(long, default_value = "paper")]
+        kind: String,
+        /// Output directory (default scenes/<kind>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// First seed (default: paper 9000000, flat 9100000, tilted 9200000; training resets
+        /// use controller.seed + iteration, far below).
+        #[arg(long)]
+        seed_base: Option<u64>,
+        /// Scenes per density (default: paper 3, flat and tilted 5).
+        #[arg(long)]
+        per_class: Option<u32>,
         #[arg(long, default_value = "configs/sim.toml")]
         config: PathBuf,
     },
@@ -394,7 +412,20 @@ pub fn run(cli: Cli) -> Result<()> {
             pretrained,
             progress: !quiet,
         }),
-        Cmd::Plot { session } => {
+        Cmd::Plot {
+            session,
+            training_log,
+            json,
+        } => {
+            if let Some(log) = training_log {
+                let (figures, png) = crate::plot::plot_training_log(&log)?;
+                emit(json, &figures, crate::training_log::format_figures)?;
+                if !json {
+                    println!("wrote {}", png.display());
+                }
+                return Ok(());
+            }
+            let session = session.context("--session or --training-log")?;
             for p in crate::plot::plot_session(&session)? {
                 println!("wrote {}", p.display());
             }
@@ -411,14 +442,36 @@ pub fn run(cli: Cli) -> Result<()> {
         Cmd::Sim {
             sim:
                 SimCmd::GenerateSuite {
+                    kind,
                     out,
                     seed_base,
+                    per_class,
                     config,
                 },
         } => {
+            use crate::scenes::SuiteKind;
+            let kind = SuiteKind::from_name(&kind).with_context(|| {
+                format!(
+                    "--kind {kind:?}: expected one of {}",
+                    SuiteKind::ALL.map(|k| k.name()).join(", ")
+                )
+            })?;
+            let out = out.unwrap_or_else(|| PathBuf::from(format!("scenes/{}", kind.name())));
+            let seed_base = seed_base.unwrap_or(kind.default_seed_base());
+            let per_class = per_class.unwrap_or(kind.default_per_class());
+            let mut command = format!(
+                "qpick sim generate-suite --kind {} --out {} --seed-base {seed_base} --per-class {per_class}",
+                kind.name(),
+                out.display()
+            );
+            if config != Path::new("configs/sim.toml") {
+                command.push_str(&format!(" --config {}", config.display()));
+            }
             let cfg = load_config(&config, None)?;
-            for p in crate::scenes::generate_paper_suite(&cfg, &out, seed_base)? {
-                println!("wrote {}", p.display());
+            for (path, scene) in
+                crate::scenes::generate_suite(&cfg, kind, &out, seed_base, per_class, &command)?
+            {
+                println!("wrote {} ({} objects)", path.display(), scene.objects.len());
             }
             Ok(())
         }

@@ -1,37 +1,36 @@
-//! `qpick plot --session runs/NAME`: the training curve (grasp success over the last 200
-//! attempts, scaled by i/200 before attempt 200, as the paper's Fig. 3) as a PNG.
+//! `qpick plot --session runs/NAME` or `qpick plot --training-log F`: the training curve
+//! (grasp success over the last 200 attempts, scaled by i/200 before attempt 200, as the
+//! paper's Fig. 3) as a PNG, and the training figures computed from the log.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use controller::episode::read_records;
+use controller::transition_log::{read_training_csv, TrainingRow};
 use plotters::prelude::*;
 
-use crate::train::Rolling;
+use crate::training_log::{figures, success_curve, CurvePoint, TrainingFigures};
 
-/// One point of the curve per transition.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CurvePoint {
-    pub iteration: u64,
-    pub success: f64,
-    pub greedy_success: Option<f64>,
+/// The training rows of a session (from its transitions log, as `training.csv` holds them).
+fn session_rows(transitions: &Path) -> Result<Vec<TrainingRow>> {
+    let records = read_records(transitions)?;
+    let mut rows: Vec<TrainingRow> = records.iter().map(TrainingRow::from_record).collect();
+    rows.sort_by_key(|r| r.iteration);
+    rows.dedup_by_key(|r| r.iteration);
+    Ok(rows)
 }
 
-/// The rolling curves of a transitions log.
-pub fn success_curve(transitions: &Path) -> Result<Vec<CurvePoint>> {
-    let records = read_records(transitions)?;
-    let mut rolling = Rolling::new(200);
-    Ok(records
-        .iter()
-        .map(|r| {
-            rolling.push(r);
-            CurvePoint {
-                iteration: r.iteration,
-                success: rolling.success(),
-                greedy_success: rolling.greedy_rate(),
-            }
-        })
-        .collect())
+/// `--training-log F`: the figures of a training log and its curve, written beside it as
+/// `F` with the extension `.png`.
+pub fn plot_training_log(log: &Path) -> Result<(TrainingFigures, PathBuf)> {
+    let rows = read_training_csv(log)?;
+    if rows.is_empty() {
+        bail!("{}: the training log holds no rows", log.display());
+    }
+    let path = log.with_extension("png");
+    draw_curve(&success_curve(&rows), &path)
+        .map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", path.display()))?;
+    Ok((figures(&rows), path))
 }
 
 const FONT_PATHS: [&str; 3] = [
@@ -62,7 +61,7 @@ pub fn plot_session(session: &Path) -> Result<Vec<PathBuf>> {
             session.display()
         );
     }
-    let curve = success_curve(&transitions)?;
+    let curve = success_curve(&session_rows(&transitions)?);
     if curve.is_empty() {
         bail!(
             "{}: the session holds no transitions yet",
@@ -122,6 +121,7 @@ pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<()>
         num_rotations: meta.num_rotations as u32,
         rotation_span_deg: meta.rotation_span_deg,
         use_depth: meta.use_depth,
+        pad_rotations: meta.pad_rotations,
         ..Default::default()
     };
     let model = inference::QModel::new(&model_config, meta.rows, meta.cols)?;

@@ -6,6 +6,8 @@
 //! * `transitions.jsonl` — the controller's append-only log, flushed before each publish;
 //! * `learner/`, `heightmaps/`, `checkpoints/` — the learner's (see `inference::learner`);
 //! * `metrics.csv` — one row per transition with rolling success rates and the loss;
+//! * `training.csv` — the training log that ships beside a model
+//!   (`iteration,epsilon,explored,attempted,held,placed,reward`), written at the end of a run;
 //! * `logs/` — each process's log.
 
 use std::io::{BufRead, BufReader, Seek, SeekFrom, Write};
@@ -20,6 +22,7 @@ use ipc_types::config::{Backbone, Config, ControllerMode};
 use ipc_types::messages::{outcome, ProcessKind};
 
 use crate::supervisor::{self, SupervisorOptions};
+use crate::training_log::Rolling;
 
 #[derive(Debug, Clone)]
 pub struct TrainOptions {
@@ -43,6 +46,7 @@ pub struct SessionPaths {
     pub run_config: PathBuf,
     pub transitions: PathBuf,
     pub metrics: PathBuf,
+    pub training_csv: PathBuf,
     pub logs: PathBuf,
 }
 
@@ -58,6 +62,7 @@ impl SessionPaths {
             run_config: dir.join(".run-config.toml"),
             transitions: dir.join("transitions.jsonl"),
             metrics: dir.join("metrics.csv"),
+            training_csv: dir.join("training.csv"),
             logs: dir.join("logs"),
             dir,
         })
@@ -193,69 +198,18 @@ pub fn train(opts: &TrainOptions) -> Result<()> {
     let summary = monitor
         .join()
         .map_err(|_| anyhow::anyhow!("progress monitor panicked"))??;
+    // The training log that ships beside a model (one row per iteration), rewritten whole
+    // from the transitions log so that a resumed session's file is complete.
+    let records = controller::episode::read_records(&paths.transitions)?;
+    std::fs::write(
+        &paths.training_csv,
+        controller::transition_log::training_csv(&records),
+    )
+    .with_context(|| format!("cannot write {}", paths.training_csv.display()))?;
     result?;
     println!("{summary}");
+    println!("training log: {}", paths.training_csv.display());
     Ok(())
-}
-
-/// Rolling grasp statistics over the last `window` attempts.
-#[derive(Debug, Clone, Default)]
-pub struct Rolling {
-    window: usize,
-    all: std::collections::VecDeque<bool>,
-    greedy: std::collections::VecDeque<bool>,
-}
-
-impl Rolling {
-    pub fn new(window: usize) -> Rolling {
-        Rolling {
-            window,
-            ..Default::default()
-        }
-    }
-
-    /// Counts one transition; invalid actions (nothing moved) are not grasp attempts.
-    pub fn push(&mut self, rec: &TransitionRecord) {
-        if rec.outcome & outcome::INVALID != 0 {
-            return;
-        }
-        let held = rec.outcome & outcome::HELD != 0;
-        push_window(&mut self.all, held, self.window);
-        if rec.outcome & outcome::EXPLORED == 0 {
-            push_window(&mut self.greedy, held, self.window);
-        }
-    }
-
-    /// Success over the window; before the window is full, scaled by n/window as the paper's
-    /// Fig. 3 does (so early luck does not read as a high rate).
-    pub fn success(&self) -> f64 {
-        scaled_rate(&self.all, self.window)
-    }
-
-    pub fn greedy_success(&self) -> f64 {
-        scaled_rate(&self.greedy, self.window)
-    }
-
-    /// Plain success rate of the greedy attempts in the window (not scaled).
-    pub fn greedy_rate(&self) -> Option<f64> {
-        (!self.greedy.is_empty())
-            .then(|| self.greedy.iter().filter(|h| **h).count() as f64 / self.greedy.len() as f64)
-    }
-
-    pub fn attempts(&self) -> usize {
-        self.all.len()
-    }
-}
-
-fn push_window(q: &mut std::collections::VecDeque<bool>, v: bool, window: usize) {
-    if q.len() == window {
-        q.pop_front();
-    }
-    q.push_back(v);
-}
-
-fn scaled_rate(q: &std::collections::VecDeque<bool>, window: usize) -> f64 {
-    q.iter().filter(|h| **h).count() as f64 / window.max(1) as f64
 }
 
 fn last_loss(checkpoint_json: &Path) -> Option<f64> {
@@ -323,7 +277,7 @@ fn monitor(
                 let Ok(rec) = serde_json::from_str::<TransitionRecord>(full.trim()) else {
                     continue;
                 };
-                rolling.push(&rec);
+                rolling.push(&controller::transition_log::TrainingRow::from_record(&rec));
                 count += 1;
                 last_epsilon = rec.epsilon;
                 if count > rows_written {
@@ -380,42 +334,6 @@ fn monitor(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn rec(outcome_bits: u32) -> TransitionRecord {
-        TransitionRecord {
-            iteration: 0,
-            frame_id_s: 0,
-            frame_id_s_next: 0,
-            rotation_index: 0,
-            row: 0,
-            col: 0,
-            reward: 0.0,
-            predicted_q: 0.0,
-            next_max_q: 0.0,
-            epsilon: 0.0,
-            outcome: outcome_bits,
-            flags: vec![],
-            target: None,
-            motion_time_s: 0.0,
-            stamp_ns: 0,
-        }
-    }
-
-    #[test]
-    fn rolling_success_is_scaled_before_the_window_fills() {
-        let mut r = Rolling::new(4);
-        r.push(&rec(outcome::HELD));
-        assert_eq!(r.success(), 0.25, "1 of 1 scaled by 1/4");
-        r.push(&rec(outcome::INVALID));
-        assert_eq!(r.attempts(), 1, "invalid actions are not attempts");
-        for _ in 0..3 {
-            r.push(&rec(outcome::EXPLORED));
-        }
-        assert_eq!(r.success(), 0.25);
-        r.push(&rec(outcome::HELD | outcome::PLACED));
-        assert_eq!(r.success(), 0.25, "the oldest success left the window");
-        assert_eq!(r.greedy_rate(), Some(1.0));
-    }
 
     #[test]
     fn session_prefix_is_a_valid_prefix() {

@@ -1,12 +1,10 @@
-//! Baseline policies beside the learned one: a uniformly random action and a fixed
-//! geometric heuristic. Both see only the depth heightmap, as the model does.
-
-use rand::Rng;
+//! The geometric heuristic baseline: it sees only the depth heightmap, as the model does.
 
 use ipc_types::messages::Action;
 use ipc_types::yaw_to_rotation;
 
-use crate::episode::Heightmap;
+use super::{is_excluded, Context, Decision, Policy};
+use crate::observation::Heightmap;
 
 /// Cells above this height (m) belong to an object blob.
 pub const BLOB_HEIGHT_M: f32 = 0.01;
@@ -20,13 +18,6 @@ fn action(rotation_index: u32, row: usize, col: usize) -> Action {
         col: col as u32,
         _pad: 0,
     }
-}
-
-/// A uniformly random cell of the heightmap (every cell lies in the workspace) and rotation.
-pub fn random_action(hm: &Heightmap, num_rotations: u32, rng: &mut impl Rng) -> Action {
-    let row = rng.random_range(0..hm.rows.max(1));
-    let col = rng.random_range(0..hm.cols.max(1));
-    action(rng.random_range(0..num_rotations.max(1)), row, col)
 }
 
 /// One connected blob of cells above [`BLOB_HEIGHT_M`] (8-connected).
@@ -113,14 +104,28 @@ pub struct HeuristicGrasp {
 /// The fixed baseline (not tuned against the model): the highest point of the largest
 /// 8-connected blob of cells above 1 cm, with the fingers closing across the blob's minor
 /// principal axis. A flat top has many equally high cells: among the cells within
-/// [`TOP_TOLERANCE_M`] of the highest, the one nearest their centroid is taken. `None` when no
-/// cell stands above 1 cm.
+/// [`TOP_TOLERANCE_M`] of the highest, the one nearest their centroid is taken. A blob whose
+/// grasp is in `excluded` (it just failed on this unchanged scene) gives way to the next
+/// largest. `None` when no cell stands above 1 cm or every blob's grasp is excluded.
 pub fn heuristic_action(
     hm: &Heightmap,
     num_rotations: u32,
     span_deg: f64,
+    excluded: &[Action],
 ) -> Option<HeuristicGrasp> {
-    let blob = blobs(hm).into_iter().next()?;
+    blobs(hm)
+        .iter()
+        .filter_map(|b| blob_grasp(hm, b, num_rotations, span_deg))
+        .find(|g| !is_excluded(&g.action, excluded, num_rotations))
+}
+
+/// The grasp the heuristic takes on one blob.
+fn blob_grasp(
+    hm: &Heightmap,
+    blob: &Blob,
+    num_rotations: u32,
+    span_deg: f64,
+) -> Option<HeuristicGrasp> {
     let top = blob
         .cells
         .iter()
@@ -151,11 +156,28 @@ pub fn heuristic_action(
     })
 }
 
+/// The heuristic as a [`Policy`].
+pub struct HeuristicPolicy;
+
+impl Policy for HeuristicPolicy {
+    fn choose(&mut self, ctx: &Context, rng: &mut rand::rngs::StdRng) -> Decision {
+        let hm = &ctx.obs.heightmap;
+        let g = heuristic_action(hm, ctx.num_rotations, ctx.span_deg, ctx.excluded)
+            // Every blob's grasp failed on this scene: the best one again rather than nothing.
+            .or_else(|| heuristic_action(hm, ctx.num_rotations, ctx.span_deg, &[]));
+        let action = match g {
+            Some(g) => g.action,
+            // Nothing above 1 cm (evaluation stops on an empty workspace before this).
+            None => super::random::random_action(hm, ctx.num_rotations, rng),
+        };
+        Decision::baseline(ctx.obs, action)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use ipc_types::{closing_axis, rotation_to_yaw, WorkspaceBounds};
-    use rand::SeedableRng;
 
     fn empty() -> Heightmap {
         Heightmap {
@@ -189,7 +211,7 @@ mod tests {
     fn a_bar_along_x_is_closed_along_y() {
         let mut hm = empty();
         fill(&mut hm, 100..112, 60..160, 0.03); // 20 cm along x, 2.4 cm along y
-        let g = heuristic_action(&hm, 16, 180.0).unwrap();
+        let g = heuristic_action(&hm, 16, 180.0, &[]).unwrap();
         assert_eq!(g.action.rotation_index, 8, "90° of 180° in 16 steps");
         let (x, y) = closing(g.action.rotation_index);
         assert!(x.abs() < 1e-9 && (y.abs() - 1.0).abs() < 1e-9);
@@ -202,7 +224,7 @@ mod tests {
     fn a_bar_along_y_is_closed_along_x() {
         let mut hm = empty();
         fill(&mut hm, 40..180, 100..115, 0.05);
-        let g = heuristic_action(&hm, 16, 180.0).unwrap();
+        let g = heuristic_action(&hm, 16, 180.0, &[]).unwrap();
         assert_eq!(g.action.rotation_index, 0);
         let (x, _) = closing(0);
         assert!((x - 1.0).abs() < 1e-12);
@@ -217,7 +239,7 @@ mod tests {
                 hm.depth[(k + t) * 224 + k] = 0.03;
             }
         }
-        let g = heuristic_action(&hm, 16, 180.0).unwrap();
+        let g = heuristic_action(&hm, 16, 180.0, &[]).unwrap();
         // The minor axis is at 135° (mod 180°): rotation 12 of 16.
         assert_eq!(g.action.rotation_index, 12, "{g:?}");
         let (x, y) = closing(12);
@@ -230,7 +252,7 @@ mod tests {
         fill(&mut hm, 20..40, 20..40, 0.08); // 400 cells, tall
         fill(&mut hm, 120..160, 120..160, 0.025); // 1600 cells
         fill(&mut hm, 150..156, 130..136, 0.05); // a block standing on the big one
-        let g = heuristic_action(&hm, 16, 180.0).unwrap();
+        let g = heuristic_action(&hm, 16, 180.0, &[]).unwrap();
         assert!((150..156).contains(&(g.action.row as usize)), "{g:?}");
         assert!((130..136).contains(&(g.action.col as usize)), "{g:?}");
     }
@@ -244,26 +266,18 @@ mod tests {
         let b = blobs(&hm);
         assert_eq!(b.len(), 1);
         assert_eq!(b[0].cells.len(), 200);
-        assert!(heuristic_action(&empty(), 16, 180.0).is_none());
+        assert!(heuristic_action(&empty(), 16, 180.0, &[]).is_none());
     }
 
     #[test]
-    fn random_actions_cover_the_heightmap_and_every_rotation() {
-        let hm = empty();
-        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
-        let mut rots = [0u32; 16];
-        let (mut min_r, mut max_r, mut min_c, mut max_c) = (u32::MAX, 0, u32::MAX, 0);
-        for _ in 0..4000 {
-            let a = random_action(&hm, 16, &mut rng);
-            assert!(a.row < 224 && a.col < 224 && a.rotation_index < 16);
-            rots[a.rotation_index as usize] += 1;
-            min_r = min_r.min(a.row);
-            max_r = max_r.max(a.row);
-            min_c = min_c.min(a.col);
-            max_c = max_c.max(a.col);
-        }
-        // Uniform: every rotation near 250 of 4000, the cells reach every edge.
-        assert!(rots.iter().all(|n| (170..330).contains(n)), "{rots:?}");
-        assert!(min_r < 5 && max_r > 218 && min_c < 5 && max_c > 218);
+    fn a_blob_whose_grasp_just_failed_gives_way_to_the_next() {
+        let mut hm = empty();
+        fill(&mut hm, 20..60, 20..60, 0.03); // the largest
+        fill(&mut hm, 150..170, 150..170, 0.03);
+        let first = heuristic_action(&hm, 16, 180.0, &[]).unwrap();
+        assert!(first.action.row < 60);
+        let next = heuristic_action(&hm, 16, 180.0, &[first.action]).unwrap();
+        assert!(next.action.row >= 150, "{next:?}");
+        assert!(heuristic_action(&hm, 16, 180.0, &[first.action, next.action]).is_none());
     }
 }

@@ -11,14 +11,14 @@ use ipc_types::conventions::closing_axis;
 use ipc_types::messages::{Action, ObjectTruth};
 use ipc_types::{rotation_to_yaw, world_to_pixel};
 
-use crate::episode::Heightmap;
+use rand::rngs::StdRng;
+
+use super::{is_excluded, Context, Decision, Policy};
+use crate::observation::Heightmap;
 
 /// Clearance (m) the open fingers keep around an object: one fits when its width along the
 /// closing axis is at most the gripper's opening minus this.
 pub const FIT_MARGIN_M: f64 = 0.005;
-/// An excluded action rules out an oracle action of the same rotation within this many
-/// cells (Chebyshev distance).
-pub const EXCLUSION_RADIUS_CELLS: u32 = 3;
 /// Widths closer than this (m) count as equal: the lower rotation index wins the tie.
 const WIDTH_TIE_M: f64 = 1e-9;
 
@@ -100,19 +100,11 @@ pub fn narrowest_rotation(
     best
 }
 
-fn is_excluded(a: &Action, excluded: &[Action]) -> bool {
-    excluded.iter().any(|e| {
-        e.rotation_index == a.rotation_index
-            && e.row.abs_diff(a.row) <= EXCLUSION_RADIUS_CELLS
-            && e.col.abs_diff(a.col) <= EXCLUSION_RADIUS_CELLS
-    })
-}
-
 /// The oracle's grasp (sim-only ground truth, never deployable): the topmost object whose
 /// centre lies in `hm`'s workspace (x–y square and z range), at its centre's cell, with the
 /// rotation across its narrowest width. Objects whose narrowest width exceeds
-/// `gripper_max_width_m − FIT_MARGIN_M`, and actions matching one of `excluded` (same rotation,
-/// within [`EXCLUSION_RADIUS_CELLS`]), are passed over for the next object down. `None` when
+/// `gripper_max_width_m − FIT_MARGIN_M`, and actions in `excluded` (or next to one:
+/// [`super::is_excluded`]), are passed over for the next object down. `None` when
 /// no object is left.
 pub fn oracle_action(
     objects: &[ObjectTruth],
@@ -156,7 +148,36 @@ pub fn oracle_action(
     candidates
         .into_iter()
         .map(|(_, a)| a)
-        .find(|a| !is_excluded(a, excluded))
+        .find(|a| !is_excluded(a, excluded, num_rotations))
+}
+
+pub struct OraclePolicy {
+    pub gripper_max_width_m: f64,
+}
+
+impl Policy for OraclePolicy {
+    fn choose(&mut self, ctx: &Context, rng: &mut StdRng) -> Decision {
+        let hm = &ctx.obs.heightmap;
+        let planned = ctx.truth.and_then(|objects| {
+            oracle_action(
+                objects,
+                hm,
+                ctx.num_rotations,
+                ctx.span_deg,
+                self.gripper_max_width_m,
+                ctx.excluded,
+            )
+        });
+        match planned {
+            Some(a) => Decision::baseline(ctx.obs, a),
+            // No ground truth (not a simulator) or nothing graspable: the heuristic's choice.
+            None => super::heuristic::HeuristicPolicy.choose(ctx, rng),
+        }
+    }
+
+    fn needs_ground_truth(&self) -> bool {
+        true
+    }
 }
 
 #[cfg(test)]
@@ -284,20 +305,21 @@ mod tests {
         assert_eq!((first.row, first.col), cell(&top));
         let second = plan(&[top, low], &[first]).unwrap();
         assert_eq!((second.row, second.col), cell(&low));
-        // Within 3 cells and the same rotation still counts as the same action ...
+        // A neighbour of the failed action (the policies' shared exclusion rule) still
+        // counts as the same action ...
         let near = Action {
-            row: first.row + 3,
-            col: first.col - 3,
+            row: first.row + super::super::EXCLUSION_RADIUS_CELLS,
+            col: first.col - super::super::EXCLUSION_RADIUS_CELLS,
             ..first
         };
         assert_eq!(plan(&[top, low], &[near]), Some(second));
-        // ... 4 cells away or another rotation does not.
+        // ... one cell further, or two rotation steps away, does not.
         let far = Action {
-            row: first.row + 4,
+            row: first.row + super::super::EXCLUSION_RADIUS_CELLS + 1,
             ..first
         };
         let turned = Action {
-            rotation_index: (first.rotation_index + 1) % 16,
+            rotation_index: (first.rotation_index + 2) % 16,
             ..first
         };
         assert_eq!(plan(&[top, low], &[far, turned]), Some(first));

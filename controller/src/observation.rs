@@ -1,0 +1,46 @@
+//! What one camera trigger gives the robot program: the depth heightmap and the proposal
+//! (with its Q-maps) that answer it.
+
+use ipc_types::messages::{ProposalHeader, StageStamps};
+use ipc_types::WorkspaceBounds;
+
+/// A depth heightmap (m above the table, row-major, row 0 at y_min).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Heightmap {
+    pub rows: usize,
+    pub cols: usize,
+    pub cell_m: f64,
+    pub workspace: WorkspaceBounds,
+    pub depth: Vec<f32>,
+}
+
+impl Heightmap {
+    pub fn at(&self, row: usize, col: usize) -> f32 {
+        self.depth[row * self.cols + col]
+    }
+}
+
+/// One observation: the heightmap and proposal answering one camera trigger.
+#[derive(Debug, Clone)]
+pub struct Observation {
+    pub trigger_id: u64,
+    pub frame_id: u64,
+    pub heightmap: Heightmap,
+    pub proposal: ProposalHeader,
+    /// `num_rotations × rows × cols` Q values (may be empty when the proposer sent none).
+    pub qmaps: Vec<f32>,
+    /// Stage stamps with `proposal_received_ns` set.
+    pub stamps: StageStamps,
+}
+
+impl Observation {
+    /// Q of the proposal's maps at an action; NaN where there are no maps or it is outside.
+    pub fn q_at(&self, rotation_index: u32, row: u32, col: u32) -> f32 {
+        let hm = &self.heightmap;
+        if row as usize >= hm.rows || col as usize >= hm.cols {
+            return f32::NAN;
+        }
+        let idx = (rotation_index as usize * hm.rows + row as usize) * hm.cols + col as usize;
+        self.qmaps.get(idx).copied().unwrap_or(f32::NAN)
+    }
+}

@@ -1,0 +1,128 @@
+//! Policies: what the robot does next, given an observation. The learned model (ε-greedy over
+//! its Q-maps), the baselines (uniformly random, the geometric heuristic), a scripted list of
+//! world poses (tests and demos), and a sim-only oracle that reads ground truth (a ceiling,
+//! never deployable).
+//!
+//! Every greedy policy honours `excluded`: the actions that just failed or could not be
+//! planned on a scene that has not changed since. Repeating them would only repeat the
+//! failure, so the next best action is taken instead.
+
+pub mod heuristic;
+pub mod model;
+pub mod oracle;
+pub mod random;
+pub mod scripted;
+
+use ipc_types::config::{ControllerConfig, ControllerPolicy};
+use ipc_types::messages::{Action, ObjectTruth};
+use rand::rngs::StdRng;
+
+use crate::observation::Observation;
+
+pub use heuristic::{blobs, heuristic_action, minor_axis_yaw, Blob, HeuristicGrasp};
+pub use random::random_action;
+
+/// An excluded action also rules out its neighbours: this many cells (Chebyshev) ...
+pub const EXCLUSION_RADIUS_CELLS: u32 = 4;
+/// ... and rotations this many steps away (cyclic).
+pub const EXCLUSION_ROTATION_STEPS: u32 = 1;
+
+/// What a policy sees.
+pub struct Context<'a> {
+    pub obs: &'a Observation,
+    /// Exploration probability (0 outside training and for every policy but the model's).
+    pub epsilon: f64,
+    pub num_rotations: u32,
+    pub span_deg: f64,
+    /// Failed or unplannable actions on this unchanged scene.
+    pub excluded: &'a [Action],
+    /// Sim-only ground truth, present only for a policy that asks for it (the oracle).
+    pub truth: Option<&'a [ObjectTruth]>,
+}
+
+/// A policy's choice.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    pub action: Action,
+    /// Q of the model's maps at the action (NaN where there are none).
+    pub predicted_q: f32,
+    pub explored: bool,
+    /// An exact world target (x, y, yaw) to execute instead of the action's pixel centre.
+    pub world_target: Option<[f64; 3]>,
+}
+
+impl Decision {
+    /// A non-exploring choice, scored by the model's maps where there are any.
+    pub fn baseline(obs: &Observation, action: Action) -> Self {
+        Self {
+            action,
+            predicted_q: obs.q_at(action.rotation_index, action.row, action.col),
+            explored: false,
+            world_target: None,
+        }
+    }
+}
+
+pub trait Policy {
+    fn choose(&mut self, ctx: &Context, rng: &mut StdRng) -> Decision;
+    /// No action left (the scripted policy).
+    fn finished(&self) -> bool {
+        false
+    }
+    /// Reads the simulator's ground truth (sim-only, not deployable).
+    fn needs_ground_truth(&self) -> bool {
+        false
+    }
+}
+
+/// The policy a controller config names.
+pub fn for_config(c: &ControllerConfig, gripper_max_width_m: f64) -> Box<dyn Policy> {
+    match c.policy {
+        ControllerPolicy::Model => Box::new(model::ModelPolicy),
+        ControllerPolicy::Random => Box::new(random::RandomPolicy),
+        ControllerPolicy::Heuristic => Box::new(heuristic::HeuristicPolicy),
+        ControllerPolicy::Scripted => {
+            Box::new(scripted::ScriptedPolicy::new(c.scripted_actions.clone()))
+        }
+        ControllerPolicy::Oracle => Box::new(oracle::OraclePolicy {
+            gripper_max_width_m,
+        }),
+    }
+}
+
+/// Whether `a` is one of `excluded` or its neighbour (see the exclusion constants).
+pub fn is_excluded(a: &Action, excluded: &[Action], num_rotations: u32) -> bool {
+    let r = num_rotations.max(1);
+    excluded.iter().any(|e| {
+        let d = (a.rotation_index + r - e.rotation_index % r) % r;
+        let rot_steps = d.min(r - d);
+        rot_steps <= EXCLUSION_ROTATION_STEPS
+            && a.row.abs_diff(e.row) <= EXCLUSION_RADIUS_CELLS
+            && a.col.abs_diff(e.col) <= EXCLUSION_RADIUS_CELLS
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn a(rotation_index: u32, row: u32, col: u32) -> Action {
+        Action {
+            rotation_index,
+            row,
+            col,
+            _pad: 0,
+        }
+    }
+
+    #[test]
+    fn exclusion_covers_neighbouring_cells_and_rotations_cyclically() {
+        let ex = [a(0, 100, 100)];
+        assert!(is_excluded(&a(0, 100, 100), &ex, 16));
+        assert!(is_excluded(&a(1, 104, 96), &ex, 16));
+        assert!(is_excluded(&a(15, 100, 100), &ex, 16), "cyclic");
+        assert!(!is_excluded(&a(2, 100, 100), &ex, 16));
+        assert!(!is_excluded(&a(0, 105, 100), &ex, 16));
+        assert!(!is_excluded(&a(0, 100, 100), &[], 16));
+    }
+}

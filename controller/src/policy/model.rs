@@ -1,0 +1,151 @@
+//! The learned policy: ε-greedy over the proposal's Q-maps.
+
+use rand::rngs::StdRng;
+use rand::Rng;
+
+use ipc_types::messages::Action;
+
+use super::{is_excluded, Context, Decision, Policy};
+use crate::observation::Observation;
+
+pub struct ModelPolicy;
+
+impl Policy for ModelPolicy {
+    fn choose(&mut self, ctx: &Context, rng: &mut StdRng) -> Decision {
+        if ctx.epsilon > 0.0 && rng.random_bool(ctx.epsilon.clamp(0.0, 1.0)) {
+            return explore(ctx.obs, rng);
+        }
+        greedy(ctx.obs, ctx.excluded)
+    }
+}
+
+/// The proposal's best action, or — when it is excluded — the best of the Q-maps outside the
+/// exclusions (the proposal again when there are no maps or nothing else is left).
+pub fn greedy(obs: &Observation, excluded: &[Action]) -> Decision {
+    let p = &obs.proposal;
+    let best = Action {
+        rotation_index: p.rotation_index,
+        row: p.row,
+        col: p.col,
+        _pad: 0,
+    };
+    let rotations = p.num_rotations.max(1);
+    let action = if is_excluded(&best, excluded, rotations) {
+        best_outside(obs, excluded, rotations).unwrap_or(best)
+    } else {
+        best
+    };
+    Decision {
+        predicted_q: if action == best {
+            p.q
+        } else {
+            obs.q_at(action.rotation_index, action.row, action.col)
+        },
+        ..Decision::baseline(obs, action)
+    }
+}
+
+/// The highest finite Q of the maps whose action is not excluded.
+fn best_outside(obs: &Observation, excluded: &[Action], rotations: u32) -> Option<Action> {
+    let hm = &obs.heightmap;
+    let n = hm.rows * hm.cols;
+    if n == 0 || obs.qmaps.len() != rotations as usize * n {
+        return None;
+    }
+    let mut best: Option<(f32, Action)> = None;
+    for (i, &q) in obs.qmaps.iter().enumerate() {
+        if !q.is_finite() || best.is_some_and(|(b, _)| q <= b) {
+            continue;
+        }
+        let a = Action {
+            rotation_index: (i / n) as u32,
+            row: ((i % n) / hm.cols) as u32,
+            col: (i % hm.cols) as u32,
+            _pad: 0,
+        };
+        if !is_excluded(&a, excluded, rotations) {
+            best = Some((q, a));
+        }
+    }
+    best.map(|(_, a)| a)
+}
+
+/// Exploration: a random rotation and a random cell among those above 1 cm (any cell when
+/// none is).
+pub fn explore(obs: &Observation, rng: &mut StdRng) -> Decision {
+    let hm = &obs.heightmap;
+    let objects: Vec<usize> = (0..hm.depth.len())
+        .filter(|i| hm.depth[*i] > 0.01)
+        .collect();
+    let cell = if objects.is_empty() {
+        rng.random_range(0..hm.depth.len().max(1))
+    } else {
+        objects[rng.random_range(0..objects.len())]
+    };
+    let rotation_index = rng.random_range(0..obs.proposal.num_rotations.max(1));
+    let cols = hm.cols.max(1);
+    let action = Action {
+        rotation_index,
+        row: (cell / cols) as u32,
+        col: (cell % cols) as u32,
+        _pad: 0,
+    };
+    Decision {
+        explored: true,
+        ..Decision::baseline(obs, action)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::observation::Heightmap;
+    use ipc_types::messages::{ProposalHeader, StageStamps};
+    use ipc_types::WorkspaceBounds;
+
+    fn obs() -> Observation {
+        let (rows, cols) = (20, 20);
+        let mut qmaps = vec![0.1f32; 2 * rows * cols];
+        qmaps[(rows + 5) * cols + 5] = 0.9; // rotation 1, (5, 5): the proposal
+        qmaps[15 * cols + 15] = 0.8; // rotation 0, (15, 15): second best
+        qmaps[(rows + 6) * cols + 5] = 0.85; // next to the proposal
+        Observation {
+            trigger_id: 1,
+            frame_id: 1,
+            heightmap: Heightmap {
+                rows,
+                cols,
+                cell_m: 0.002,
+                workspace: WorkspaceBounds::DEFAULT,
+                depth: vec![0.0; rows * cols],
+            },
+            proposal: ProposalHeader {
+                rotation_index: 1,
+                row: 5,
+                col: 5,
+                num_rotations: 2,
+                q: 0.9,
+                max_q: 0.9,
+                ..Default::default()
+            },
+            qmaps,
+            stamps: StageStamps::default(),
+        }
+    }
+
+    #[test]
+    fn greedy_takes_the_proposal_unless_it_just_failed_then_the_next_best_elsewhere() {
+        let o = obs();
+        let d = greedy(&o, &[]);
+        assert_eq!((d.action.row, d.action.col, d.predicted_q), (5, 5, 0.9));
+        let failed = d.action;
+        let d = greedy(&o, &[failed]);
+        assert_eq!(
+            (d.action.rotation_index, d.action.row, d.action.col),
+            (0, 15, 15),
+            "the neighbour at 0.85 is excluded with the failed action"
+        );
+        assert_eq!(d.predicted_q, 0.8);
+        assert!(!d.explored);
+    }
+}

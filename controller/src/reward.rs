@@ -1,0 +1,80 @@
+//! The learning signal the robot can observe: reward from the gripper, scene change and an
+//! empty workspace from heightmaps. Nothing here reads the simulator's ground truth.
+//!
+//! # Reward (the paper's, not VPG's)
+//! 1 for an object grasped and placed in the bin, 0.5 for a failed grasp whose fingers
+//! touched an object (the gripper's object-detected flag during the close or lift), 0 for a
+//! grasp that touched nothing. A scene change without contact earns nothing: the pick-to-place
+//! paper gives 0.5 only for a touched object, and VPG's 0.5-for-change is its *push* reward,
+//! which a grasp-only agent has no push to earn. Scene change still matters for the target:
+//! the learner bootstraps on max Q(s′) only when the scene changed (`SCENE_CHANGED`).
+
+/// Reward of a grasp: 1 held and placed; 0.5 touched an object without a place; 0 otherwise.
+pub fn reward(contact: bool, placed: bool) -> f32 {
+    if placed {
+        1.0
+    } else if contact {
+        0.5
+    } else {
+        0.0
+    }
+}
+
+/// VPG's change test: more than `cells` cells differ by more than `height_m`.
+pub fn heightmap_changed(a: &[f32], b: &[f32], height_m: f64, cells: u32) -> bool {
+    if a.len() != b.len() {
+        return true;
+    }
+    let n = a
+        .iter()
+        .zip(b)
+        .filter(|(x, y)| ((**x - **y).abs() as f64) > height_m)
+        .count();
+    n > cells as usize
+}
+
+/// The workspace looks empty: fewer than `cells` cells stand above 2 cm.
+pub fn workspace_empty(depth: &[f32], cells: u32) -> bool {
+    depth.iter().filter(|d| **d > 0.02).count() < cells as usize
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn change_detection_counts_cells_above_the_height_threshold() {
+        let a = vec![0.0f32; 1000];
+        let mut b = a.clone();
+        for v in b.iter_mut().take(300) {
+            *v = 0.02;
+        }
+        assert!(
+            !heightmap_changed(&a, &b, 0.01, 300),
+            "exactly 300 is not more"
+        );
+        b[300] = 0.02;
+        assert!(heightmap_changed(&a, &b, 0.01, 300));
+        let small: Vec<f32> = a.iter().map(|_| 0.009).collect();
+        assert!(!heightmap_changed(&a, &small, 0.01, 300), "below 1 cm");
+    }
+
+    #[test]
+    fn rewards_follow_the_paper() {
+        assert_eq!(reward(false, false), 0.0);
+        assert_eq!(reward(true, false), 0.5, "touched, not placed");
+        assert_eq!(reward(true, true), 1.0);
+        assert_eq!(reward(false, true), 1.0);
+    }
+
+    #[test]
+    fn workspace_emptiness() {
+        let mut depth = vec![0.0f32; 224 * 224];
+        for v in depth.iter_mut().take(299) {
+            *v = 0.04;
+        }
+        assert!(workspace_empty(&depth, 300));
+        depth[299] = 0.04;
+        assert!(!workspace_empty(&depth, 300));
+    }
+}

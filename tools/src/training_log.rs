@@ -1,0 +1,223 @@
+//! Training figures from a training log (`training.csv`, one row per iteration; see
+//! `controller::transition_log`): the rolling grasp-success curve of the paper's Fig. 3 and
+//! the figures the README and a model's sidecar quote, all computed here, none typed in.
+//! Every row is an attempt; an unexecutable action is a failed one.
+
+use std::collections::VecDeque;
+
+use controller::transition_log::TrainingRow;
+use serde::Serialize;
+
+/// Rolling grasp statistics over the last `window` attempts (and, separately, the last
+/// `window` greedy attempts).
+#[derive(Debug, Clone, Default)]
+pub struct Rolling {
+    window: usize,
+    all: VecDeque<bool>,
+    greedy: VecDeque<bool>,
+}
+
+impl Rolling {
+    pub fn new(window: usize) -> Rolling {
+        Rolling {
+            window,
+            ..Default::default()
+        }
+    }
+
+    pub fn push(&mut self, row: &TrainingRow) {
+        if !row.attempted {
+            return;
+        }
+        push_window(&mut self.all, row.held, self.window);
+        if !row.explored {
+            push_window(&mut self.greedy, row.held, self.window);
+        }
+    }
+
+    /// Success over the window; before the window is full, scaled by n/window as the paper's
+    /// Fig. 3 does (so early luck does not read as a high rate).
+    pub fn success(&self) -> f64 {
+        scaled_rate(&self.all, self.window)
+    }
+
+    pub fn greedy_success(&self) -> f64 {
+        scaled_rate(&self.greedy, self.window)
+    }
+
+    /// Plain success rate of the greedy attempts in the window (not scaled).
+    pub fn greedy_rate(&self) -> Option<f64> {
+        (!self.greedy.is_empty())
+            .then(|| self.greedy.iter().filter(|h| **h).count() as f64 / self.greedy.len() as f64)
+    }
+
+    pub fn attempts(&self) -> usize {
+        self.all.len()
+    }
+}
+
+fn push_window(q: &mut VecDeque<bool>, v: bool, window: usize) {
+    if q.len() == window {
+        q.pop_front();
+    }
+    q.push_back(v);
+}
+
+fn scaled_rate(q: &VecDeque<bool>, window: usize) -> f64 {
+    q.iter().filter(|h| **h).count() as f64 / window.max(1) as f64
+}
+
+/// One point of the curve per iteration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CurvePoint {
+    pub iteration: u64,
+    pub success: f64,
+    pub greedy_success: Option<f64>,
+}
+
+/// The rolling curves (window 200).
+pub fn success_curve(rows: &[TrainingRow]) -> Vec<CurvePoint> {
+    let mut rolling = Rolling::new(200);
+    rows.iter()
+        .map(|r| {
+            rolling.push(r);
+            CurvePoint {
+                iteration: r.iteration,
+                success: rolling.success(),
+                greedy_success: rolling.greedy_rate(),
+            }
+        })
+        .collect()
+}
+
+/// The rolling figures at one iteration.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct FiguresAt {
+    pub iteration: u64,
+    /// Grasp success over the last 200 attempts.
+    pub success_last_200: f64,
+    /// Grasp success over the last 200 greedy (non-exploring) attempts.
+    pub greedy_success_last_200: Option<f64>,
+}
+
+/// What a training log says.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct TrainingFigures {
+    pub iterations: usize,
+    pub held: usize,
+    pub placed: usize,
+    pub explored: usize,
+    /// At 1,000 and 3,000 iterations (where the log reaches them) and at its end.
+    pub at: Vec<FiguresAt>,
+    /// Best 200-attempt window over the run.
+    pub best_success_last_200: f64,
+    pub final_epsilon: f32,
+}
+
+pub fn figures(rows: &[TrainingRow]) -> TrainingFigures {
+    let curve = success_curve(rows);
+    let mut at = Vec::new();
+    let mut marks: Vec<u64> = [1000u64, 3000]
+        .into_iter()
+        .filter(|&m| rows.len() as u64 >= m)
+        .collect();
+    if !rows.is_empty() && !marks.contains(&(rows.len() as u64)) {
+        marks.push(rows.len() as u64);
+    }
+    for m in marks {
+        let p = &curve[(m - 1) as usize];
+        at.push(FiguresAt {
+            iteration: m,
+            success_last_200: p.success,
+            greedy_success_last_200: p.greedy_success,
+        });
+    }
+    TrainingFigures {
+        iterations: rows.len(),
+        held: rows.iter().filter(|r| r.held).count(),
+        placed: rows.iter().filter(|r| r.placed).count(),
+        explored: rows.iter().filter(|r| r.explored).count(),
+        at,
+        best_success_last_200: curve
+            .iter()
+            .skip(199)
+            .map(|p| p.success)
+            .fold(0.0, f64::max),
+        final_epsilon: rows.last().map_or(0.0, |r| r.epsilon),
+    }
+}
+
+/// The figures as a table for people.
+pub fn format_figures(f: &TrainingFigures) -> String {
+    let mut out = format!(
+        "{} iterations: {} held, {} placed, {} explored; final ε {}\n| at iteration | success, last 200 attempts | greedy success, last 200 greedy attempts |\n|---:|---:|---:|\n",
+        f.iterations, f.held, f.placed, f.explored, f.final_epsilon
+    );
+    for a in &f.at {
+        out.push_str(&format!(
+            "| {} | {:.1} % | {} |\n",
+            a.iteration,
+            100.0 * a.success_last_200,
+            a.greedy_success_last_200
+                .map_or("—".into(), |g| format!("{:.1} %", 100.0 * g))
+        ));
+    }
+    out.push_str(&format!(
+        "best 200-attempt window: {:.1} %\n",
+        100.0 * f.best_success_last_200
+    ));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(iteration: u64, held: bool, explored: bool, attempted: bool) -> TrainingRow {
+        TrainingRow {
+            iteration,
+            epsilon: 0.1,
+            explored,
+            attempted,
+            held,
+            placed: held,
+            reward: if held { 1.0 } else { 0.0 },
+        }
+    }
+
+    #[test]
+    fn rolling_success_is_scaled_before_the_window_fills_and_counts_invalid_actions() {
+        let mut r = Rolling::new(4);
+        r.push(&row(0, true, false, true));
+        assert_eq!(r.success(), 0.25, "1 of 1 scaled by 1/4");
+        // An unexecutable action is an attempt (attempted = 1, held = 0): a failure.
+        r.push(&row(1, false, false, true));
+        assert_eq!(r.attempts(), 2);
+        for i in 0..2 {
+            r.push(&row(2 + i, false, true, true));
+        }
+        assert_eq!(r.success(), 0.25);
+        r.push(&row(4, true, false, true));
+        assert_eq!(r.success(), 0.25, "the oldest success left the window");
+        assert_eq!(r.greedy_rate(), Some(2.0 / 3.0));
+    }
+
+    #[test]
+    fn figures_at_1000_and_3000_come_from_the_rows() {
+        // 3,000 iterations: the first 1,000 fail, then every other attempt holds.
+        let rows: Vec<TrainingRow> = (0..3000u64)
+            .map(|i| row(i, i >= 1000 && i % 2 == 0, i % 10 == 0, true))
+            .collect();
+        let f = figures(&rows);
+        assert_eq!(f.iterations, 3000);
+        assert_eq!(f.at.len(), 2);
+        assert_eq!(f.at[0].iteration, 1000);
+        assert_eq!(f.at[0].success_last_200, 0.0);
+        assert_eq!(f.at[1].iteration, 3000);
+        assert!((f.at[1].success_last_200 - 0.5).abs() < 1e-12);
+        // Greedy rows: i % 10 != 0; among them the even ones hold: 4 of every 9.
+        let g = f.at[1].greedy_success_last_200.unwrap();
+        assert!((g - 4.0 / 9.0).abs() < 0.01, "{g}");
+        assert!(format_figures(&f).contains("| 3000 | 50.0 % |"));
+    }
+}
