@@ -419,9 +419,16 @@ pub fn perception_rows(samples: usize) -> Result<Vec<BenchRow>> {
 }
 
 /// All-rotation forward and one training step of a backbone on a rendered scene's heightmap.
-pub fn fcn_rows(backbone: ipc_types::config::Backbone, samples: usize) -> Result<Vec<BenchRow>> {
+/// Unpadded rotated views keep the rows' historic names (the network as first benchmarked);
+/// padded views (every pixel seen by every rotation, the shipped default) add `_padded`.
+pub fn fcn_rows(
+    backbone: ipc_types::config::Backbone,
+    pad_rotations: bool,
+    samples: usize,
+) -> Result<Vec<BenchRow>> {
     let mut config = ipc_types::Config::default();
     config.model.backbone = backbone;
+    config.model.pad_rotations = pad_rotations;
     let (header, payload) = rendered_frame(&config, 78, 10)?;
     let hm = perception::project(
         &header,
@@ -439,9 +446,11 @@ pub fn fcn_rows(backbone: ipc_types::config::Backbone, samples: usize) -> Result
     let model = inference::QModel::new(&config.model, rows, cols)?;
     let l = &config.learning;
     let mut opt = inference::optim::SgdMomentum::new(l.learning_rate, l.momentum, l.weight_decay);
-    let name = match backbone {
-        ipc_types::config::Backbone::Light => "light",
-        ipc_types::config::Backbone::Densenet121 => "densenet121",
+    let name = match (backbone, pad_rotations) {
+        (ipc_types::config::Backbone::Light, false) => "light",
+        (ipc_types::config::Backbone::Light, true) => "light_padded",
+        (ipc_types::config::Backbone::Densenet121, false) => "densenet121",
+        (ipc_types::config::Backbone::Densenet121, true) => "densenet121_padded",
     };
     let r = config.model.num_rotations;
     let forward = time_us(1, samples, || {
@@ -538,12 +547,15 @@ pub fn run_suite(quick: bool, full: bool) -> Result<Vec<BenchRow>> {
     rows.extend(sim_rows(n)?);
     rows.extend(controller_rows(n)?);
     rows.extend(perception_rows(n)?);
-    rows.extend(fcn_rows(
-        ipc_types::config::Backbone::Light,
-        if quick { 3 } else { 20 },
-    )?);
+    for pad in [false, true] {
+        rows.extend(fcn_rows(
+            ipc_types::config::Backbone::Light,
+            pad,
+            if quick { 3 } else { 20 },
+        )?);
+    }
     if full {
-        rows.extend(fcn_rows(ipc_types::config::Backbone::Densenet121, 2)?);
+        rows.extend(fcn_rows(ipc_types::config::Backbone::Densenet121, false, 2)?);
     }
     rows.extend(training_iteration_rows(if quick { 10 } else { 40 })?);
     Ok(rows)

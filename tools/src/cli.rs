@@ -148,6 +148,21 @@ pub enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Copy a session's latest checkpoint into models/ with its training log
+    /// (NAME.training.csv) and a model card whose figures are computed from that log.
+    Ship {
+        #[arg(long)]
+        session: PathBuf,
+        #[arg(long)]
+        name: String,
+        #[arg(long, default_value = "models")]
+        out: PathBuf,
+    },
+    /// Table I per class, as markdown, from `qpick eval --json` outputs (suite = file stem).
+    Report {
+        #[arg(long, num_args = 1.., required = true)]
+        eval: Vec<PathBuf>,
+    },
     /// Simulator tools: snapshots and scene suites.
     Sim {
         #[command(subcommand)]
@@ -412,6 +427,16 @@ pub fn run(cli: Cli) -> Result<()> {
             pretrained,
             progress: !quiet,
         }),
+        Cmd::Report { eval } => {
+            print!("{}", crate::report::table(&crate::report::read(&eval)?));
+            Ok(())
+        }
+        Cmd::Ship { session, name, out } => {
+            for p in crate::ship::ship(&session, &name, &out)? {
+                println!("wrote {}", p.display());
+            }
+            Ok(())
+        }
         Cmd::Plot {
             session,
             training_log,

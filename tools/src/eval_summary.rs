@@ -171,9 +171,17 @@ pub fn summarise_group(name: &str, scenes: &[&Summary]) -> Summary {
     }
 }
 
-/// The class of a scene: its name up to the first `-` (`sparse-01` → `sparse`).
+/// Clutter classes a scene name may carry.
+pub const CLASSES: [&str; 4] = ["sparse", "medium", "dense", "packed"];
+
+/// The class of a scene: the first of [`CLASSES`] among its `-`-separated words
+/// (`tilted-sparse-01` → `sparse`), else its first word.
 pub fn scene_class(name: &str) -> String {
-    name.split('-').next().unwrap_or(name).to_string()
+    name.split('-')
+        .find(|w| CLASSES.contains(w))
+        .or_else(|| name.split('-').next())
+        .unwrap_or(name)
+        .to_string()
 }
 
 fn label(r: &RunResult) -> String {
@@ -208,6 +216,8 @@ pub fn summarise_all(policy: &str, model: Option<String>, results: &[RunResult])
             class_names.push(c);
         }
     }
+    // Sparse, medium, dense, packed, then any other class in order of appearance.
+    class_names.sort_by_key(|c| CLASSES.iter().position(|k| k == c).unwrap_or(CLASSES.len()));
     let classes = class_names
         .iter()
         .map(|c| {
@@ -315,11 +325,13 @@ mod tests {
         let results = vec![
             run("sparse-01", 10, 8, 8, 8),
             run("sparse-01", 10, 6, 5, 8),
-            run("sparse-02", 4, 2, 2, 4),
+            run("flat-sparse-02", 4, 2, 2, 4),
             run("dense-01", 5, 0, 0, 20),
         ];
         let s = summarise_all("model", None, &results);
         assert_eq!(s.scenes.len(), 3);
+        assert_eq!(scene_class("tilted-dense-04"), "dense");
+        assert_eq!(scene_class("two-objects"), "two");
         let a = &s.scenes[0];
         assert_eq!((a.name.as_str(), a.count), ("sparse-01", 2));
         assert!((a.grasp_success.unwrap().value - 0.7).abs() < 1e-12);
@@ -330,6 +342,8 @@ mod tests {
         assert_eq!(s.scenes[2].place_success, None);
         assert_eq!(s.scenes[2].grasp_success.unwrap().value, 0.0);
         // Classes: sparse = mean of its two scenes (0.7 and 0.5), interval over 2 scenes.
+        let order = summarise_all("m", None, &[run("dense-01", 1, 0, 0, 1), run("sparse-01", 1, 1, 1, 1)]);
+        assert_eq!(order.classes[0].name, "sparse", "sparse before dense whatever the file order");
         let sparse = &s.classes[0];
         assert_eq!((sparse.name.as_str(), sparse.count), ("sparse", 2));
         let g = sparse.grasp_success.unwrap();

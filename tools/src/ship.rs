@@ -1,0 +1,155 @@
+//! `qpick ship --session runs/NAME --name NAME`: copies a session's latest checkpoint into
+//! `models/` with the training log it was learned from (`NAME.training.csv`, one row per
+//! iteration) and a model card (`NAME.model.json`) whose training figures are computed from
+//! that log here, never typed in.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+
+use crate::training_log::{figures, TrainingFigures};
+
+/// The model card written beside a shipped model.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelCard {
+    pub model: String,
+    pub training_log: String,
+    pub session: String,
+    pub backbone: String,
+    pub num_rotations: usize,
+    pub rotation_span_deg: f64,
+    pub use_depth: bool,
+    pub pad_rotations: bool,
+    /// The session's config, as trained (every knob).
+    pub config: serde_json::Value,
+    /// Computed from `training_log` (`qpick plot --training-log` prints the same).
+    pub training: TrainingFigures,
+    /// Median wall time between consecutive transitions of the session (s).
+    pub median_iteration_wall_s: Option<f64>,
+    pub commit: Option<String>,
+    pub shipped_utc: String,
+    pub command: String,
+}
+
+fn git_head() -> Option<String> {
+    let out = std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+fn utc_now() -> String {
+    std::process::Command::new("date")
+        .args(["-u", "+%Y-%m-%dT%H:%M:%SZ"])
+        .output()
+        .ok()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_default()
+}
+
+/// Median of the gaps between consecutive stamps (ns → s).
+pub fn median_gap_s(stamps_ns: &[u64]) -> Option<f64> {
+    let mut gaps: Vec<f64> = stamps_ns
+        .windows(2)
+        .filter(|w| w[1] > w[0])
+        .map(|w| (w[1] - w[0]) as f64 * 1e-9)
+        .collect();
+    if gaps.is_empty() {
+        return None;
+    }
+    gaps.sort_by(f64::total_cmp);
+    Some(gaps[gaps.len() / 2])
+}
+
+pub fn ship(session: &Path, name: &str, out_dir: &Path) -> Result<Vec<PathBuf>> {
+    if name.is_empty() || name.contains(['/', '\\']) {
+        bail!("--name {name:?}: expected a plain file name such as qpick-light");
+    }
+    let stem = session.join("checkpoints/latest");
+    let (weights, sidecar) = inference::checkpoint::paths(&stem);
+    if !weights.exists() || !sidecar.exists() {
+        bail!(
+            "{}: no checkpoint (expected {} and {})",
+            session.display(),
+            weights.display(),
+            sidecar.display()
+        );
+    }
+    let transitions = session.join("transitions.jsonl");
+    let records = controller::episode::read_records(&transitions)?;
+    if records.is_empty() {
+        bail!("{}: no transitions to ship a training log from", transitions.display());
+    }
+    let csv = controller::transition_log::training_csv(&records);
+    std::fs::create_dir_all(out_dir)
+        .with_context(|| format!("cannot create {}", out_dir.display()))?;
+    let model = out_dir.join(format!("{name}.safetensors"));
+    let model_json = out_dir.join(format!("{name}.json"));
+    let log = out_dir.join(format!("{name}.training.csv"));
+    let card_path = out_dir.join(format!("{name}.model.json"));
+    std::fs::write(&log, &csv).with_context(|| format!("cannot write {}", log.display()))?;
+    let rows = controller::transition_log::read_training_csv(&log)?;
+    std::fs::copy(&weights, &model)
+        .with_context(|| format!("cannot copy {} to {}", weights.display(), model.display()))?;
+    std::fs::copy(&sidecar, &model_json).with_context(|| {
+        format!("cannot copy {} to {}", sidecar.display(), model_json.display())
+    })?;
+    let meta = inference::checkpoint::read_meta(&stem)?;
+    let config_text = std::fs::read_to_string(session.join("config.toml")).unwrap_or_default();
+    let config = toml::from_str::<toml::Value>(&config_text)
+        .ok()
+        .and_then(|v| serde_json::to_value(v).ok())
+        .unwrap_or(serde_json::Value::Null);
+    let mut stamps: Vec<u64> = records.iter().map(|r| r.stamp_ns).collect();
+    stamps.sort_unstable();
+    let card = ModelCard {
+        model: model.display().to_string(),
+        training_log: log.display().to_string(),
+        session: session.display().to_string(),
+        backbone: format!("{:?}", meta.backbone).to_lowercase(),
+        num_rotations: meta.num_rotations,
+        rotation_span_deg: meta.rotation_span_deg,
+        use_depth: meta.use_depth,
+        pad_rotations: meta.pad_rotations,
+        config,
+        training: figures(&rows),
+        median_iteration_wall_s: median_gap_s(&stamps),
+        commit: git_head(),
+        shipped_utc: utc_now(),
+        command: format!(
+            "qpick ship --session {} --name {name} --out {}",
+            session.display(),
+            out_dir.display()
+        ),
+    };
+    std::fs::write(&card_path, serde_json::to_string_pretty(&card)? + "\n")
+        .with_context(|| format!("cannot write {}", card_path.display()))?;
+    Ok(vec![model, model_json, log, card_path])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn median_gap_ignores_out_of_order_stamps() {
+        assert_eq!(median_gap_s(&[0, 1_000_000_000]), Some(1.0));
+        assert_eq!(median_gap_s(&[5]), None);
+        let m = median_gap_s(&[0, 100, 300, 600]).unwrap();
+        assert!((m - 200e-9).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_session_without_a_checkpoint_is_refused_naming_it() {
+        let dir = std::env::temp_dir().join(format!("ship-{}", std::process::id()));
+        let _ = std::fs::create_dir_all(&dir);
+        let e = ship(&dir, "m", &dir.join("out")).unwrap_err().to_string();
+        assert!(e.contains("no checkpoint"), "{e}");
+        assert!(ship(&dir, "a/b", &dir).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
