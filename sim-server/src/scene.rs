@@ -9,8 +9,17 @@
 //! color = [78, 121, 167]          # optional, 0-255
 //! scale = 1.0                     # optional
 //! ```
+//!
+//! [`Scene::load`] also refuses a file whose objects interpenetrate at spawn (or sink into the
+//! table) by more than [`SPAWN_PENETRATION_TOL_M`]: the physics would push them apart
+//! explosively. [`Scene::parse`] only parses.
 
 use std::path::Path;
+
+use nalgebra::UnitQuaternion;
+use rapier3d::parry::bounding_volume::BoundingVolume;
+use rapier3d::parry::query;
+use rapier3d::prelude::{Pose, Rotation, SharedShape, Vector};
 
 use crate::objects::{ShapeKind, COLORS};
 use crate::world::{TABLE_X_M, TABLE_Y_M};
@@ -19,6 +28,10 @@ use crate::world::{TABLE_X_M, TABLE_Y_M};
 pub const MAX_SCENE_HEIGHT_M: f64 = 1.0;
 /// Allowed object scale range.
 pub const SCALE_RANGE: (f64, f64) = (0.2, 3.0);
+/// Deepest interpenetration a scene may have at spawn (m), between two objects or between an
+/// object and the table top (z = 0). Settled scenes touch, and resting contacts sink a fraction
+/// of a millimetre into each other; more than this is an overlap the solver resolves violently.
+pub const SPAWN_PENETRATION_TOL_M: f64 = 0.003;
 
 /// One object of a scene.
 #[derive(Debug, Clone, PartialEq)]
@@ -35,6 +48,25 @@ pub struct SceneObject {
 pub struct Scene {
     pub name: Option<String>,
     pub objects: Vec<SceneObject>,
+}
+
+/// An interpenetration of a scene's objects at their spawn poses (indices 0-based).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SpawnPenetration {
+    /// Objects `a` < `b` sink `depth_m` into each other.
+    Objects { a: usize, b: usize, depth_m: f64 },
+    /// Object `index`'s lowest point is `depth_m` below the table top.
+    Table { index: usize, depth_m: f64 },
+}
+
+impl SpawnPenetration {
+    pub fn depth_m(&self) -> f64 {
+        match *self {
+            SpawnPenetration::Objects { depth_m, .. } | SpawnPenetration::Table { depth_m, .. } => {
+                depth_m
+            }
+        }
+    }
 }
 
 /// Why a scene file was refused.
@@ -77,7 +109,83 @@ impl Scene {
             field: "file".into(),
             message: format!("cannot read: {e}"),
         })?;
-        Self::parse(&text, &file)
+        let scene = Self::parse(&text, &file)?;
+        scene.check_spawn(&file)?;
+        Ok(scene)
+    }
+
+    /// Every interpenetration of the objects at their spawn poses (the collider shapes
+    /// [`crate::world::SimWorld::add_object`] builds, before it raises anything), in file order:
+    /// for each object, the table first, then each earlier object.
+    pub fn spawn_penetrations(&self) -> Vec<SpawnPenetration> {
+        let colliders: Vec<(SharedShape, Pose)> =
+            self.objects.iter().map(|o| o.spawn_collider()).collect();
+        let mut out = Vec::new();
+        for (b, (shape_b, pose_b)) in colliders.iter().enumerate() {
+            let aabb_b = shape_b.compute_aabb(pose_b);
+            let lowest = aabb_b.mins.z as f64;
+            if lowest < 0.0 {
+                out.push(SpawnPenetration::Table {
+                    index: b,
+                    depth_m: -lowest,
+                });
+            }
+            for (a, (shape_a, pose_a)) in colliders.iter().enumerate().take(b) {
+                let aabb_a = shape_a.compute_aabb(pose_a);
+                if !aabb_a.intersects(&aabb_b) {
+                    continue;
+                }
+                let depth = penetration_depth(shape_a.as_ref(), pose_a, shape_b.as_ref(), pose_b);
+                if depth > 0.0 {
+                    out.push(SpawnPenetration::Objects {
+                        a,
+                        b,
+                        depth_m: depth,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// Refuses the scene if two objects interpenetrate, or one sinks into the table, by more
+    /// than [`SPAWN_PENETRATION_TOL_M`]; `file` names it in the error. The error names the
+    /// objects by their 1-based place in the file (`#1` is the first `[[object]]`).
+    pub fn check_spawn(&self, file: &str) -> Result<(), SceneError> {
+        let tol_mm = SPAWN_PENETRATION_TOL_M * 1e3;
+        let Some(p) = self
+            .spawn_penetrations()
+            .into_iter()
+            .find(|p| p.depth_m() > SPAWN_PENETRATION_TOL_M)
+        else {
+            return Ok(());
+        };
+        let describe = |i: usize| format!("#{} ({})", i + 1, self.objects[i].shape.name());
+        let message = match p {
+            SpawnPenetration::Objects { a, b, depth_m } => format!(
+                "objects {} and {} (numbered from 1 in file order) interpenetrate by {:.1} mm at \
+                 spawn; expected at most {tol_mm:.1} mm (objects may touch but not overlap: move \
+                 them apart or raise the upper one)",
+                describe(a),
+                describe(b),
+                depth_m * 1e3
+            ),
+            SpawnPenetration::Table { index, depth_m } => format!(
+                "object {} (numbered from 1 in file order) penetrates the table by {:.1} mm at \
+                 spawn (its lowest point is at z = {:.4} m); expected its lowest point at z >= \
+                 -{tol_mm:.1} mm: raise it to z = {:.4} m",
+                describe(index),
+                depth_m * 1e3,
+                -depth_m,
+                self.objects[index].position_m[2] + depth_m
+            ),
+        };
+        Err(SceneError {
+            file: file.to_string(),
+            index: None,
+            field: "position".into(),
+            message,
+        })
     }
 
     /// Parses scene text; `file` names it in errors.
@@ -153,6 +261,82 @@ impl Scene {
         }
         Ok(scene)
     }
+}
+
+impl SceneObject {
+    /// The collider shape and its world pose at spawn, exactly as
+    /// [`crate::world::SimWorld::add_object`] builds them from this object.
+    pub fn spawn_collider(&self) -> (SharedShape, Pose) {
+        let (shape, local) = self.shape.collider_shape(self.scale);
+        let [roll, pitch, yaw] = self.orientation_rpy;
+        let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+        let q = q.quaternion();
+        let [x, y, z] = self.position_m.map(|v| v as f32);
+        let body = Pose::from_parts(
+            Vector::new(x, y, z),
+            Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize(),
+        );
+        (shape, body * local)
+    }
+
+    /// Gap between this object's and `other`'s colliders at their spawn poses (m); 0 where they
+    /// touch or interpenetrate.
+    pub fn clearance(&self, other: &SceneObject) -> f64 {
+        let (sa, pa) = self.spawn_collider();
+        let (sb, pb) = other.spawn_collider();
+        match query::distance(&pa, sa.as_ref(), &pb, sb.as_ref()) {
+            Ok(d) => (d.distance as f64).max(0.0),
+            // Every block shape is convex; were one not, call it touching (the safe answer).
+            Err(_) => 0.0,
+        }
+    }
+}
+
+/// How deep two convex shapes sink into each other (m; 0 when apart or touching). EPA gives the
+/// exact depth; where it gives up on a degenerate overlap, the shortest of the six axis-aligned
+/// pushes that separates them (never shallower than the true depth).
+fn penetration_depth(
+    sa: &dyn rapier3d::parry::shape::Shape,
+    pa: &Pose,
+    sb: &dyn rapier3d::parry::shape::Shape,
+    pb: &Pose,
+) -> f64 {
+    if let Ok(Some(c)) = query::contact(pa, sa, pb, sb, 0.0) {
+        return (-c.dist as f64).max(0.0);
+    }
+    let overlaps = |pb: &Pose| {
+        query::intersection_test(pa, sa, pb, sb)
+            .map(|r| r.intersecting)
+            .unwrap_or(false)
+    };
+    if !overlaps(pb) {
+        return 0.0;
+    }
+    let mut best = f64::INFINITY;
+    for dir in [
+        Vector::X,
+        Vector::NEG_X,
+        Vector::Y,
+        Vector::NEG_Y,
+        Vector::Z,
+        Vector::NEG_Z,
+    ] {
+        let moved = |d: f32| Pose::from_parts(pb.translation + dir * d, pb.rotation);
+        let (mut lo, mut hi) = (0.0f32, 0.5f32);
+        if overlaps(&moved(hi)) {
+            continue;
+        }
+        for _ in 0..30 {
+            let mid = (lo + hi) / 2.0;
+            if overlaps(&moved(mid)) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        best = best.min(hi as f64);
+    }
+    best
 }
 
 fn parse_object(
@@ -320,5 +504,123 @@ mod tests {
         assert_eq!(e.field, "position");
         let msg = e.to_string();
         assert!(msg.starts_with("b.toml: object 1: `position`"), "{msg}");
+    }
+
+    const TWO_CUBES_SAME_PLACE: &str = "[[object]]\nshape = \"slab\"\nposition = [0.4, 0.1, 0.0125]\n[[object]]\nshape = \"cube\"\nposition = [0.5, 0, 0.025]\n[[object]]\nshape = \"cube\"\nposition = [0.5, 0, 0.025]\n";
+
+    #[test]
+    fn two_cubes_at_the_same_place_are_refused_naming_both() {
+        let scene = Scene::parse(TWO_CUBES_SAME_PLACE, "two.toml").unwrap();
+        let e = scene.check_spawn("two.toml").unwrap_err();
+        assert_eq!(e.index, None);
+        assert_eq!(e.field, "position");
+        let msg = e.to_string();
+        assert!(msg.starts_with("two.toml: `position`: "), "{msg}");
+        assert!(
+            msg.contains("objects #2 (cube) and #3 (cube) (numbered from 1 in file order)"),
+            "{msg}"
+        );
+        assert!(msg.contains("interpenetrate by 50.0 mm"), "{msg}");
+        assert!(msg.contains("expected at most 3.0 mm"), "{msg}");
+    }
+
+    #[test]
+    fn load_applies_the_spawn_check() {
+        let dir = std::env::temp_dir().join(format!("qpick-scene-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("overlap.toml");
+        std::fs::write(&path, TWO_CUBES_SAME_PLACE).unwrap();
+        let e = Scene::load(&path).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.starts_with(&path.display().to_string()), "{msg}");
+        assert!(msg.contains("#2 (cube) and #3 (cube)"), "{msg}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn an_object_sunk_into_the_table_is_refused() {
+        let scene = Scene::parse(
+            "[[object]]\nshape = \"cube\"\nposition = [0.5, 0, 0.025]\n[[object]]\nshape = \"brick\"\nposition = [0.5, 0.2, 0.01]\norientation = [0.0, 0.0, 0.7]\n",
+            "sunk.toml",
+        )
+        .unwrap();
+        let msg = scene.check_spawn("sunk.toml").unwrap_err().to_string();
+        assert!(
+            msg.contains(
+                "object #2 (brick) (numbered from 1 in file order) penetrates the table by 15.0 mm"
+            ),
+            "{msg}"
+        );
+        assert!(msg.contains("raise it to z = 0.0250 m"), "{msg}");
+    }
+
+    #[test]
+    fn touching_and_slightly_sunk_objects_pass() {
+        // A cube sunk 1.5 mm into a plank, the plank 2 mm into the table, a second cube 1 mm
+        // into the plank's end: contacts of a settled scene, not overlaps.
+        let scene = Scene::parse(
+            "[[object]]\nshape = \"plank\"\nposition = [0.5, 0, 0.0105]\n[[object]]\nshape = \"cube\"\nposition = [0.5, 0, 0.0465]\norientation = [0.0, 0.0, 0.785]\n[[object]]\nshape = \"cube\"\nposition = [0.574, 0, 0.025]\n",
+            "touch.toml",
+        )
+        .unwrap();
+        scene.check_spawn("touch.toml").unwrap();
+        let p = scene.spawn_penetrations();
+        assert!(
+            p.iter()
+                .any(|p| matches!(p, SpawnPenetration::Objects { a: 0, b: 1, .. })),
+            "{p:?}"
+        );
+        assert_eq!(p.len(), 3, "{p:?}");
+        assert!(p.iter().all(|p| p.depth_m() < 0.0025), "{p:?}");
+    }
+
+    #[test]
+    fn every_pair_of_shapes_gets_a_depth_when_overlapping() {
+        for a in ShapeKind::ALL {
+            for b in ShapeKind::ALL {
+                let obj = |shape, x: f64, yaw: f64| SceneObject {
+                    shape,
+                    position_m: [x, 0.0, 0.06],
+                    orientation_rpy: [0.3, 0.2, yaw],
+                    color: COLORS[0],
+                    scale: 1.0,
+                };
+                let scene = Scene {
+                    name: None,
+                    objects: vec![obj(a, 0.5, 0.0), obj(b, 0.51, 0.4)],
+                };
+                let p = scene.spawn_penetrations();
+                assert!(
+                    p.iter().any(|p| p.depth_m() > 0.01),
+                    "{} / {}: {p:?}",
+                    a.name(),
+                    b.name()
+                );
+            }
+        }
+    }
+
+    fn toml_files(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                toml_files(&path, out);
+            } else if path.extension().is_some_and(|e| e == "toml") {
+                out.push(path);
+            }
+        }
+    }
+
+    #[test]
+    fn every_shipped_scene_passes_the_spawn_check() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes");
+        let mut files = Vec::new();
+        toml_files(&root, &mut files);
+        assert!(files.len() >= 12, "{} scene files", files.len());
+        for path in files {
+            if let Err(e) = Scene::load(&path) {
+                panic!("{e}");
+            }
+        }
     }
 }
