@@ -1,7 +1,7 @@
 //! `light` backbone: all-rotation inference and one training step at 224 × 224.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use inference::optim::SgdMomentum;
+use inference::optim::SgdParams;
 use inference::{HeightmapData, QModel};
 use ipc_types::config::ModelConfig;
 
@@ -31,7 +31,11 @@ fn bench(c: &mut Criterion) {
     g.bench_function("infer_16_rotations_224", |b| {
         b.iter(|| model.infer(hm.view()).unwrap())
     });
-    let mut opt = SgdMomentum::new(1e-4, 0.9, 2e-5);
+    let mut opt = model.sgd(SgdParams {
+        learning_rate: 1e-4,
+        momentum: 0.9,
+        weight_decay: 2e-5,
+    });
     g.bench_function("train_step_224", |b| {
         b.iter(|| {
             model
@@ -52,7 +56,11 @@ fn bench(c: &mut Criterion) {
         g.bench_function("infer_16_rotations_224", |b| {
             b.iter(|| model.infer(hm.view()).unwrap())
         });
-        let mut opt = SgdMomentum::new(1e-4, 0.9, 2e-5);
+        let mut opt = model.sgd(SgdParams {
+            learning_rate: 1e-4,
+            momentum: 0.9,
+            weight_decay: 2e-5,
+        });
         g.bench_function("train_step_224", |b| {
             b.iter(|| {
                 model

@@ -1,6 +1,6 @@
 //! Resident memory over repeated inference + training steps, to catch leaks (a retained op
 //! graph grows by megabytes per step): `cargo run --release -p inference --example memory_growth`.
-use inference::optim::SgdMomentum;
+use inference::optim::SgdParams;
 use inference::QModel;
 use ipc_types::config::ModelConfig;
 
@@ -16,7 +16,11 @@ fn rss_mb() -> f64 {
 
 fn main() -> anyhow::Result<()> {
     let model = QModel::new(&ModelConfig::default(), 224, 224)?;
-    let mut opt = SgdMomentum::new(1e-4, 0.9, 2e-5);
+    let mut opt = model.sgd(SgdParams {
+        learning_rate: 1e-4,
+        momentum: 0.9,
+        weight_decay: 2e-5,
+    });
     let hm = inference::HeightmapData {
         rows: 224,
         cols: 224,

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use inference::learner::{load_heightmap_png, ReplayEntry};
-use inference::optim::SgdMomentum;
+use inference::optim::SgdParams;
 use inference::QModel;
 use ipc_types::config::ModelConfig;
 
@@ -39,7 +39,11 @@ fn main() -> anyhow::Result<()> {
     );
     for lr in lrs {
         let model = QModel::new(&ModelConfig::default(), 224, 224)?;
-        let mut opt = SgdMomentum::new(lr, 0.9, 2e-5);
+        let mut opt = model.sgd(SgdParams {
+            learning_rate: lr,
+            momentum: 0.9,
+            weight_decay: 2e-5,
+        });
         for (e, h) in &usable[..split] {
             // Reward-only label: does the net learn which grasps hold?
             let _ = model.train_step(

@@ -54,7 +54,11 @@ fn main() -> anyhow::Result<()> {
         (cpu_ms() - c0) / 10.0,
         t0.elapsed().as_secs_f64() * 100.0
     );
-    let mut opt = inference::optim::SgdMomentum::new(1e-4, 0.9, 2e-5);
+    let mut opt = model.sgd(inference::optim::SgdParams {
+        learning_rate: 1e-4,
+        momentum: 0.9,
+        weight_decay: 2e-5,
+    });
     let (c0, t0) = (cpu_ms(), Instant::now());
     for _ in 0..10 {
         model.train_step(&mut opt, hm.view(), 3, 100, 115, 1.0)?;

@@ -33,7 +33,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::checkpoint;
 use crate::model::{HeightmapData, QModel, SplitMix64};
-use crate::optim::SgdMomentum;
+use crate::optim::{SgdMomentum, SgdParams};
 
 /// One remembered transition (a line of `transitions.jsonl`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -317,7 +317,11 @@ impl Learner {
     ) -> anyhow::Result<Learner> {
         let mut learner = Learner {
             config: config.clone(),
-            optimizer: SgdMomentum::new(config.learning_rate, config.momentum, config.weight_decay),
+            optimizer: model.sgd(SgdParams {
+                learning_rate: config.learning_rate,
+                momentum: config.momentum,
+                weight_decay: config.weight_decay,
+            }),
             memory: ReplayMemory::default(),
             rng: SplitMix64(0x005E_ED0F_1EA2),
             session: (!config.session_dir.is_empty()).then(|| PathBuf::from(&config.session_dir)),

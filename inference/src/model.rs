@@ -179,6 +179,19 @@ impl QModel {
         v
     }
 
+    /// The variables an optimiser trains: every weight, not the BatchNorm statistics.
+    pub fn trainable_vars(&self) -> Vec<(String, Var)> {
+        self.named_vars()
+            .into_iter()
+            .filter(|(n, _)| !is_running_stat(n))
+            .collect()
+    }
+
+    /// An SGD optimiser over this model's trainable variables.
+    pub fn sgd(&self, params: crate::optim::SgdParams) -> SgdMomentum {
+        SgdMomentum::new(self.trainable_vars(), params)
+    }
+
     pub fn num_parameters(&self) -> usize {
         self.named_vars()
             .iter()
@@ -347,7 +360,7 @@ impl QModel {
         let predicted = to_vec_f32(&q)?[0];
         let loss = huber_loss(&q, target)?;
         let grads = loss.backward()?;
-        opt.step(&self.named_vars(), &grads)?;
+        opt.step(&grads)?;
         Ok(StepResult {
             loss: loss.to_dtype(DType::F32)?.to_scalar::<f32>()?,
             predicted,

@@ -1,15 +1,26 @@
 //! SGD with momentum and weight decay, PyTorch semantics (candle's `SGD` has neither):
 //! `g = ∇w + λ·w`, `b = μ·b + g` (b = g on the first step), `w ← w − η·b`.
+//!
+//! Built, as candle's `Optimizer`s are, from the list of variables it trains (named, so that
+//! momentum buffers can be checkpointed by name): it knows nothing of the model.
 
 use std::collections::HashMap;
 
 use candle_core::backprop::GradStore;
 use candle_core::{Result, Tensor, Var};
 
-use crate::model::is_running_stat;
+/// The optimiser's hyper-parameters.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SgdParams {
+    pub learning_rate: f64,
+    pub momentum: f64,
+    pub weight_decay: f64,
+}
 
 #[derive(Debug, Clone)]
 pub struct SgdMomentum {
+    /// The trainable variables, by name.
+    pub vars: Vec<(String, Var)>,
     pub learning_rate: f64,
     pub momentum: f64,
     pub weight_decay: f64,
@@ -20,22 +31,28 @@ pub struct SgdMomentum {
 }
 
 impl SgdMomentum {
-    pub fn new(learning_rate: f64, momentum: f64, weight_decay: f64) -> Self {
+    pub fn new(vars: Vec<(String, Var)>, params: SgdParams) -> Self {
         Self {
-            learning_rate,
-            momentum,
-            weight_decay,
+            vars,
+            learning_rate: params.learning_rate,
+            momentum: params.momentum,
+            weight_decay: params.weight_decay,
             buffers: HashMap::new(),
             steps: 0,
         }
     }
 
-    /// Updates every named variable that has a gradient (BatchNorm statistics are skipped).
-    pub fn step(&mut self, vars: &[(String, Var)], grads: &GradStore) -> Result<()> {
-        for (name, var) in vars {
-            if is_running_stat(name) {
-                continue;
-            }
+    pub fn learning_rate(&self) -> f64 {
+        self.learning_rate
+    }
+
+    pub fn set_learning_rate(&mut self, lr: f64) {
+        self.learning_rate = lr;
+    }
+
+    /// Updates every variable that has a gradient.
+    pub fn step(&mut self, grads: &GradStore) -> Result<()> {
+        for (name, var) in &self.vars {
             let Some(grad) = grads.get(var.as_tensor()) else {
                 continue;
             };
@@ -70,11 +87,18 @@ mod tests {
         // f(w) = w² → ∇ = 2w. lr 0.1, μ 0.9, λ 0.01, w0 = 1.
         let var = Var::new(&[1.0f32], &Device::Cpu).unwrap();
         let vars = vec![("w".to_string(), var.clone())];
-        let mut opt = SgdMomentum::new(0.1, 0.9, 0.01);
+        let mut opt = SgdMomentum::new(
+            vars,
+            SgdParams {
+                learning_rate: 0.1,
+                momentum: 0.9,
+                weight_decay: 0.01,
+            },
+        );
         let (mut w, mut b) = (1.0f64, 0.0f64);
         for step in 0..3 {
             let loss = var.as_tensor().sqr().unwrap().sum_all().unwrap();
-            opt.step(&vars, &loss.backward().unwrap()).unwrap();
+            opt.step(&loss.backward().unwrap()).unwrap();
             let g = 2.0 * w + 0.01 * w;
             b = if step == 0 { g } else { 0.9 * b + g };
             w -= 0.1 * b;

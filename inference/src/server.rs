@@ -17,7 +17,7 @@ use ipc_types::transport::{bytes_as_f32, f32_as_bytes, write_bytes, Bus, Transpo
 use crate::checkpoint;
 use crate::learner::{Learner, Received};
 use crate::model::{HeightmapData, QMaps, QModel};
-use crate::optim::SgdMomentum;
+use crate::optim::{SgdMomentum, SgdParams};
 
 /// Heightmap → proposal, transition → acknowledgement and training.
 pub struct InferenceNode {
@@ -53,7 +53,7 @@ impl InferenceNode {
             );
         }
         if !config.model.checkpoint.is_empty() {
-            let mut scratch = SgdMomentum::new(0.0, 0.0, 0.0);
+            let mut scratch = SgdMomentum::new(Vec::new(), SgdParams::default());
             let meta = checkpoint::load(
                 std::path::Path::new(&config.model.checkpoint),
                 &model,

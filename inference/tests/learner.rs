@@ -123,6 +123,7 @@ fn replayed_targets_are_recomputed_with_the_current_network() {
     let model = QModel::new(&ModelConfig::default(), 40, 40).unwrap();
     let cfg = LearningConfig {
         replay_updates_per_iteration: 1,
+        refresh_replay_targets: true,
         ..Default::default()
     };
     let mut l = Learner::open(&cfg, &model, serde_json::Value::Null).unwrap();

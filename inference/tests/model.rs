@@ -1,5 +1,5 @@
 use inference::checkpoint;
-use inference::optim::SgdMomentum;
+use inference::optim::SgdParams;
 use inference::rotation::INVALID_Q;
 use inference::{HeightmapData, QModel};
 use ipc_types::config::ModelConfig;
@@ -63,7 +63,11 @@ fn one_gradient_step_at_one_pixel_moves_q_there_toward_the_target_and_barely_els
     let q0 = before[row * cols + col];
     let target = q0 + 1.0;
     // The default learning rate of `learning.learning_rate`.
-    let mut opt = SgdMomentum::new(1e-4, 0.0, 0.0);
+    let mut opt = model.sgd(SgdParams {
+        learning_rate: 1e-4,
+        momentum: 0.0,
+        weight_decay: 0.0,
+    });
     let step = model
         .train_step(&mut opt, hm.view(), rot, row, col, target)
         .unwrap();
@@ -99,7 +103,11 @@ fn checkpoint_round_trip_is_bit_exact_and_training_resumes_identically() {
     let cfg = ModelConfig::default();
     let hm = scene(rows, cols);
     let a = QModel::new(&cfg, rows, cols).unwrap();
-    let mut opt_a = SgdMomentum::new(1e-3, 0.9, 2e-5);
+    let mut opt_a = a.sgd(SgdParams {
+        learning_rate: 1e-3,
+        momentum: 0.9,
+        weight_decay: 2e-5,
+    });
     for k in 0..3 {
         a.train_step(&mut opt_a, hm.view(), k, 24, 16, 1.0).unwrap();
     }
@@ -118,7 +126,11 @@ fn checkpoint_round_trip_is_bit_exact_and_training_resumes_identically() {
         cols,
     )
     .unwrap();
-    let mut opt_b = SgdMomentum::new(1e-3, 0.9, 2e-5);
+    let mut opt_b = b.sgd(SgdParams {
+        learning_rate: 1e-3,
+        momentum: 0.9,
+        weight_decay: 2e-5,
+    });
     let bits = |t: &candle_core::Tensor| -> Vec<u32> {
         t.flatten_all()
             .unwrap()

@@ -445,7 +445,11 @@ pub fn fcn_rows(
     };
     let model = inference::QModel::new(&config.model, rows, cols)?;
     let l = &config.learning;
-    let mut opt = inference::optim::SgdMomentum::new(l.learning_rate, l.momentum, l.weight_decay);
+    let mut opt = model.sgd(inference::optim::SgdParams {
+        learning_rate: l.learning_rate,
+        momentum: l.momentum,
+        weight_decay: l.weight_decay,
+    });
     let name = match (backbone, pad_rotations) {
         (ipc_types::config::Backbone::Light, false) => "light",
         (ipc_types::config::Backbone::Light, true) => "light_padded",
@@ -555,7 +559,11 @@ pub fn run_suite(quick: bool, full: bool) -> Result<Vec<BenchRow>> {
         )?);
     }
     if full {
-        rows.extend(fcn_rows(ipc_types::config::Backbone::Densenet121, false, 2)?);
+        rows.extend(fcn_rows(
+            ipc_types::config::Backbone::Densenet121,
+            false,
+            2,
+        )?);
     }
     rows.extend(training_iteration_rows(if quick { 10 } else { 40 })?);
     Ok(rows)

@@ -125,8 +125,14 @@ pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<()>
         ..Default::default()
     };
     let model = inference::QModel::new(&model_config, meta.rows, meta.cols)?;
-    let mut opt =
-        inference::optim::SgdMomentum::new(meta.learning_rate, meta.momentum, meta.weight_decay);
+    let mut opt = inference::optim::SgdMomentum::new(
+        Vec::new(),
+        inference::optim::SgdParams {
+            learning_rate: meta.learning_rate,
+            momentum: meta.momentum,
+            weight_decay: meta.weight_decay,
+        },
+    );
     checkpoint::load(checkpoint, &model, &mut opt)?;
     let q = model.infer(hm.view())?;
     let (rows, cols) = (hm.rows, hm.cols);
