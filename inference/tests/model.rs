@@ -29,10 +29,23 @@ fn qmaps_have_one_map_per_rotation_at_heightmap_resolution() {
         (q.num_rotations, q.rows, q.cols, q.values.len()),
         (16, 224, 224, 16 * 224 * 224)
     );
-    // Rotation 0 sees everything; the 45° rotation loses the corners.
-    assert!(q.values[..224 * 224].iter().all(|v| v.is_finite()));
-    assert_eq!(q.get(4, 0, 0), INVALID_Q);
-    assert!(q.get(4, 112, 112).is_finite());
+    // Padded views (the default): every rotation sees every pixel, corners included.
+    assert!(q.values.iter().all(|v| v.is_finite()));
+    assert!(q.get(4, 0, 0).is_finite());
+    // The unpadded layout of older models: the 45° rotation loses the corners.
+    let unpadded = QModel::new(
+        &ModelConfig {
+            pad_rotations: false,
+            ..ModelConfig::default()
+        },
+        224,
+        224,
+    )
+    .unwrap();
+    let u = unpadded.infer(scene(224, 224).view()).unwrap();
+    assert!(u.values[..224 * 224].iter().all(|v| v.is_finite()));
+    assert_eq!(u.get(4, 0, 0), INVALID_Q);
+    assert!(u.get(4, 112, 112).is_finite());
     let (i, r, c, best) = q.best().unwrap();
     assert!(i < 16 && r < 224 && c < 224 && best.is_finite());
     assert_eq!(q.get(i, r, c), best);
