@@ -5,7 +5,8 @@
 //! - **Place success** = objects found resting in the bin after a place (the simulator's
 //!   ground truth, sim-only) / held grasps; a run with no held grasp has no place rate.
 //! - **Completion** = objects in the bin at the end / objects in the workspace when the run
-//!   began; **cleared** = the run left nothing in the workspace (VPG's run-level completion).
+//!   began; **cleared** = every one of them ended in the bin (VPG's run-level completion,
+//!   strictly: knocking an object out of the workspace does not clear it).
 //! - Per scene, rates pool its runs (ratios of sums) with a t-interval over runs; per class
 //!   and overall, the mean of the scenes' rates with a t-interval **over scenes**, so that
 //!   repeating a few scenes cannot narrow it.
@@ -114,6 +115,12 @@ fn at_start(r: &RunResult) -> f64 {
     }
 }
 
+/// VPG's run-level completion, strictly: every object that was in the workspace at the start
+/// ended in the bin (an object knocked out of the workspace does not clear it).
+fn cleared(r: &RunResult) -> bool {
+    r.objects_in_workspace == 0 && f64::from(r.objects_in_bin) >= at_start(r)
+}
+
 /// One scene's runs.
 pub fn summarise_scene(name: &str, runs: &[&RunResult]) -> Summary {
     let ok: Vec<&RunResult> = runs.iter().copied().filter(|r| r.error.is_none()).collect();
@@ -128,11 +135,7 @@ pub fn summarise_scene(name: &str, runs: &[&RunResult]) -> Summary {
             |r| r.grasps_held as f64,
         ),
         completion: pooled(&ok, |r| r.objects_in_bin as f64, at_start),
-        cleared: pooled(
-            &ok,
-            |r| f64::from(u8::from(r.objects_in_workspace == 0)),
-            |_| 1.0,
-        ),
+        cleared: pooled(&ok, |r| f64::from(u8::from(cleared(r))), |_| 1.0),
         attempts: sum(|r| r.attempts),
         held: sum(|r| r.grasps_held),
         placed_in_bin: sum(|r| r.places_in_bin_sim_truth),
@@ -342,8 +345,15 @@ mod tests {
         assert_eq!(s.scenes[2].place_success, None);
         assert_eq!(s.scenes[2].grasp_success.unwrap().value, 0.0);
         // Classes: sparse = mean of its two scenes (0.7 and 0.5), interval over 2 scenes.
-        let order = summarise_all("m", None, &[run("dense-01", 1, 0, 0, 1), run("sparse-01", 1, 1, 1, 1)]);
-        assert_eq!(order.classes[0].name, "sparse", "sparse before dense whatever the file order");
+        let order = summarise_all(
+            "m",
+            None,
+            &[run("dense-01", 1, 0, 0, 1), run("sparse-01", 1, 1, 1, 1)],
+        );
+        assert_eq!(
+            order.classes[0].name, "sparse",
+            "sparse before dense whatever the file order"
+        );
         let sparse = &s.classes[0];
         assert_eq!((sparse.name.as_str(), sparse.count), ("sparse", 2));
         let g = sparse.grasp_success.unwrap();

@@ -1,5 +1,6 @@
-//! `qpick report --eval A.json B.json …`: the README's Table I per class from the JSON that
-//! `qpick eval --json` wrote, one row per (policy, class), so that no figure is copied by hand.
+//! `qpick report --eval A B …`: the README's Table I per class, one row per (suite, policy,
+//! class), from what `qpick eval` wrote: its `results.jsonl` (one line per run, re-scored here)
+//! or its `--json` summary. No figure is copied by hand.
 
 use std::path::PathBuf;
 
@@ -96,16 +97,36 @@ pub fn table(files: &[(String, SummaryFile)]) -> String {
     out
 }
 
-/// Reads `qpick eval --json` outputs; the suite label is the file stem.
+/// Reads `results.jsonl` files (labelled by their directory's name) or `qpick eval --json`
+/// outputs (labelled by their file stem).
 pub fn read(paths: &[PathBuf]) -> Result<Vec<(String, SummaryFile)>> {
     paths
         .iter()
         .map(|p| {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-            let f: SummaryFile = serde_json::from_str(&text).with_context(|| {
-                format!("{}: not the JSON of `qpick eval --json`", p.display())
-            })?;
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            if p.extension().is_some_and(|e| e == "jsonl") {
+                let runs: Vec<crate::eval_summary::RunResult> = text
+                    .lines()
+                    .enumerate()
+                    .filter(|(_, l)| !l.trim().is_empty())
+                    .map(|(i, l)| {
+                        serde_json::from_str(l).with_context(|| {
+                            format!("{}:{}: not a `qpick eval` result line", p.display(), i + 1)
+                        })
+                    })
+                    .collect::<Result<_>>()?;
+                let policy = runs.first().map(|r| r.policy.clone()).unwrap_or_default();
+                let label = p
+                    .parent()
+                    .and_then(|d| d.file_name())
+                    .map(|s| s.to_string_lossy().to_string())
+                    .unwrap_or_default();
+                let s = crate::eval_summary::summarise_all(&policy, None, &runs);
+                return Ok((label, SummaryFile::from(&s)));
+            }
+            let f: SummaryFile = serde_json::from_str(&text)
+                .with_context(|| format!("{}: not the JSON of `qpick eval --json`", p.display()))?;
             let label = p
                 .file_stem()
                 .map(|s| s.to_string_lossy().to_string())
@@ -120,9 +141,8 @@ mod tests {
     use super::*;
     use crate::eval_summary::{summarise_all, RunResult};
 
-    #[test]
-    fn a_summary_round_trips_through_json_into_the_table() {
-        let r = RunResult {
+    fn s_run() -> RunResult {
+        RunResult {
             scene: "s.toml".into(),
             scene_name: "flat-sparse-01".into(),
             run: 0,
@@ -142,12 +162,29 @@ mod tests {
             sim_time_s: 0.0,
             wall_time_s: 0.0,
             error: None,
-        };
-        let s = summarise_all("heuristic", None, &[r]);
+        }
+    }
+
+    #[test]
+    fn a_summary_round_trips_through_json_into_the_table() {
+        let s = summarise_all("heuristic", None, &[s_run()]);
         let json = serde_json::to_string(&s).unwrap();
         let f: SummaryFile = serde_json::from_str(&json).unwrap();
         let t = table(&[("flat".into(), f)]);
         assert!(t.contains("| flat | heuristic | sparse | 1 | 25.0 ± 0.0 | 100.0 ± 0.0 | 50.0 ± 0.0 | 0.0 ± 0.0 | 4 | 0 |"), "{t}");
+        // The same from a results file, re-scored.
+        let dir = std::env::temp_dir().join(format!("report-{}", std::process::id()));
+        let sub = dir.join("heuristic-flat");
+        std::fs::create_dir_all(&sub).unwrap();
+        let line = serde_json::to_string(&s_run()).unwrap();
+        std::fs::write(sub.join("results.jsonl"), format!("{line}\n")).unwrap();
+        let files = read(&[sub.join("results.jsonl")]).unwrap();
+        assert_eq!(files[0].0, "heuristic-flat");
+        assert!(table(&files).contains("| heuristic-flat | heuristic | sparse | 1 | 25.0 ± 0.0 |"));
+        std::fs::write(sub.join("results.jsonl"), "{\n").unwrap();
+        let e = read(&[sub.join("results.jsonl")]).unwrap_err().to_string();
+        assert!(e.contains("results.jsonl:1"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
         assert!(t.contains("| flat | heuristic | overall |"));
     }
 }

@@ -82,7 +82,10 @@ pub fn ship(session: &Path, name: &str, out_dir: &Path) -> Result<Vec<PathBuf>> 
     let transitions = session.join("transitions.jsonl");
     let records = controller::episode::read_records(&transitions)?;
     if records.is_empty() {
-        bail!("{}: no transitions to ship a training log from", transitions.display());
+        bail!(
+            "{}: no transitions to ship a training log from",
+            transitions.display()
+        );
     }
     let csv = controller::transition_log::training_csv(&records);
     std::fs::create_dir_all(out_dir)
@@ -96,7 +99,11 @@ pub fn ship(session: &Path, name: &str, out_dir: &Path) -> Result<Vec<PathBuf>> 
     std::fs::copy(&weights, &model)
         .with_context(|| format!("cannot copy {} to {}", weights.display(), model.display()))?;
     std::fs::copy(&sidecar, &model_json).with_context(|| {
-        format!("cannot copy {} to {}", sidecar.display(), model_json.display())
+        format!(
+            "cannot copy {} to {}",
+            sidecar.display(),
+            model_json.display()
+        )
     })?;
     let meta = inference::checkpoint::read_meta(&stem)?;
     let config_text = std::fs::read_to_string(session.join("config.toml")).unwrap_or_default();

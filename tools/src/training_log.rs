@@ -111,6 +111,10 @@ pub struct TrainingFigures {
     pub at: Vec<FiguresAt>,
     /// Best 200-attempt window over the run.
     pub best_success_last_200: f64,
+    /// Success over the last 1,000 attempts (all, and greedy only): a steadier end figure
+    /// than one 200-attempt window, for comparing seeds and recipes.
+    pub success_last_1000: f64,
+    pub greedy_success_last_1000: Option<f64>,
     pub final_epsilon: f32,
 }
 
@@ -143,8 +147,24 @@ pub fn figures(rows: &[TrainingRow]) -> TrainingFigures {
             .skip(199)
             .map(|p| p.success)
             .fold(0.0, f64::max),
+        success_last_1000: rate(tail(rows, 1000).iter()).unwrap_or(0.0),
+        greedy_success_last_1000: rate(tail(rows, 1000).iter().filter(|r| !r.explored)),
         final_epsilon: rows.last().map_or(0.0, |r| r.epsilon),
     }
+}
+
+fn tail(rows: &[TrainingRow], n: usize) -> &[TrainingRow] {
+    &rows[rows.len().saturating_sub(n)..]
+}
+
+/// Held / attempted over some rows; `None` without an attempt.
+fn rate<'a>(rows: impl Iterator<Item = &'a TrainingRow>) -> Option<f64> {
+    let (mut n, mut held) = (0usize, 0usize);
+    for r in rows.filter(|r| r.attempted) {
+        n += 1;
+        held += usize::from(r.held);
+    }
+    (n > 0).then(|| held as f64 / n as f64)
 }
 
 /// The figures as a table for people.
@@ -163,8 +183,11 @@ pub fn format_figures(f: &TrainingFigures) -> String {
         ));
     }
     out.push_str(&format!(
-        "best 200-attempt window: {:.1} %\n",
-        100.0 * f.best_success_last_200
+        "best 200-attempt window: {:.1} %; last 1,000 attempts: {:.1} % (greedy {})\n",
+        100.0 * f.best_success_last_200,
+        100.0 * f.success_last_1000,
+        f.greedy_success_last_1000
+            .map_or("—".into(), |g| format!("{:.1} %", 100.0 * g))
     ));
     out
 }
@@ -219,5 +242,7 @@ mod tests {
         let g = f.at[1].greedy_success_last_200.unwrap();
         assert!((g - 4.0 / 9.0).abs() < 0.01, "{g}");
         assert!(format_figures(&f).contains("| 3000 | 50.0 % |"));
+        assert!((f.success_last_1000 - 0.5).abs() < 1e-12);
+        assert!((f.greedy_success_last_1000.unwrap() - 400.0 / 900.0).abs() < 1e-12);
     }
 }
