@@ -18,6 +18,17 @@ impl Heightmap {
     pub fn at(&self, row: usize, col: usize) -> f32 {
         self.depth[row * self.cols + col]
     }
+
+    /// An empty table over the default workspace (224 × 224 cells of 2 mm).
+    pub fn empty_default() -> Self {
+        Self {
+            rows: 224,
+            cols: 224,
+            cell_m: 0.002,
+            workspace: WorkspaceBounds::DEFAULT,
+            depth: vec![0.0; 224 * 224],
+        }
+    }
 }
 
 /// One observation: the heightmap and proposal answering one camera trigger.

@@ -11,18 +11,18 @@
 //!   and overall, the mean of the scenes' rates with a t-interval **over scenes**, so that
 //!   repeating a few scenes cannot narrow it.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 pub use controller::eval::RunResult;
 
 /// A rate with its 95 % interval half-width; `None` where nothing was there to rate.
-#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct Rate {
     pub value: f64,
     pub ci95: f64,
 }
 
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Summary {
     /// Scene name, class name or "overall".
     pub name: String,
@@ -42,7 +42,7 @@ pub struct Summary {
     pub errors: Vec<String>,
 }
 
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct EvalSummary {
     pub policy: String,
     pub model: Option<String>,

@@ -6,75 +6,16 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
-use crate::eval_summary::{EvalSummary, Summary};
+use crate::eval_summary::{EvalSummary, Rate};
 
-/// One evaluation summary read back (only the fields the table needs).
-#[derive(Debug, Clone, serde::Deserialize)]
-pub struct SummaryFile {
-    pub policy: String,
-    pub model: Option<String>,
-    pub classes: Vec<RowIn>,
-    pub overall: RowIn,
-}
-
-#[derive(Debug, Clone, serde::Deserialize)]
-pub struct RowIn {
-    pub name: String,
-    pub count: usize,
-    pub grasp_success: Option<RateIn>,
-    pub place_success: Option<RateIn>,
-    pub completion: Option<RateIn>,
-    pub cleared: Option<RateIn>,
-    pub attempts: u64,
-    pub objects_knocked_out: u64,
-}
-
-#[derive(Debug, Clone, Copy, serde::Deserialize)]
-pub struct RateIn {
-    pub value: f64,
-    pub ci95: f64,
-}
-
-impl From<&Summary> for RowIn {
-    fn from(s: &Summary) -> Self {
-        let r = |x: Option<crate::eval_summary::Rate>| {
-            x.map(|x| RateIn {
-                value: x.value,
-                ci95: x.ci95,
-            })
-        };
-        Self {
-            name: s.name.clone(),
-            count: s.count,
-            grasp_success: r(s.grasp_success),
-            place_success: r(s.place_success),
-            completion: r(s.completion),
-            cleared: r(s.cleared),
-            attempts: s.attempts,
-            objects_knocked_out: s.objects_knocked_out,
-        }
-    }
-}
-
-impl From<&EvalSummary> for SummaryFile {
-    fn from(s: &EvalSummary) -> Self {
-        Self {
-            policy: s.policy.clone(),
-            model: s.model.clone(),
-            classes: s.classes.iter().map(RowIn::from).collect(),
-            overall: RowIn::from(&s.overall),
-        }
-    }
-}
-
-fn pct(r: Option<RateIn>) -> String {
+fn pct(r: Option<Rate>) -> String {
     r.map_or("—".into(), |r| {
         format!("{:.1} ± {:.1}", 100.0 * r.value, 100.0 * r.ci95)
     })
 }
 
 /// A markdown table: suite (the file's name), policy, class, and the rates.
-pub fn table(files: &[(String, SummaryFile)]) -> String {
+pub fn table(files: &[(String, EvalSummary)]) -> String {
     let mut out = String::from(
         "| suite | policy | class | scenes | grasp % | place % (GT) | completion % | cleared % | attempts | lost |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n",
     );
@@ -99,7 +40,7 @@ pub fn table(files: &[(String, SummaryFile)]) -> String {
 
 /// Reads `results.jsonl` files (labelled by their directory's name) or `qpick eval --json`
 /// outputs (labelled by their file stem).
-pub fn read(paths: &[PathBuf]) -> Result<Vec<(String, SummaryFile)>> {
+pub fn read(paths: &[PathBuf]) -> Result<Vec<(String, EvalSummary)>> {
     paths
         .iter()
         .map(|p| {
@@ -123,9 +64,9 @@ pub fn read(paths: &[PathBuf]) -> Result<Vec<(String, SummaryFile)>> {
                     .map(|s| s.to_string_lossy().to_string())
                     .unwrap_or_default();
                 let s = crate::eval_summary::summarise_all(&policy, None, &runs);
-                return Ok((label, SummaryFile::from(&s)));
+                return Ok((label, s));
             }
-            let f: SummaryFile = serde_json::from_str(&text)
+            let f: EvalSummary = serde_json::from_str(&text)
                 .with_context(|| format!("{}: not the JSON of `qpick eval --json`", p.display()))?;
             let label = p
                 .file_stem()
@@ -169,7 +110,7 @@ mod tests {
     fn a_summary_round_trips_through_json_into_the_table() {
         let s = summarise_all("heuristic", None, &[s_run()]);
         let json = serde_json::to_string(&s).unwrap();
-        let f: SummaryFile = serde_json::from_str(&json).unwrap();
+        let f: EvalSummary = serde_json::from_str(&json).unwrap();
         let t = table(&[("flat".into(), f)]);
         assert!(t.contains("| flat | heuristic | sparse | 1 | 25.0 ± 0.0 | 100.0 ± 0.0 | 50.0 ± 0.0 | 0.0 ± 0.0 | 4 | 0 |"), "{t}");
         // The same from a results file, re-scored.

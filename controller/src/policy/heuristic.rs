@@ -177,16 +177,10 @@ impl Policy for HeuristicPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ipc_types::{closing_axis, rotation_to_yaw, WorkspaceBounds};
+    use ipc_types::{closing_axis, rotation_to_yaw};
 
     fn empty() -> Heightmap {
-        Heightmap {
-            rows: 224,
-            cols: 224,
-            cell_m: 0.002,
-            workspace: WorkspaceBounds::DEFAULT,
-            depth: vec![0.0; 224 * 224],
-        }
+        Heightmap::empty_default()
     }
 
     fn fill(

@@ -32,17 +32,10 @@ impl Policy for RandomPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ipc_types::WorkspaceBounds;
     use rand::SeedableRng;
 
     fn empty() -> Heightmap {
-        Heightmap {
-            rows: 224,
-            cols: 224,
-            cell_m: 0.002,
-            workspace: WorkspaceBounds::DEFAULT,
-            depth: vec![0.0; 224 * 224],
-        }
+        Heightmap::empty_default()
     }
 
     #[test]
