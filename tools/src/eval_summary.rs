@@ -295,32 +295,44 @@ pub fn format_table(s: &EvalSummary) -> String {
     out
 }
 
+/// A run result for tests: `start` objects in the workspace, `in_bin` of them placed.
+#[cfg(test)]
+pub(crate) fn sample_run(
+    scene: &str,
+    attempts: u64,
+    held: u64,
+    in_bin: u32,
+    start: u32,
+) -> RunResult {
+    RunResult {
+        scene: format!("{scene}.toml"),
+        scene_name: scene.into(),
+        run: 0,
+        policy: "model".into(),
+        objects_total: start + 1,
+        objects_at_start_in_workspace: start,
+        objects_in_bin: in_bin,
+        objects_in_workspace: start - in_bin,
+        objects_elsewhere: 0,
+        attempts,
+        grasps_held: held,
+        places_ok: held,
+        places_in_bin_sim_truth: u64::from(in_bin),
+        transitions: attempts,
+        invalid: 0,
+        protective_stops: 0,
+        sim_time_s: 0.0,
+        wall_time_s: 0.0,
+        error: None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn run(scene: &str, attempts: u64, held: u64, in_bin: u32, start: u32) -> RunResult {
-        RunResult {
-            scene: format!("{scene}.toml"),
-            scene_name: scene.into(),
-            run: 0,
-            policy: "model".into(),
-            objects_total: start + 1,
-            objects_at_start_in_workspace: start,
-            objects_in_bin: in_bin,
-            objects_in_workspace: start - in_bin,
-            objects_elsewhere: 0,
-            attempts,
-            grasps_held: held,
-            places_ok: held,
-            places_in_bin_sim_truth: u64::from(in_bin),
-            transitions: attempts,
-            invalid: 0,
-            protective_stops: 0,
-            sim_time_s: 0.0,
-            wall_time_s: 0.0,
-            error: None,
-        }
+        sample_run(scene, attempts, held, in_bin, start)
     }
 
     #[test]

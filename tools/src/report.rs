@@ -83,27 +83,9 @@ mod tests {
     use crate::eval_summary::{summarise_all, RunResult};
 
     fn s_run() -> RunResult {
-        RunResult {
-            scene: "s.toml".into(),
-            scene_name: "flat-sparse-01".into(),
-            run: 0,
-            policy: "heuristic".into(),
-            objects_total: 2,
-            objects_at_start_in_workspace: 2,
-            objects_in_bin: 1,
-            objects_in_workspace: 1,
-            objects_elsewhere: 0,
-            attempts: 4,
-            grasps_held: 1,
-            places_ok: 1,
-            places_in_bin_sim_truth: 1,
-            transitions: 4,
-            invalid: 0,
-            protective_stops: 0,
-            sim_time_s: 0.0,
-            wall_time_s: 0.0,
-            error: None,
-        }
+        let mut r = crate::eval_summary::sample_run("flat-sparse-01", 4, 1, 1, 2);
+        r.policy = "heuristic".into();
+        r
     }
 
     #[test]
