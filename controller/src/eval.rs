@@ -13,7 +13,6 @@
 //! Runs already in the file (same scene path and run index) are skipped, so a restarted
 //! controller continues an evaluation instead of repeating it.
 
-use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
@@ -95,16 +94,7 @@ pub fn read_results(path: &Path) -> Vec<RunResult> {
 
 /// Appends one result as a JSON line and flushes it.
 pub fn append_result(path: &Path, r: &RunResult) -> anyhow::Result<()> {
-    let mut f = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .map_err(|e| anyhow::anyhow!("{}: cannot open results file: {e}", path.display()))?;
-    let mut line = serde_json::to_string(r)?;
-    line.push('\n');
-    f.write_all(line.as_bytes())?;
-    f.sync_data()?;
-    Ok(())
+    crate::transition_log::append_json_line(path, r, "results file")
 }
 
 fn sim_time_s<L: RobotLink>(arm: &mut Arm<L>) -> Result<f64, ServoError> {

@@ -85,18 +85,23 @@ impl TransitionRecord {
     }
 }
 
-/// Appends a record as one JSON line and flushes it to disk.
-pub fn append_record(path: &Path, rec: &TransitionRecord) -> anyhow::Result<()> {
+/// Appends `value` as one JSON line and syncs it to disk; `what` names the file in errors.
+pub fn append_json_line<T: Serialize>(path: &Path, value: &T, what: &str) -> anyhow::Result<()> {
     let mut f = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(path)
-        .map_err(|e| anyhow::anyhow!("{}: cannot open transitions log: {e}", path.display()))?;
-    let mut line = serde_json::to_string(rec)?;
+        .map_err(|e| anyhow::anyhow!("{}: cannot open {what}: {e}", path.display()))?;
+    let mut line = serde_json::to_string(value)?;
     line.push('\n');
     f.write_all(line.as_bytes())?;
     f.sync_data()?;
     Ok(())
+}
+
+/// Appends a record as one JSON line and flushes it to disk.
+pub fn append_record(path: &Path, rec: &TransitionRecord) -> anyhow::Result<()> {
+    append_json_line(path, rec, "transitions log")
 }
 
 /// Every record of a log; a torn last line (killed mid-write) is skipped.

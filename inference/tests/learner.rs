@@ -25,6 +25,15 @@ fn entry(iteration: u64, reward: f32, surprise: f32) -> ReplayEntry {
     }
 }
 
+fn action(rotation_index: u32, row: u32, col: u32) -> Action {
+    Action {
+        rotation_index,
+        row,
+        col,
+        _pad: 0,
+    }
+}
+
 fn temp_dir(tag: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("qpick-learner-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -204,12 +213,7 @@ fn transition(iteration: u64, frame: u64, reward: f32) -> Transition {
         iteration,
         frame_id_s: frame,
         frame_id_s_next: frame + 1,
-        action: Action {
-            rotation_index: 2,
-            row: 20,
-            col: 18,
-            _pad: 0,
-        },
+        action: action(2, 20, 18),
         reward,
         predicted_q: 0.1,
         next_max_q: 0.4,
@@ -319,12 +323,7 @@ fn with_padded_views_a_corner_action_is_trained() {
     let mut l = Learner::open(&LearningConfig::default(), &model, serde_json::Value::Null).unwrap();
     l.observe_heightmap(100, heightmap(0)).unwrap();
     let mut corner = transition(0, 100, 0.0);
-    corner.action = Action {
-        rotation_index: 4,
-        row: 0,
-        col: 0,
-        _pad: 0,
-    };
+    corner.action = action(4, 0, 0);
     l.receive(&corner).unwrap();
     assert_eq!(l.train_next(&model).unwrap(), Some(0));
     assert_eq!(l.ack().trained_updates, 1);
@@ -342,19 +341,9 @@ fn an_action_outside_the_view_or_range_is_kept_but_not_trained() {
     l.observe_heightmap(100, heightmap(0)).unwrap();
     let mut corner = transition(0, 100, 0.0);
     // Rotation 4 (45°) cannot see the corner pixel.
-    corner.action = Action {
-        rotation_index: 4,
-        row: 0,
-        col: 0,
-        _pad: 0,
-    };
+    corner.action = action(4, 0, 0);
     let mut wild = transition(1, 100, 0.0);
-    wild.action = Action {
-        rotation_index: 99,
-        row: 1000,
-        col: 0,
-        _pad: 0,
-    };
+    wild.action = action(99, 1000, 0);
     l.receive(&corner).unwrap();
     l.receive(&wild).unwrap();
     assert_eq!(l.train_next(&model).unwrap(), Some(0));

@@ -282,14 +282,19 @@ fn sparse_layout(config: &Config, rng: &mut StdRng) -> Result<Vec<SceneObject>> 
     Ok(objects)
 }
 
+/// The workspace centre moved by up to 3 cm each way: where a cluster starts.
+fn jittered_centre(config: &Config, rng: &mut StdRng) -> (f64, f64) {
+    let (cx, cy) = workspace_centre(config);
+    (
+        cx + rng.random_range(-0.03..0.03),
+        cy + rng.random_range(-0.03..0.03),
+    )
+}
+
 /// 9–10 blocks lying flat at random yaw in one cluster: the first near the workspace centre,
 /// each next one slid in from a random direction until it touches the cluster.
 fn cluster_layout(config: &Config, rng: &mut StdRng) -> Result<Vec<SceneObject>> {
-    let (cx, cy) = workspace_centre(config);
-    let (cx, cy) = (
-        cx + rng.random_range(-0.03..0.03),
-        cy + rng.random_range(-0.03..0.03),
-    );
+    let (cx, cy) = jittered_centre(config, rng);
     let n = rng.random_range(9..=10);
     let (shape, color) = random_block(rng);
     let mut objects = vec![lying_flat(
@@ -394,11 +399,7 @@ fn drop_block(world: &mut SimWorld, o: &SceneObject) {
 /// pieces (a block toppled away, or knocked another off) is undone and redrawn. `None` when a
 /// block found no drop that keeps the cluster whole.
 fn tilted_cluster(config: &Config, rng: &mut StdRng, name: &str) -> Result<Option<Scene>> {
-    let (cx, cy) = workspace_centre(config);
-    let (cx, cy) = (
-        cx + rng.random_range(-0.03..0.03),
-        cy + rng.random_range(-0.03..0.03),
-    );
+    let (cx, cy) = jittered_centre(config, rng);
     let n = rng.random_range(9..=10);
     let (shape, color) = random_block(rng);
     let first = tilt(rng, lying_flat(shape, color, cx, cy, 0.0));
