@@ -10,6 +10,7 @@ pub mod ops;
 pub mod optim;
 pub mod rotation;
 pub mod server;
+pub mod unet;
 
 pub use backbone::QNetwork;
 pub use model::{HeightmapData, HeightmapRef, QMaps, QModel};

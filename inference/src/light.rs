@@ -40,7 +40,7 @@ impl Default for LightSize {
 /// Output stride of the trunk (the Q-map is upsampled by this factor).
 pub const LIGHT_STRIDE: usize = 8;
 
-fn bn(c: usize, vb: VarBuilder) -> Result<BatchNorm> {
+pub(crate) fn bn(c: usize, vb: VarBuilder) -> Result<BatchNorm> {
     batch_norm(
         c,
         BatchNormConfig {
@@ -53,7 +53,7 @@ fn bn(c: usize, vb: VarBuilder) -> Result<BatchNorm> {
     )
 }
 
-fn conv(
+pub(crate) fn conv(
     cin: usize,
     cout: usize,
     k: usize,
@@ -69,13 +69,13 @@ fn conv(
     conv2d(cin, cout, k, cfg, vb)
 }
 
-struct ConvBn {
-    conv: Conv2d,
-    bn: BatchNorm,
+pub(crate) struct ConvBn {
+    pub(crate) conv: Conv2d,
+    pub(crate) bn: BatchNorm,
 }
 
 impl ConvBn {
-    fn new(
+    pub(crate) fn new(
         cin: usize,
         cout: usize,
         k: usize,
@@ -89,25 +89,25 @@ impl ConvBn {
         })
     }
 
-    fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+    pub(crate) fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         self.bn.forward_t(&self.conv.forward(x)?, train)
     }
 }
 
-struct Residual {
+pub(crate) struct Residual {
     a: ConvBn,
     b: ConvBn,
 }
 
 impl Residual {
-    fn new(c: usize, vb: VarBuilder) -> Result<Self> {
+    pub(crate) fn new(c: usize, vb: VarBuilder) -> Result<Self> {
         Ok(Self {
             a: ConvBn::new(c, c, 3, 1, 1, vb.pp("a"))?,
             b: ConvBn::new(c, c, 3, 1, 1, vb.pp("b"))?,
         })
     }
 
-    fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+    pub(crate) fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         let y = self.a.forward(x, train)?.relu()?;
         let y = self.b.forward(&y, train)?;
         (y + x)?.relu()

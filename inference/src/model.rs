@@ -12,6 +12,7 @@ use crate::light::{LightQNet, LightSize};
 use crate::ops::{huber_loss, sample_taps, to_vec_f32};
 use crate::optim::SgdMomentum;
 use crate::rotation::{Rotations, INVALID_Q};
+use crate::unet::{UnetQNet, UnetSize};
 
 /// A heightmap as it travels on the bus: RGB8 colour and f32 depth (m), row-major.
 #[derive(Debug, Clone, Copy)]
@@ -118,6 +119,7 @@ pub struct QModel {
 pub fn build_backbone(config: &ModelConfig, vb: VarBuilder) -> anyhow::Result<Box<dyn QNetwork>> {
     match config.backbone {
         Backbone::Light => Ok(Box::new(LightQNet::new(vb, LightSize::default())?)),
+        Backbone::Unet => Ok(Box::new(UnetQNet::new(vb, UnetSize::default())?)),
         Backbone::Densenet121 => crate::densenet_backbone(vb, config.use_depth),
     }
 }

@@ -265,7 +265,10 @@ pub struct PerceptionConfig {}
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum Backbone {
+    /// Residual FCN scoring on a 16 mm grid (the Q-map upsampled ×8).
     Light,
+    /// The light trunk with a skip decoder: Q-values decided on a 4 mm grid.
+    Unet,
     Densenet121,
 }
 

@@ -453,6 +453,8 @@ pub fn fcn_rows(
     let name = match (backbone, pad_rotations) {
         (ipc_types::config::Backbone::Light, false) => "light",
         (ipc_types::config::Backbone::Light, true) => "light_padded",
+        (ipc_types::config::Backbone::Unet, false) => "unet",
+        (ipc_types::config::Backbone::Unet, true) => "unet_padded",
         (ipc_types::config::Backbone::Densenet121, false) => "densenet121",
         (ipc_types::config::Backbone::Densenet121, true) => "densenet121_padded",
     };
@@ -544,28 +546,52 @@ pub fn training_iteration_rows(iterations: u64) -> Result<Vec<BenchRow>> {
     ])
 }
 
-/// Rows for the whole suite; `full` adds the densenet121 backbone (minutes on this CPU).
-pub fn run_suite(quick: bool, full: bool) -> Result<Vec<BenchRow>> {
+/// A group of bench rows (`qpick bench --only GROUP`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Group {
+    Ipc,
+    Sim,
+    Controller,
+    Perception,
+    Fcn,
+    Training,
+}
+
+/// Rows for the suite (every group when `only` is empty); `full` adds the densenet121
+/// backbone (minutes on this CPU).
+pub fn run_suite(quick: bool, full: bool, only: &[Group]) -> Result<Vec<BenchRow>> {
     let n = if quick { 20 } else { 200 };
-    let mut rows = ipc_rows(n)?;
-    rows.extend(sim_rows(n)?);
-    rows.extend(controller_rows(n)?);
-    rows.extend(perception_rows(n)?);
-    for pad in [false, true] {
-        rows.extend(fcn_rows(
-            ipc_types::config::Backbone::Light,
-            pad,
-            if quick { 3 } else { 20 },
-        )?);
+    let wanted = |g: Group| only.is_empty() || only.contains(&g);
+    let fcn_samples = if quick { 3 } else { 20 };
+    let mut rows = Vec::new();
+    if wanted(Group::Ipc) {
+        rows.extend(ipc_rows(n)?);
     }
-    if full {
-        rows.extend(fcn_rows(
-            ipc_types::config::Backbone::Densenet121,
-            false,
-            2,
-        )?);
+    if wanted(Group::Sim) {
+        rows.extend(sim_rows(n)?);
     }
-    rows.extend(training_iteration_rows(if quick { 10 } else { 40 })?);
+    if wanted(Group::Controller) {
+        rows.extend(controller_rows(n)?);
+    }
+    if wanted(Group::Perception) {
+        rows.extend(perception_rows(n)?);
+    }
+    if wanted(Group::Fcn) {
+        use ipc_types::config::Backbone;
+        for (backbone, pad) in [
+            (Backbone::Light, false),
+            (Backbone::Light, true),
+            (Backbone::Unet, true),
+        ] {
+            rows.extend(fcn_rows(backbone, pad, fcn_samples)?);
+        }
+        if full {
+            rows.extend(fcn_rows(Backbone::Densenet121, false, 2)?);
+        }
+    }
+    if wanted(Group::Training) {
+        rows.extend(training_iteration_rows(if quick { 10 } else { 40 })?);
+    }
     Ok(rows)
 }
 

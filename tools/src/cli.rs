@@ -60,6 +60,9 @@ pub enum Cmd {
         /// Also time the densenet121 backbone (seconds per sample on a CPU).
         #[arg(long)]
         full: bool,
+        /// Only these groups (repeatable): ipc, sim, controller, perception, fcn, training.
+        #[arg(long, value_enum)]
+        only: Vec<bench::Group>,
     },
     /// Attach to a running deployment and report per-stage and servo-loop latencies.
     Profile {
@@ -334,8 +337,13 @@ pub fn run(cli: Cli) -> Result<()> {
             println!("{}: ok", config.display());
             Ok(())
         }
-        Cmd::Bench { json, quick, full } => {
-            let rows = bench::run_suite(quick, full)?;
+        Cmd::Bench {
+            json,
+            quick,
+            full,
+            only,
+        } => {
+            let rows = bench::run_suite(quick, full, &only)?;
             emit(json, rows.as_slice(), bench::format_table)
         }
         Cmd::Profile {

@@ -1,0 +1,241 @@
+//! The `unet` backbone: the light trunk with a skip decoder that scores grasps on a 4 mm grid.
+//!
+//! ```text
+//! (B,4,H,W) ─ pad to a multiple of 8
+//!   enc2   patch 2×2 /2 (4→C0)  BN ReLU                        H/2  4 mm   ─┐ skip
+//!   enc4   patch 2×2 /2 (C0→C1) BN ReLU                        H/4  8 mm  ─┐│ skip
+//!   down   conv3×3 /2 (C1→C2) BN ReLU                          H/8        ││
+//!   block ×2 [conv3×3 BN ReLU conv3×3 BN] + skip, ReLU          H/8        ││
+//!   up4    unpatch(1×1 C2→4·C1) + 1×1(enc4 C1→C1), BN ReLU      H/4   ◄────┘│
+//!   up2    unpatch(1×1 C1→4·C0) + 1×1(enc2 C0→C0), BN ReLU      H/2   ◄─────┘
+//!   head   unpatch(1×1 C0→4) and crop → (B,1,H,W)
+//! ```
+//! The light network's Q-map lives on a 16 mm grid and is upsampled: the arg-max of a bilinear
+//! map lies on that grid, so its grasps are placed to within 8 mm at best. Here the map is
+//! decided on a 4 mm grid. "unpatch" is the 2×2 stride-2 transposed convolution written as a 1×1
+//! convolution and a depth-to-space reshape (the inverse of the encoder's patchify matmul), so
+//! nothing is upsampled by interpolation (a dense interpolation matmul at 160 × 160 would cost
+//! more than the trunk); a 1×1 convolution of a concatenation is written as the sum of the two
+//! 1×1 convolutions.
+
+use candle_core::{ModuleT, Result, Tensor};
+use candle_nn::{BatchNorm, Conv2d, VarBuilder};
+
+use crate::backbone::QNetwork;
+use crate::light::{bn, conv, patchify_conv, ConvBn, Residual};
+
+/// Channel widths of the U-Net: `c0` at 4 mm, `c1` at 8 mm, `c2` in the 16 mm trunk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UnetSize {
+    pub c0: usize,
+    pub c1: usize,
+    pub c2: usize,
+}
+
+impl Default for UnetSize {
+    fn default() -> Self {
+        Self {
+            c0: 8,
+            c1: 16,
+            c2: 32,
+        }
+    }
+}
+
+/// Input sides are padded to a multiple of this (three halvings).
+pub const UNET_STRIDE: usize = 8;
+
+/// `(B, 4·C, h, w)` → `(B, C, 2h, 2w)`; channel `4c + 2·dy + dx` lands at `(2y + dy, 2x + dx)`,
+/// the inverse of [`patchify_conv`]'s layout. Differentiable (reshape and permute).
+pub fn depth_to_space2(x: &Tensor) -> Result<Tensor> {
+    let (b, c4, h, w) = x.dims4()?;
+    if c4 % 4 != 0 {
+        candle_core::bail!("depth_to_space2: {c4} channels is not a multiple of 4");
+    }
+    let c = c4 / 4;
+    x.reshape((b, c, 2, 2, h, w))?
+        .permute(vec![0, 1, 4, 2, 5, 3])?
+        .contiguous()?
+        .reshape((b, c, 2 * h, 2 * w))
+}
+
+/// A 1×1 convolution as one batched matmul, `(Cout, C) · (B, C, h·w)`: the same values as
+/// candle's `conv2d`, with a matmul's backward instead of its transposed-convolution loop
+/// (measured 3× slower per training step at 160 × 160).
+pub fn pointwise(x: &Tensor, conv: &Conv2d) -> Result<Tensor> {
+    let (b, c, h, w) = x.dims4()?;
+    let weight = conv.weight();
+    let (cout, cin, kh, kw) = weight.dims4()?;
+    if cin != c || (kh, kw) != (1, 1) {
+        candle_core::bail!(
+            "pointwise: input {:?} vs kernel {:?}",
+            x.dims(),
+            weight.dims()
+        );
+    }
+    let mut y = weight
+        .reshape((1, cout, c))?
+        .broadcast_matmul(&x.reshape((b, c, h * w))?)?;
+    if let Some(bias) = conv.bias() {
+        y = y.broadcast_add(&bias.reshape((1, cout, 1))?)?;
+    }
+    y.reshape((b, cout, h, w))
+}
+
+/// One decoder level: coarse features unpatched to this level plus the encoder's skip.
+struct Up {
+    unpatch: Conv2d,
+    skip: Conv2d,
+    bn: BatchNorm,
+}
+
+impl Up {
+    fn new(c_coarse: usize, c_skip: usize, c_out: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            unpatch: conv(c_coarse, 4 * c_out, 1, 1, 0, vb.pp("unpatch"))?,
+            skip: conv(c_skip, c_out, 1, 1, 0, vb.pp("skip"))?,
+            bn: bn(c_out, vb.pp("bn"))?,
+        })
+    }
+
+    fn forward(&self, coarse: &Tensor, skip: &Tensor, train: bool) -> Result<Tensor> {
+        let up = depth_to_space2(&pointwise(coarse, &self.unpatch)?)?;
+        let y = (up + pointwise(skip, &self.skip)?)?;
+        self.bn.forward_t(&y, train)?.relu()
+    }
+}
+
+/// The U-Net Q-network (see the module docs).
+pub struct UnetQNet {
+    enc2: ConvBn,
+    enc4: ConvBn,
+    down: ConvBn,
+    block2: Residual,
+    block3: Residual,
+    up4: Up,
+    up2: Up,
+    /// 1×1 to the 2×2 Q-values of each 4 mm cell (a learned ×2 upsampling of the map).
+    head: Conv2d,
+}
+
+impl UnetQNet {
+    /// Builds the network in `vb` (variables `enc2.*`, `enc4.*`, `down.*`, `block*`, `up*`,
+    /// `head.*`).
+    pub fn new(vb: VarBuilder, size: UnetSize) -> Result<Self> {
+        Ok(Self {
+            enc2: ConvBn::new(4, size.c0, 2, 2, 0, vb.pp("enc2"))?,
+            enc4: ConvBn::new(size.c0, size.c1, 2, 2, 0, vb.pp("enc4"))?,
+            down: ConvBn::new(size.c1, size.c2, 3, 2, 1, vb.pp("down"))?,
+            block2: Residual::new(size.c2, vb.pp("block2"))?,
+            block3: Residual::new(size.c2, vb.pp("block3"))?,
+            up4: Up::new(size.c2, size.c1, size.c1, vb.pp("up4"))?,
+            up2: Up::new(size.c1, size.c0, size.c0, vb.pp("up2"))?,
+            head: conv(size.c0, 4, 1, 1, 0, vb.pp("head"))?,
+        })
+    }
+}
+
+impl QNetwork for UnetQNet {
+    fn forward(&self, input: &Tensor, train: bool) -> Result<Tensor> {
+        let (_, _, h, w) = input.dims4()?;
+        let (ph, pw) = (
+            h.div_ceil(UNET_STRIDE) * UNET_STRIDE,
+            w.div_ceil(UNET_STRIDE) * UNET_STRIDE,
+        );
+        let x = if (ph, pw) != (h, w) {
+            input
+                .pad_with_zeros(2, 0, ph - h)?
+                .pad_with_zeros(3, 0, pw - w)?
+        } else {
+            input.clone()
+        };
+        let patch_bn = |c: &ConvBn, x: &Tensor| c.bn.forward_t(&patchify_conv(x, &c.conv)?, train);
+        let e2 = patch_bn(&self.enc2, &x)?.relu()?;
+        let e4 = patch_bn(&self.enc4, &e2)?.relu()?;
+        let x8 = self.down.forward(&e4, train)?.relu()?;
+        let x8 = self.block2.forward(&x8, train)?;
+        let x8 = self.block3.forward(&x8, train)?;
+        let d4 = self.up4.forward(&x8, &e4, train)?;
+        let d2 = self.up2.forward(&d4, &e2, train)?;
+        let q = depth_to_space2(&pointwise(&d2, &self.head)?)?;
+        if (ph, pw) != (h, w) {
+            q.narrow(2, 0, h)?.narrow(3, 0, w)
+        } else {
+            Ok(q)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{DType, Device, IndexOp};
+    use candle_nn::VarMap;
+
+    fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
+        (a - b)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap()
+    }
+
+    #[test]
+    fn pointwise_equals_candles_convolution() {
+        let vm = VarMap::new();
+        let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
+        let c = conv(5, 7, 1, 1, 0, vb).unwrap();
+        let bias = Tensor::randn(0f32, 1.0, 7, &Device::Cpu).unwrap();
+        let c = Conv2d::new(c.weight().clone(), Some(bias), *c.config());
+        let x = Tensor::randn(0f32, 1.0, (3, 5, 6, 9), &Device::Cpu).unwrap();
+        let a = pointwise(&x, &c).unwrap();
+        assert!(max_abs_diff(&a, &x.apply(&c).unwrap()) < 1e-5);
+    }
+
+    #[test]
+    fn depth_to_space_inverts_patchify() {
+        // patchify with an identity kernel is space-to-depth; depth-to-space must undo it.
+        let vm = VarMap::new();
+        let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
+        let c = conv(3, 12, 2, 2, 0, vb).unwrap();
+        let eye = Tensor::eye(12, DType::F32, &Device::Cpu)
+            .unwrap()
+            .reshape((12, 3, 2, 2))
+            .unwrap();
+        let identity = Conv2d::new(eye, None, *c.config());
+        let x = Tensor::randn(0f32, 1.0, (2, 3, 6, 8), &Device::Cpu).unwrap();
+        let packed = patchify_conv(&x, &identity).unwrap();
+        assert_eq!(packed.dims(), &[2, 12, 3, 4]);
+        let back = depth_to_space2(&packed).unwrap();
+        assert!(max_abs_diff(&back, &x) < 1e-6);
+    }
+
+    #[test]
+    fn output_has_input_resolution_and_gradients_reach_every_level() {
+        let vm = VarMap::new();
+        let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
+        let net = UnetQNet::new(vb, UnetSize::default()).unwrap();
+        for (h, w) in [(64, 64), (50, 37)] {
+            let x = Tensor::randn(0f32, 1.0, (2, 4, h, w), &Device::Cpu).unwrap();
+            assert_eq!(net.forward(&x, false).unwrap().dims(), &[2, 1, h, w]);
+        }
+        let x = Tensor::randn(0f32, 1.0, (1, 4, 64, 64), &Device::Cpu).unwrap();
+        let q = net.forward(&x, true).unwrap();
+        let grads = q.i((0, 0, 20, 30)).unwrap().backward().unwrap();
+        let data = vm.data().lock().unwrap();
+        for name in ["enc2.conv.weight", "up2.skip.weight", "up4.unpatch.weight"] {
+            let g = grads.get(data[name].as_tensor()).expect(name);
+            let norm = g
+                .sqr()
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            assert!(norm > 0.0, "{name} gets no gradient");
+        }
+    }
+}
