@@ -2,6 +2,7 @@
 
 pub mod backbone;
 pub mod checkpoint;
+pub mod conv;
 pub mod densenet;
 pub mod learner;
 pub mod light;

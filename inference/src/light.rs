@@ -13,10 +13,11 @@
 //! candle's im2col for it cost more than the rest of the network together (36 ms of a
 //! 16 × 224² batch on this CPU).
 
-use candle_core::{Module, ModuleT, Result, Tensor};
+use candle_core::{ModuleT, Result, Tensor};
 use candle_nn::{batch_norm, conv2d, BatchNorm, BatchNormConfig, Conv2d, Conv2dConfig, VarBuilder};
 
 use crate::backbone::QNetwork;
+use crate::conv::{conv_bn_relu_inference, fold_batch_norm};
 use crate::ops::upsample_bilinear;
 
 /// Channel widths of the light network.
@@ -89,8 +90,37 @@ impl ConvBn {
         })
     }
 
+    /// `bn(conv(x))`; in inference the batch norm is folded into the convolution.
     pub(crate) fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        self.bn.forward_t(&self.conv.forward(x)?, train)
+        match train {
+            true => self
+                .bn
+                .forward_t(&crate::conv::conv2d(x, &self.conv)?, true),
+            false => conv_bn_relu_inference(x, &self.conv, &self.bn, false),
+        }
+    }
+
+    /// `relu(bn(conv(x)))`, fused into the convolution's output pass in inference.
+    pub(crate) fn forward_relu(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        match train {
+            true => self.forward(x, true)?.relu(),
+            false => conv_bn_relu_inference(x, &self.conv, &self.bn, true),
+        }
+    }
+
+    /// `relu(bn(patchify(x)))` for a k×k stride-k kernel (see [`patchify_conv`]).
+    pub(crate) fn patch_relu(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        match train {
+            true => self
+                .bn
+                .forward_t(&patchify_conv(x, &self.conv)?, true)?
+                .relu(),
+            false if crate::conv::is_candle_reference() => self
+                .bn
+                .forward_t(&patchify_conv(x, &self.conv)?, false)?
+                .relu(),
+            false => patchify_conv(x, &fold_batch_norm(&self.conv, &self.bn)?)?.relu(),
+        }
     }
 }
 
@@ -108,7 +138,7 @@ impl Residual {
     }
 
     pub(crate) fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        let y = self.a.forward(x, train)?.relu()?;
+        let y = self.a.forward_relu(x, train)?;
         let y = self.b.forward(&y, train)?;
         (y + x)?.relu()
     }
@@ -180,13 +210,12 @@ impl QNetwork for LightQNet {
         } else {
             input.clone()
         };
-        let x = patchify_conv(&x, &self.stem.conv)?;
-        let x = self.stem.bn.forward_t(&x, train)?.relu()?;
-        let x = self.down.forward(&x, train)?.relu()?;
+        let x = self.stem.patch_relu(&x, train)?;
+        let x = self.down.forward_relu(&x, train)?;
         let x = self.block2.forward(&x, train)?;
         let x = self.block3.forward(&x, train)?;
-        let x = self.head1.forward(&x, train)?.relu()?;
-        let q = self.head2.forward(&x)?;
+        let x = self.head1.forward_relu(&x, train)?;
+        let q = crate::conv::conv2d(&x, &self.head2)?;
         let q = upsample_bilinear(&q, ph, pw)?;
         if (ph, pw) != (h, w) {
             q.narrow(2, 0, h)?.narrow(3, 0, w)
@@ -199,7 +228,7 @@ impl QNetwork for LightQNet {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::{DType, Device};
+    use candle_core::{DType, Device, Module};
     use candle_nn::VarMap;
 
     #[test]

@@ -22,7 +22,7 @@ use candle_core::{ModuleT, Result, Tensor};
 use candle_nn::{BatchNorm, Conv2d, VarBuilder};
 
 use crate::backbone::QNetwork;
-use crate::light::{bn, conv, patchify_conv, ConvBn, Residual};
+use crate::light::{bn, conv, ConvBn, Residual};
 
 /// Channel widths of the U-Net: `c0` at 4 mm, `c1` at 8 mm, `c2` in the 16 mm trunk.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -149,10 +149,9 @@ impl QNetwork for UnetQNet {
         } else {
             input.clone()
         };
-        let patch_bn = |c: &ConvBn, x: &Tensor| c.bn.forward_t(&patchify_conv(x, &c.conv)?, train);
-        let e2 = patch_bn(&self.enc2, &x)?.relu()?;
-        let e4 = patch_bn(&self.enc4, &e2)?.relu()?;
-        let x8 = self.down.forward(&e4, train)?.relu()?;
+        let e2 = self.enc2.patch_relu(&x, train)?;
+        let e4 = self.enc4.patch_relu(&e2, train)?;
+        let x8 = self.down.forward_relu(&e4, train)?;
         let x8 = self.block2.forward(&x8, train)?;
         let x8 = self.block3.forward(&x8, train)?;
         let d4 = self.up4.forward(&x8, &e4, train)?;
@@ -169,6 +168,7 @@ impl QNetwork for UnetQNet {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::light::patchify_conv;
     use candle_core::{DType, Device, IndexOp};
     use candle_nn::VarMap;
 

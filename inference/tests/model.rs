@@ -210,3 +210,43 @@ fn wrong_heightmap_size_is_an_error_not_a_panic() {
     let err = model.infer(scene(40, 48).view()).unwrap_err().to_string();
     assert!(err.contains("expects 48×48"), "{err}");
 }
+
+#[test]
+fn the_shipped_models_q_maps_are_unchanged_by_the_fast_convolutions() {
+    use inference::optim::SgdParams;
+    let stem = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/qpick-light");
+    let meta = checkpoint::read_meta(&stem).unwrap();
+    let config = ModelConfig {
+        pad_rotations: meta.pad_rotations,
+        ..ModelConfig::default()
+    };
+    let model = QModel::new(&config, 224, 224).unwrap();
+    let mut opt = model.sgd(SgdParams {
+        learning_rate: 1e-3,
+        momentum: 0.9,
+        weight_decay: 0.0,
+    });
+    checkpoint::load(&stem, &model, &mut opt).unwrap();
+    let hm = scene(224, 224);
+    let fast = model.infer(hm.view()).unwrap();
+    let reference = inference::conv::with_candle_reference(|| model.infer(hm.view())).unwrap();
+    let scale = reference
+        .values
+        .iter()
+        .filter(|v| v.is_finite())
+        .fold(0f32, |m, v| m.max(v.abs()));
+    let worst = fast
+        .values
+        .iter()
+        .zip(&reference.values)
+        .filter(|(a, b)| a.is_finite() || b.is_finite())
+        .fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+    assert!(
+        worst <= 1e-4 * scale.max(1.0),
+        "max |Δq| {worst} (scale {scale})"
+    );
+    assert_eq!(
+        fast.best().map(|b| (b.0, b.1, b.2)),
+        reference.best().map(|b| (b.0, b.1, b.2))
+    );
+}

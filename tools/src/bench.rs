@@ -418,6 +418,86 @@ pub fn perception_rows(samples: usize) -> Result<Vec<BenchRow>> {
     ])
 }
 
+/// Times `f` and `g` alternately (`n` each after one warm-up of each), so both see the same
+/// machine load; samples in microseconds.
+pub fn time_pair_us(
+    n: usize,
+    mut f: impl FnMut() -> Result<()>,
+    mut g: impl FnMut() -> Result<()>,
+) -> Result<(Stats, Stats)> {
+    f()?;
+    g()?;
+    let (mut a, mut b) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for _ in 0..n {
+        let t = Instant::now();
+        f()?;
+        a.push(t.elapsed().as_secs_f64() * 1e6);
+        let t = Instant::now();
+        g()?;
+        b.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    Ok((Stats::of(&mut a), Stats::of(&mut b)))
+}
+
+/// The project's convolution op ([`inference::conv`]) against candle's `conv2d` on the light
+/// trunk's two 3×3 shapes (16 padded rotations), forward and forward + backward, interleaved.
+pub fn conv_rows(samples: usize) -> Result<Vec<BenchRow>> {
+    use candle_core::{Device, Tensor, Var};
+    use candle_nn::{Conv2d, Conv2dConfig};
+    let dev = Device::Cpu;
+    let mut rows = Vec::new();
+    // (name, batch, c_in, c_out, side, stride): a residual block's conv and the strided `down`.
+    for (name, b, c, o, side, stride) in [
+        ("block_b16_32x40x40", 16, 32, 32, 40, 1),
+        ("down_b16_16x80x80_s2", 16, 16, 32, 80, 2),
+    ] {
+        let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (b, c, side, side), &dev)?)?;
+        let w = Tensor::randn(0f32, 0.1, (o, c, 3, 3), &dev)?;
+        let cfg = Conv2dConfig {
+            padding: 1,
+            stride,
+            ..Default::default()
+        };
+        let layer = Conv2d::new(w, None, cfg);
+        let ours = || -> Result<Tensor> { Ok(inference::conv::conv2d(x.as_tensor(), &layer)?) };
+        let theirs =
+            || -> Result<Tensor> { Ok(candle_core::Module::forward(&layer, x.as_tensor())?) };
+        let (a, b) = time_pair_us(
+            samples,
+            || {
+                std::hint::black_box(ours()?);
+                Ok(())
+            },
+            || {
+                std::hint::black_box(theirs()?);
+                Ok(())
+            },
+        )?;
+        let backward = |y: Tensor| -> Result<()> {
+            std::hint::black_box(y.sum_all()?.backward()?);
+            Ok(())
+        };
+        let (c_, d) = time_pair_us(samples, || backward(ours()?), || backward(theirs()?))?;
+        let ms = |s: Stats| Stats {
+            median: s.median / 1e3,
+            p90: s.p90 / 1e3,
+        };
+        rows.push(row(
+            &format!("conv3x3_{name}_forward"),
+            ms(a),
+            "ms",
+            Some(("candle_conv2d", ms(b))),
+        ));
+        rows.push(row(
+            &format!("conv3x3_{name}_forward_backward"),
+            ms(c_),
+            "ms",
+            Some(("candle_conv2d", ms(d))),
+        ));
+    }
+    Ok(rows)
+}
+
 /// All-rotation forward and one training step of a backbone on a rendered scene's heightmap.
 /// Unpadded rotated views keep the rows' historic names (the network as first benchmarked);
 /// padded views (every pixel seen by every rotation, the shipped default) add `_padded`.
@@ -578,6 +658,7 @@ pub fn run_suite(quick: bool, full: bool, only: &[Group]) -> Result<Vec<BenchRow
     }
     if wanted(Group::Fcn) {
         use ipc_types::config::Backbone;
+        rows.extend(conv_rows(if quick { 5 } else { 30 })?);
         for (backbone, pad) in [
             (Backbone::Light, false),
             (Backbone::Light, true),

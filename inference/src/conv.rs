@@ -1,0 +1,765 @@
+//! 2-D convolution as a candle custom op: im2col in NCHW and one `gemm` per image, forward and
+//! backward, the batch split over the machine's cores.
+//!
+//! candle 0.11's CPU `conv2d` repacks the input to NHWC with scalar loops on every call and
+//! computes the input gradient with a naive transposed-convolution loop; on the light network
+//! that made the 3×3 blocks most of a forward pass and most of a training step. Here a row of
+//! the im2col matrix is a shifted copy of an input row (a `memcpy` for stride 1), the product
+//! goes to `gemm` (the kernel crate under candle's own matmul), and the backward pass is two
+//! more products: `dcol = Wᵀ·dY` scattered back (col2im) and `dW = Σ dY·colᵀ`.
+//!
+//! [`conv2d`] takes a `candle_nn::Conv2d` so checkpoints and variable names are unchanged.
+
+use candle_core::{CpuStorage, CustomOp2, CustomOp3, DType, Layout, Result, Shape, Tensor};
+use candle_nn::{BatchNorm, Conv2d};
+
+/// Geometry of one convolution (square kernel, equal stride and padding on both axes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Geometry {
+    batch: usize,
+    c_in: usize,
+    h: usize,
+    w: usize,
+    c_out: usize,
+    k: usize,
+    stride: usize,
+    pad: usize,
+}
+
+impl Geometry {
+    fn out_h(&self) -> usize {
+        (self.h + 2 * self.pad - self.k) / self.stride + 1
+    }
+    fn out_w(&self) -> usize {
+        (self.w + 2 * self.pad - self.k) / self.stride + 1
+    }
+    /// Rows of the im2col matrix (`C_in·k·k`).
+    fn col_rows(&self) -> usize {
+        self.c_in * self.k * self.k
+    }
+    fn out_pixels(&self) -> usize {
+        self.out_h() * self.out_w()
+    }
+
+    fn new(x: &[usize], w: &[usize], stride: usize, pad: usize) -> Result<Self> {
+        let (&[batch, c_in, h, wd], &[c_out, wc_in, kh, kw]) = (x, w) else {
+            candle_core::bail!("conv2d: expected (B,C,H,W) and (O,C,k,k), got {x:?} and {w:?}");
+        };
+        if wc_in != c_in || kh != kw || stride == 0 || h + 2 * pad < kh || wd + 2 * pad < kw {
+            candle_core::bail!(
+                "conv2d: input {x:?} does not fit kernel {w:?} (stride {stride}, padding {pad})"
+            );
+        }
+        Ok(Self {
+            batch,
+            c_in,
+            h,
+            w: wd,
+            c_out,
+            k: kh,
+            stride,
+            pad,
+        })
+    }
+}
+
+/// `dst = (accumulate ? dst : 0) + op(a)·op(b)` for row-major `f32` matrices, where `op(a)` is
+/// `m×k` (stored `k×m` when `a_t`) and `op(b)` is `k×n` (stored `n×k` when `b_t`). The slice
+/// lengths are checked here, which is what makes the raw-pointer call sound.
+#[allow(clippy::too_many_arguments)]
+fn matmul(
+    dst: &mut [f32],
+    a: &[f32],
+    a_t: bool,
+    b: &[f32],
+    b_t: bool,
+    m: usize,
+    k: usize,
+    n: usize,
+    accumulate: bool,
+) {
+    assert!(dst.len() >= m * n && a.len() >= m * k && b.len() >= k * n);
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if !accumulate {
+            dst[..m * n].fill(0.0);
+        }
+        return;
+    }
+    let (a_rs, a_cs) = if a_t {
+        (1, m as isize)
+    } else {
+        (k as isize, 1)
+    };
+    let (b_rs, b_cs) = if b_t {
+        (1, k as isize)
+    } else {
+        (n as isize, 1)
+    };
+    // SAFETY: every index gemm touches is below m·k of `a`, k·n of `b` and m·n of `dst` for the
+    // strides above, and those bounds are asserted; `dst` is borrowed mutably, so it aliases
+    // neither input.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            a.as_ptr(),
+            a_cs,
+            a_rs,
+            b.as_ptr(),
+            b_cs,
+            b_rs,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        )
+    }
+}
+
+/// im2col of one image `(C, H, W)` into `col` `(C·k·k, OH·OW)`.
+fn im2col(g: &Geometry, x: &[f32], col: &mut [f32]) {
+    let (oh, ow) = (g.out_h(), g.out_w());
+    for c in 0..g.c_in {
+        let plane = &x[c * g.h * g.w..(c + 1) * g.h * g.w];
+        for ky in 0..g.k {
+            for kx in 0..g.k {
+                let row = ((c * g.k + ky) * g.k + kx) * oh * ow;
+                for oy in 0..oh {
+                    let dst = &mut col[row + oy * ow..row + (oy + 1) * ow];
+                    let iy = (oy * g.stride + ky) as isize - g.pad as isize;
+                    if iy < 0 || iy >= g.h as isize {
+                        dst.fill(0.0);
+                        continue;
+                    }
+                    let src = &plane[iy as usize * g.w..(iy as usize + 1) * g.w];
+                    copy_row(dst, src, kx, g.stride, g.pad);
+                }
+            }
+        }
+    }
+}
+
+/// `dst[ox] = src[ox·stride + kx − pad]`, zero outside `src`.
+fn copy_row(dst: &mut [f32], src: &[f32], kx: usize, stride: usize, pad: usize) {
+    let w = src.len() as isize;
+    let ow = dst.len();
+    // The first and one-past-last ox whose source column is inside the row.
+    let first = (pad as isize - kx as isize).max(0) as usize;
+    let first = first.div_ceil(stride).min(ow);
+    let mut last = first;
+    while last < ow && (last * stride + kx) as isize - (pad as isize) < w {
+        last += 1;
+    }
+    dst[..first].fill(0.0);
+    dst[last..].fill(0.0);
+    let start = (first * stride + kx) as isize - pad as isize;
+    if stride == 1 {
+        let s = start as usize;
+        dst[first..last].copy_from_slice(&src[s..s + (last - first)]);
+    } else {
+        for (j, d) in dst[first..last].iter_mut().enumerate() {
+            *d = src[start as usize + j * stride];
+        }
+    }
+}
+
+/// col2im: adds `col` `(C·k·k, OH·OW)` back into one image gradient `(C, H, W)`.
+fn col2im(g: &Geometry, col: &[f32], dx: &mut [f32]) {
+    let (oh, ow) = (g.out_h(), g.out_w());
+    for c in 0..g.c_in {
+        let plane = &mut dx[c * g.h * g.w..(c + 1) * g.h * g.w];
+        for ky in 0..g.k {
+            for kx in 0..g.k {
+                let row = ((c * g.k + ky) * g.k + kx) * oh * ow;
+                for oy in 0..oh {
+                    let iy = (oy * g.stride + ky) as isize - g.pad as isize;
+                    if iy < 0 || iy >= g.h as isize {
+                        continue;
+                    }
+                    let src = &col[row + oy * ow..row + (oy + 1) * ow];
+                    let dst = &mut plane[iy as usize * g.w..(iy as usize + 1) * g.w];
+                    for (ox, v) in src.iter().enumerate() {
+                        let ix = (ox * g.stride + kx) as isize - g.pad as isize;
+                        if ix >= 0 && ix < g.w as isize {
+                            dst[ix as usize] += v;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Worker threads for a batch: the machine's cores, never more than the images.
+fn workers(batch: usize) -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+        .min(batch)
+        .max(1)
+}
+
+/// Runs `f(first_image, images_of_this_chunk, out_chunk)` over the batch split into contiguous
+/// chunks, one thread each; `out` holds `per_image` values per image.
+fn for_batch_chunks<F>(batch: usize, per_image: usize, out: &mut [f32], f: F)
+where
+    F: Fn(usize, usize, &mut [f32]) + Sync,
+{
+    let threads = workers(batch);
+    let chunk = batch.div_ceil(threads);
+    if threads <= 1 {
+        f(0, batch, out);
+        return;
+    }
+    std::thread::scope(|s| {
+        for (i, part) in out.chunks_mut(chunk * per_image).enumerate() {
+            let f = &f;
+            s.spawn(move || f(i * chunk, part.len() / per_image.max(1), part));
+        }
+    });
+}
+
+fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]> {
+    let CpuStorage::F32(data) = s else {
+        candle_core::bail!("conv2d: {what} must be f32");
+    };
+    match l.contiguous_offsets() {
+        Some((a, b)) => Ok(&data[a..b]),
+        None => candle_core::bail!("conv2d: {what} must be contiguous"),
+    }
+}
+
+/// Forward: `relu?((B, C, H, W) ⋆ (O, C, k, k) + bias (O)) → (B, O, OH, OW)`, the bias and
+/// the ReLU applied while the output tile is still in cache.
+struct Conv2dOp {
+    stride: usize,
+    pad: usize,
+    relu: bool,
+}
+
+impl CustomOp3 for Conv2dOp {
+    fn name(&self) -> &'static str {
+        "qpick-conv2d"
+    }
+
+    fn cpu_fwd(
+        &self,
+        sx: &CpuStorage,
+        lx: &Layout,
+        sw: &CpuStorage,
+        lw: &Layout,
+        sb: &CpuStorage,
+        lb: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let g = Geometry::new(lx.dims(), lw.dims(), self.stride, self.pad)?;
+        let (x, w) = (contiguous(sx, lx, "input")?, contiguous(sw, lw, "weight")?);
+        let bias = contiguous(sb, lb, "bias")?;
+        if bias.len() != g.c_out {
+            candle_core::bail!(
+                "conv2d: {} biases for {} output channels",
+                bias.len(),
+                g.c_out
+            );
+        }
+        let (kk, p) = (g.col_rows(), g.out_pixels());
+        let mut out = vec![0f32; g.batch * g.c_out * p];
+        for_batch_chunks(g.batch, g.c_out * p, &mut out, |first, n, part| {
+            let mut col = vec![0f32; kk * p];
+            for j in 0..n {
+                let img = &x[(first + j) * g.c_in * g.h * g.w..][..g.c_in * g.h * g.w];
+                im2col(&g, img, &mut col);
+                let dst = &mut part[j * g.c_out * p..(j + 1) * g.c_out * p];
+                matmul(dst, w, false, &col, false, g.c_out, kk, p, false);
+                for (plane, b) in dst.chunks_mut(p).zip(bias) {
+                    match self.relu {
+                        true => plane.iter_mut().for_each(|v| *v = (*v + b).max(0.0)),
+                        false => plane.iter_mut().for_each(|v| *v += b),
+                    }
+                }
+            }
+        });
+        let shape = Shape::from((g.batch, g.c_out, g.out_h(), g.out_w()));
+        Ok((CpuStorage::F32(out), shape))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        _bias: &Tensor,
+        res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        // Through the ReLU: the gradient only where the output is positive.
+        let grad = match self.relu {
+            true => (grad * res.gt(0f32)?.to_dtype(grad.dtype())?)?,
+            false => grad.clone(),
+        }
+        .contiguous()?;
+        let dx = grad.apply_op2_no_bwd(
+            &w.contiguous()?,
+            &InputGradOp {
+                stride: self.stride,
+                pad: self.pad,
+                h: x.dim(2)?,
+                w: x.dim(3)?,
+            },
+        )?;
+        let dw = x.contiguous()?.apply_op2_no_bwd(
+            &grad,
+            &WeightGradOp {
+                stride: self.stride,
+                pad: self.pad,
+                k: w.dim(2)?,
+            },
+        )?;
+        let db = grad.sum((0, 2, 3))?;
+        Ok((Some(dx), Some(dw), Some(db)))
+    }
+}
+
+/// Input gradient: `dY (B, O, OH, OW)` and `W` → `dX (B, C, H, W)`.
+struct InputGradOp {
+    stride: usize,
+    pad: usize,
+    h: usize,
+    w: usize,
+}
+
+impl CustomOp2 for InputGradOp {
+    fn name(&self) -> &'static str {
+        "qpick-conv2d-input-grad"
+    }
+
+    fn cpu_fwd(
+        &self,
+        sg: &CpuStorage,
+        lg: &Layout,
+        sw: &CpuStorage,
+        lw: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (gd, wd) = (lg.dims(), lw.dims());
+        let (&[batch, ..], &[_, c_in, ..]) = (gd, wd) else {
+            candle_core::bail!("conv2d backward: bad shapes {gd:?}, {wd:?}");
+        };
+        let g = Geometry::new(&[batch, c_in, self.h, self.w], wd, self.stride, self.pad)?;
+        if gd != [batch, g.c_out, g.out_h(), g.out_w()] {
+            candle_core::bail!("conv2d backward: gradient {gd:?} does not match {g:?}");
+        }
+        let (dy, w) = (
+            contiguous(sg, lg, "gradient")?,
+            contiguous(sw, lw, "weight")?,
+        );
+        let (kk, p, img) = (g.col_rows(), g.out_pixels(), g.c_in * g.h * g.w);
+        let mut dx = vec![0f32; batch * img];
+        for_batch_chunks(batch, img, &mut dx, |first, n, part| {
+            let mut col = vec![0f32; kk * p];
+            for j in 0..n {
+                let dyj = &dy[(first + j) * g.c_out * p..][..g.c_out * p];
+                matmul(&mut col, w, true, dyj, false, kk, g.c_out, p, false);
+                col2im(&g, &col, &mut part[j * img..(j + 1) * img]);
+            }
+        });
+        Ok((
+            CpuStorage::F32(dx),
+            Shape::from((batch, c_in, self.h, self.w)),
+        ))
+    }
+}
+
+/// Weight gradient: `X (B, C, H, W)` and `dY (B, O, OH, OW)` → `dW (O, C, k, k)`.
+struct WeightGradOp {
+    stride: usize,
+    pad: usize,
+    k: usize,
+}
+
+impl CustomOp2 for WeightGradOp {
+    fn name(&self) -> &'static str {
+        "qpick-conv2d-weight-grad"
+    }
+
+    fn cpu_fwd(
+        &self,
+        sx: &CpuStorage,
+        lx: &Layout,
+        sg: &CpuStorage,
+        lg: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (xd, gd) = (lx.dims(), lg.dims());
+        let (&[_, c_in, ..], &[_, c_out, ..]) = (xd, gd) else {
+            candle_core::bail!("conv2d backward: bad shapes {xd:?}, {gd:?}");
+        };
+        let g = Geometry::new(xd, &[c_out, c_in, self.k, self.k], self.stride, self.pad)?;
+        if gd != [g.batch, c_out, g.out_h(), g.out_w()] {
+            candle_core::bail!("conv2d backward: gradient {gd:?} does not match {g:?}");
+        }
+        let (x, dy) = (
+            contiguous(sx, lx, "input")?,
+            contiguous(sg, lg, "gradient")?,
+        );
+        let (kk, p) = (g.col_rows(), g.out_pixels());
+        let threads = workers(g.batch);
+        // One partial dW per thread, summed at the end.
+        let mut partial = vec![0f32; threads * c_out * kk];
+        let chunk = g.batch.div_ceil(threads);
+        std::thread::scope(|s| {
+            for (t, dw) in partial.chunks_mut(c_out * kk).enumerate() {
+                s.spawn(move || {
+                    let mut col = vec![0f32; kk * p];
+                    let end = ((t + 1) * chunk).min(g.batch);
+                    for n in t * chunk..end {
+                        im2col(
+                            &g,
+                            &x[n * g.c_in * g.h * g.w..][..g.c_in * g.h * g.w],
+                            &mut col,
+                        );
+                        let dyn_ = &dy[n * c_out * p..][..c_out * p];
+                        matmul(dw, dyn_, false, &col, true, c_out, p, kk, true);
+                    }
+                });
+            }
+        });
+        let mut dw = partial[..c_out * kk].to_vec();
+        for part in partial.chunks(c_out * kk).skip(1) {
+            for (a, b) in dw.iter_mut().zip(part) {
+                *a += b;
+            }
+        }
+        Ok((
+            CpuStorage::F32(dw),
+            Shape::from((c_out, c_in, self.k, self.k)),
+        ))
+    }
+}
+
+/// `conv.forward(x)` through the op above: the same values and gradients as candle's
+/// `conv2d` (tested against it and against the definition), for square kernels, equal strides
+/// and paddings, no dilation or groups (everything the light and unet networks use). Other
+/// configurations fall back to candle.
+pub fn conv2d(x: &Tensor, conv: &Conv2d) -> Result<Tensor> {
+    fused(x, conv, None, false)
+}
+
+/// The convolution and bias of `bn(conv(·))` with an inference-mode batch norm folded in.
+pub fn fold_batch_norm(conv: &Conv2d, bn: &BatchNorm) -> Result<Conv2d> {
+    let w = conv.weight();
+    let c_out = w.dim(0)?;
+    let bias = match conv.bias() {
+        Some(b) => b.clone(),
+        None => Tensor::zeros(c_out, w.dtype(), w.device())?,
+    };
+    let inv_std = (bn.running_var() + bn.eps())?.sqrt()?.recip()?;
+    let (gamma, beta) = match bn.weight_and_bias() {
+        Some((g, b)) => (g.clone(), b.clone()),
+        None => (
+            Tensor::ones(c_out, w.dtype(), w.device())?,
+            Tensor::zeros(c_out, w.dtype(), w.device())?,
+        ),
+    };
+    let scale = (gamma * inv_std)?;
+    let w = w.broadcast_mul(&scale.reshape((c_out, 1, 1, 1))?)?;
+    let bias = ((bias - bn.running_mean())? * &scale)?.add(&beta)?;
+    Ok(Conv2d::new(w, Some(bias), *conv.config()))
+}
+
+/// `relu(bn(conv(x)))` with the batch norm in inference mode folded into the convolution
+/// (`w·γ/σ`, `(b − μ)·γ/σ + β`, σ = √(var + ε)): one pass over the output instead of five.
+/// The folding is written in candle ops, so gradients still reach `w`, `b`, `γ` and `β`.
+pub fn conv_bn_relu_inference(
+    x: &Tensor,
+    conv: &Conv2d,
+    bn: &BatchNorm,
+    relu: bool,
+) -> Result<Tensor> {
+    fused(x, conv, Some(bn), relu)
+}
+
+thread_local! {
+    static CANDLE_REFERENCE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f` with every convolution of this thread computed by candle's own ops (conv2d, then
+/// batch norm, then ReLU): the reference the fast path is checked against.
+pub fn with_candle_reference<T>(f: impl FnOnce() -> T) -> T {
+    let before = CANDLE_REFERENCE.with(|c| c.replace(true));
+    let out = f();
+    CANDLE_REFERENCE.with(|c| c.set(before));
+    out
+}
+
+/// Whether [`with_candle_reference`] is in force on this thread.
+pub fn is_candle_reference() -> bool {
+    CANDLE_REFERENCE.with(|c| c.get())
+}
+
+fn fused(x: &Tensor, conv: &Conv2d, bn: Option<&BatchNorm>, relu: bool) -> Result<Tensor> {
+    let cfg = conv.config();
+    let w = conv.weight();
+    let c_out = w.dim(0)?;
+    let square = w.dim(2)? == w.dim(3)?;
+    if is_candle_reference()
+        || cfg.dilation != 1
+        || cfg.groups != 1
+        || !square
+        || x.dtype() != DType::F32
+    {
+        let mut y = candle_core::Module::forward(conv, x)?;
+        if let Some(bn) = bn {
+            y = candle_core::ModuleT::forward_t(bn, &y, false)?;
+        }
+        return if relu { y.relu() } else { Ok(y) };
+    }
+    let folded;
+    let conv = match bn {
+        None => conv,
+        Some(bn) => {
+            folded = fold_batch_norm(conv, bn)?;
+            &folded
+        }
+    };
+    let bias = match conv.bias() {
+        Some(b) => b.clone(),
+        None => Tensor::zeros(c_out, DType::F32, x.device())?,
+    };
+    let w = conv.weight();
+    x.contiguous()?.apply_op3(
+        &w.contiguous()?,
+        &bias.contiguous()?,
+        Conv2dOp {
+            stride: cfg.stride,
+            pad: cfg.padding,
+            relu,
+        },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{Device, Var};
+    use candle_nn::Conv2dConfig;
+
+    fn max_rel_err(a: &Tensor, b: &Tensor) -> f32 {
+        let scale = b.abs().unwrap().max_all().unwrap();
+        let scale = scale.to_scalar::<f32>().unwrap().max(1e-6);
+        let d = (a - b).unwrap().abs().unwrap().max_all().unwrap();
+        d.to_scalar::<f32>().unwrap() / scale
+    }
+
+    fn values(t: &Tensor) -> Vec<f32> {
+        t.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+    }
+
+    /// The convolution by its definition: the output, and the input and weight gradients of
+    /// `Σ probe·output`, each as a plain loop over every tap.
+    fn naive(
+        x: &Tensor,
+        w: &Tensor,
+        probe: &Tensor,
+        stride: usize,
+        pad: usize,
+    ) -> (Tensor, Tensor, Tensor) {
+        let (b, c, h, wd) = x.dims4().unwrap();
+        let (o, _, k, _) = w.dims4().unwrap();
+        let (oh, ow) = (
+            (h + 2 * pad - k) / stride + 1,
+            (wd + 2 * pad - k) / stride + 1,
+        );
+        let (xv, wv, pv) = (values(x), values(w), values(probe));
+        let mut out = vec![0f32; b * o * oh * ow];
+        let mut dx = vec![0f32; xv.len()];
+        let mut dw = vec![0f32; wv.len()];
+        for n in 0..b {
+            for oc in 0..o {
+                for oy in 0..oh {
+                    for ox in 0..ow {
+                        let oi = ((n * o + oc) * oh + oy) * ow + ox;
+                        for ic in 0..c {
+                            for ky in 0..k {
+                                for kx in 0..k {
+                                    let iy = (oy * stride + ky) as isize - pad as isize;
+                                    let ix = (ox * stride + kx) as isize - pad as isize;
+                                    if iy < 0 || ix < 0 || iy as usize >= h || ix as usize >= wd {
+                                        continue;
+                                    }
+                                    let xi = ((n * c + ic) * h + iy as usize) * wd + ix as usize;
+                                    let wi = ((oc * c + ic) * k + ky) * k + kx;
+                                    out[oi] += xv[xi] * wv[wi];
+                                    dx[xi] += pv[oi] * wv[wi];
+                                    dw[wi] += pv[oi] * xv[xi];
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let t = |v: Vec<f32>, d: &[usize]| Tensor::from_vec(v, d, &Device::Cpu).unwrap();
+        (t(out, &[b, o, oh, ow]), t(dx, x.dims()), t(dw, w.dims()))
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        #[test]
+        fn values_and_gradients_match_the_definition_and_candle(
+            k in 1usize..6, stride in 1usize..4, pad_raw in 0usize..3,
+            b in 1usize..4, c in 1usize..6, o in 1usize..7, dh in 0usize..9, dw in 0usize..11,
+        ) {
+            let dev = Device::Cpu;
+            let pad = pad_raw.min(k);
+            let (h, w) = (k + dh, k + dw);
+            let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (b, c, h, w), &dev).unwrap()).unwrap();
+            let wt = Var::from_tensor(&Tensor::randn(0f32, 1.0, (o, c, k, k), &dev).unwrap()).unwrap();
+            let bias = Tensor::randn(0f32, 1.0, o, &dev).unwrap();
+            let cfg = Conv2dConfig { padding: pad, stride, ..Default::default() };
+            let layer = Conv2d::new(wt.as_tensor().clone(), Some(bias.clone()), cfg);
+            let ours = conv2d(x.as_tensor(), &layer).unwrap();
+            let candle = candle_core::Module::forward(&layer, x.as_tensor()).unwrap();
+            let probe = Tensor::randn(0f32, 1.0, ours.dims(), &dev).unwrap();
+            let (reference, dx, dw) = naive(x.as_tensor(), wt.as_tensor(), &probe, stride, pad);
+            let reference = reference.broadcast_add(&bias.reshape((1, o, 1, 1)).unwrap()).unwrap();
+            proptest::prop_assert_eq!(ours.dims(), reference.dims());
+            proptest::prop_assert!(max_rel_err(&ours, &reference) <= 1e-4);
+            proptest::prop_assert!(max_rel_err(&ours, &candle) <= 1e-4);
+            let grads = (&ours * &probe).unwrap().sum_all().unwrap().backward().unwrap();
+            let gx = grads.get(x.as_tensor()).unwrap();
+            let gw = grads.get(wt.as_tensor()).unwrap();
+            proptest::prop_assert!(max_rel_err(gx, &dx) <= 1e-4, "input gradient");
+            proptest::prop_assert!(max_rel_err(gw, &dw) <= 1e-4, "weight gradient");
+            // candle's own backward where it works: for some strided shapes (k = 1, stride 2,
+            // an odd width) its transposed convolution comes out a column short and the
+            // backward pass itself fails with a shape mismatch.
+            if let Ok(theirs) = (&candle * &probe).unwrap().sum_all().unwrap().backward() {
+                let tx = theirs.get(x.as_tensor()).unwrap();
+                if tx.dims() == gx.dims() {
+                    proptest::prop_assert!(max_rel_err(gx, tx) <= 1e-4);
+                }
+                let tw = theirs.get(wt.as_tensor()).unwrap();
+                proptest::prop_assert!(max_rel_err(gw, tw) <= 1e-4);
+            }
+        }
+    }
+
+    #[test]
+    fn folded_batch_norm_equals_convolution_then_batch_norm_then_relu() {
+        let dev = Device::Cpu;
+        let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, 3, 9, 8), &dev).unwrap()).unwrap();
+        let w = Var::from_tensor(&Tensor::randn(0f32, 1.0, (5, 3, 3, 3), &dev).unwrap()).unwrap();
+        let cb = Tensor::randn(0f32, 1.0, 5, &dev).unwrap();
+        let gamma = Var::from_tensor(&Tensor::randn(0f32, 1.0, 5, &dev).unwrap()).unwrap();
+        let beta = Var::from_tensor(&Tensor::randn(0f32, 1.0, 5, &dev).unwrap()).unwrap();
+        let mean = Tensor::randn(0f32, 1.0, 5, &dev).unwrap();
+        let var = (Tensor::rand(0f32, 1.0, 5, &dev).unwrap() + 0.5).unwrap();
+        let bn = BatchNorm::new(
+            5,
+            mean,
+            var,
+            gamma.as_tensor().clone(),
+            beta.as_tensor().clone(),
+            1e-5,
+        )
+        .unwrap();
+        let cfg = Conv2dConfig {
+            padding: 1,
+            stride: 1,
+            ..Default::default()
+        };
+        let conv = Conv2d::new(w.as_tensor().clone(), Some(cb), cfg);
+        let ours = conv_bn_relu_inference(x.as_tensor(), &conv, &bn, true).unwrap();
+        let y = candle_core::Module::forward(&conv, x.as_tensor()).unwrap();
+        let theirs = candle_core::ModuleT::forward_t(&bn, &y, false)
+            .unwrap()
+            .relu()
+            .unwrap();
+        assert!(max_rel_err(&ours, &theirs) <= 1e-4);
+        let probe = Tensor::randn(0f32, 1.0, ours.dims(), &dev).unwrap();
+        let ga = (&ours * &probe)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
+        let gb = (&theirs * &probe)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
+        for v in [&x, &w, &gamma, &beta] {
+            let (a, b) = (
+                ga.get(v.as_tensor()).unwrap(),
+                gb.get(v.as_tensor()).unwrap(),
+            );
+            assert!(max_rel_err(a, b) <= 1e-4, "{:?}", v.dims());
+        }
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        let dev = Device::Cpu;
+        let x0 = Tensor::randn(0f32, 1.0, (2, 3, 7, 6), &dev).unwrap();
+        let w0 = Tensor::randn(0f32, 1.0, (4, 3, 3, 3), &dev).unwrap();
+        let probe = Tensor::randn(0f32, 1.0, (2, 4, 4, 3), &dev).unwrap();
+        let cfg = Conv2dConfig {
+            padding: 1,
+            stride: 2,
+            ..Default::default()
+        };
+        let loss = |x: &Tensor, w: &Tensor| -> f64 {
+            let y = conv2d(x, &Conv2d::new(w.clone(), None, cfg)).unwrap();
+            let y = y.to_dtype(DType::F64).unwrap();
+            let p = probe.to_dtype(DType::F64).unwrap();
+            (y * p)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar::<f64>()
+                .unwrap()
+        };
+        let (x, w) = (
+            Var::from_tensor(&x0).unwrap(),
+            Var::from_tensor(&w0).unwrap(),
+        );
+        let y = conv2d(
+            x.as_tensor(),
+            &Conv2d::new(w.as_tensor().clone(), None, cfg),
+        )
+        .unwrap();
+        let grads = (y * &probe).unwrap().sum_all().unwrap().backward().unwrap();
+        let eps = 1e-2f32;
+        for (v, is_x) in [(&x, true), (&w, false)] {
+            let base = values(v.as_tensor());
+            let g = values(grads.get(v.as_tensor()).unwrap());
+            for i in (0..base.len()).step_by(7) {
+                let bump = |d: f32| {
+                    let mut b = base.clone();
+                    b[i] += d;
+                    let t = Tensor::from_vec(b, v.as_tensor().dims(), &dev).unwrap();
+                    if is_x {
+                        loss(&t, &w0)
+                    } else {
+                        loss(&x0, &t)
+                    }
+                };
+                let numeric = (bump(eps) - bump(-eps)) / (2.0 * eps as f64);
+                let analytic = g[i] as f64;
+                assert!(
+                    (numeric - analytic).abs() <= 1e-2 * (1.0 + analytic.abs()),
+                    "{} [{i}]: numeric {numeric} vs analytic {analytic}",
+                    if is_x { "dx" } else { "dw" }
+                );
+            }
+        }
+    }
+}
