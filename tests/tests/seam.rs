@@ -69,6 +69,7 @@ fn conformance_passes_against_sim_server_and_replay_driver() {
     std::thread::sleep(Duration::from_millis(500));
     let (status, out, err) =
         qpick(&["conformance", "--config", replay_config.to_str().unwrap()]).unwrap();
+    // SAFETY: kill(2) on a child this test started; no memory is touched.
     unsafe { libc::kill(driver.id() as libc::pid_t, libc::SIGINT) };
     let _ = driver.wait();
     assert!(
@@ -159,8 +160,10 @@ fn controller_runs_unchanged_against_the_replay_driver() {
     drop(commands);
     drop(proposals);
     drop(bus);
+    // SAFETY: kill(2) on a child this test started; no memory is touched.
     unsafe { libc::kill(run.id() as libc::pid_t, libc::SIGINT) };
     let run_status = run.wait().unwrap();
+    // SAFETY: kill(2) on a child this test started; no memory is touched.
     unsafe { libc::kill(driver.id() as libc::pid_t, libc::SIGINT) };
     let _ = driver.wait();
     let log = std::fs::read_to_string(dir.join("logs/controller.log")).unwrap_or_default();

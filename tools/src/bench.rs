@@ -543,6 +543,14 @@ pub fn fcn_rows(
         std::hint::black_box(model.infer(data.view())?);
         Ok(())
     })?;
+    // The network alone on a prepared batch of rotated views: what the PyTorch peer times.
+    let planes = model.normalised_planes(data.view());
+    let indices: Vec<usize> = (0..r as usize).collect();
+    let batch = model.rotated_batch(&planes, &indices)?;
+    let network = time_us(1, samples, || {
+        std::hint::black_box(model.forward(&batch, false)?);
+        Ok(())
+    })?;
     let step = time_us(1, samples, || {
         std::hint::black_box(model.train_step(
             &mut opt,
@@ -562,6 +570,12 @@ pub fn fcn_rows(
         row(
             &format!("fcn_{name}_forward_{r}_rotations"),
             ms(forward),
+            "ms",
+            Some(target("target_150ms", 150.0)),
+        ),
+        row(
+            &format!("fcn_{name}_network_forward_{r}_views"),
+            ms(network),
             "ms",
             Some(target("target_150ms", 150.0)),
         ),
