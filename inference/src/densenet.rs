@@ -34,9 +34,10 @@
 use std::collections::HashSet;
 use std::path::Path;
 
+use crate::conv::conv2d;
 use anyhow::Context;
 use candle_core::safetensors::Load;
-use candle_core::{Device, Module, ModuleT, Result, Tensor};
+use candle_core::{Device, ModuleT, Result, Tensor};
 use candle_nn::{batch_norm, BatchNorm, BatchNormConfig, Conv2d, Conv2dConfig, VarBuilder, VarMap};
 
 use crate::backbone::QNetwork;
@@ -261,8 +262,11 @@ impl ResidualBlock {
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        let y = self.bn1.forward_t(&self.conv1.forward(x)?, train)?.relu()?;
-        let y = self.bn2.forward_t(&self.conv2.forward(&y)?, train)?;
+        let y = self
+            .bn1
+            .forward_t(&conv2d(x, &self.conv1)?, train)?
+            .relu()?;
+        let y = self.bn2.forward_t(&conv2d(&y, &self.conv2)?, train)?;
         (y + x)?.relu()
     }
 }
@@ -288,11 +292,8 @@ impl DenseLayer {
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        let y = self
-            .conv1
-            .forward(&self.norm1.forward_t(x, train)?.relu()?)?;
-        self.conv2
-            .forward(&self.norm2.forward_t(&y, train)?.relu()?)
+        let y = conv2d(&self.norm1.forward_t(x, train)?.relu()?, &self.conv1)?;
+        conv2d(&self.norm2.forward_t(&y, train)?.relu()?, &self.conv2)
     }
 }
 
@@ -312,7 +313,10 @@ impl Transition {
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        avg_pool2x2(&self.conv.forward(&self.norm.forward_t(x, train)?.relu()?)?)
+        avg_pool2x2(&conv2d(
+            &self.norm.forward_t(x, train)?.relu()?,
+            &self.conv,
+        )?)
     }
 }
 
@@ -372,7 +376,7 @@ impl Trunk {
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         let x = self
             .norm0
-            .forward_t(&self.conv0.forward(x)?, train)?
+            .forward_t(&conv2d(x, &self.conv0)?, train)?
             .relu()?;
         let mut x = max_pool2d(&x, 3, 2, 1)?;
         for (i, layers) in self.blocks.iter().enumerate() {
@@ -412,11 +416,11 @@ impl Head {
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         let x = self
             .norm0
-            .forward_t(&self.conv0.forward(x)?.relu()?, train)?;
+            .forward_t(&conv2d(x, &self.conv0)?.relu()?, train)?;
         let x = self
             .norm1
-            .forward_t(&self.conv1.forward(&x)?.relu()?, train)?;
-        self.conv2.forward(&x)
+            .forward_t(&conv2d(&x, &self.conv1)?.relu()?, train)?;
+        conv2d(&x, &self.conv2)
     }
 }
 
