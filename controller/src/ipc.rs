@@ -11,7 +11,9 @@ use ipc_types::messages::{
 };
 use ipc_types::services;
 use ipc_types::time::monotonic_ns;
-use ipc_types::transport::{bytes_as_f32, Bus, HeartbeatHandle, Inbox, Outbox, SliceInbox};
+use ipc_types::transport::{
+    bytes_as_f32, Bus, HeartbeatHandle, Inbox, Outbox, SliceInbox, TransportError,
+};
 
 use crate::episode::{Environment, Episode, GroundTruth, Heightmap, Observation, TransitionRecord};
 use crate::primitives::Arm;
@@ -24,13 +26,11 @@ const SIM_SCENE_TIMEOUT: Duration = Duration::from_secs(20);
 /// Longest wait for a ground-truth answer.
 const SIM_QUERY_TIMEOUT: Duration = Duration::from_secs(5);
 
-fn link_err(e: impl std::fmt::Display) -> ServoError {
-    let text = e.to_string();
-    // A wait interrupted by SIGINT/SIGTERM is a termination request, not a link failure.
-    if text.contains("InterruptSignal") || text.contains("TerminationRequest") {
-        ServoError::Terminated
-    } else {
-        ServoError::Link(text)
+fn link_err(e: TransportError) -> ServoError {
+    match e {
+        // A wait interrupted by SIGINT/SIGTERM is a termination request, not a link failure.
+        TransportError::Interrupted { .. } => ServoError::Terminated,
+        other => ServoError::Link(other.to_string()),
     }
 }
 
@@ -337,13 +337,11 @@ impl Environment for IpcEnv<'_> {
                 // Block on the proposal (it comes after the heightmap).
                 if heightmap.is_some() {
                     self.proposals
-                        .listener()
-                        .timed_wait(|_| {}, left.min(SLICE))
+                        .wait_for_message(left.min(SLICE))
                         .map_err(link_err)?;
                 } else {
                     self.heightmaps
-                        .listener()
-                        .timed_wait(|_| {}, left.min(SLICE))
+                        .wait_for_message(left.min(SLICE))
                         .map_err(link_err)?;
                 }
             }

@@ -37,6 +37,26 @@ pub enum TransportError {
     Prefix(#[from] services::PrefixError),
     #[error("{service}: {detail}")]
     Message { service: String, detail: String },
+    /// A blocking wait ended because SIGINT or SIGTERM arrived: a request to stop, not a fault.
+    #[error("{service}: wait interrupted by a termination signal")]
+    Interrupted { service: String },
+}
+
+/// Blocks on `listener` for at most `timeout` (then resets its events): the one wait both inbox
+/// kinds use, with a signal reported as [`TransportError::Interrupted`].
+fn wait_on(
+    listener: &Listener<Svc>,
+    timeout: Duration,
+    service: &str,
+) -> Result<(), TransportError> {
+    use iceoryx2::port::listener::ListenerWaitError;
+    match listener.timed_wait(|_| {}, timeout) {
+        Ok(_) => Ok(()),
+        Err(ListenerWaitError::InterruptSignal) => Err(TransportError::Interrupted {
+            service: service.to_string(),
+        }),
+        Err(e) => Err(ice("wait", service, e)),
+    }
 }
 
 fn ice(op: &'static str, service: &str, e: impl Debug) -> TransportError {
@@ -511,6 +531,12 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Inbox<T> {
         let _ = self.listener.try_wait(|_| {});
     }
 
+    /// Blocks until a message may be waiting or `timeout` passes (a signal ends it with
+    /// [`TransportError::Interrupted`]).
+    pub fn wait_for_message(&self, timeout: Duration) -> Result<(), TransportError> {
+        wait_on(&self.listener, timeout, &self.service)
+    }
+
     /// The next message, if any.
     pub fn receive(&self) -> Result<Option<T>, TransportError> {
         Ok(self
@@ -540,10 +566,7 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Inbox<T> {
             if left.is_zero() {
                 return Ok(None);
             }
-            let _ = self
-                .listener
-                .timed_wait(|_| {}, left)
-                .map_err(|e| ice("wait", &self.service, e))?;
+            wait_on(&self.listener, left, &self.service)?;
             if let Some(v) = self.receive()? {
                 return Ok(Some(v));
             }
@@ -643,6 +666,12 @@ impl<H: Debug + Copy + Default + ZeroCopySend + 'static> SliceInbox<H> {
         let _ = self.listener.try_wait(|_| {});
     }
 
+    /// Blocks until a sample may be waiting or `timeout` passes (a signal ends it with
+    /// [`TransportError::Interrupted`]).
+    pub fn wait_for_message(&self, timeout: Duration) -> Result<(), TransportError> {
+        wait_on(&self.listener, timeout, &self.service)
+    }
+
     pub fn receive(&self) -> Result<Option<SliceSample<H>>, TransportError> {
         self.subscriber
             .receive()
@@ -672,10 +701,7 @@ impl<H: Debug + Copy + Default + ZeroCopySend + 'static> SliceInbox<H> {
             if left.is_zero() {
                 return Ok(None);
             }
-            let _ = self
-                .listener
-                .timed_wait(|_| {}, left)
-                .map_err(|e| ice("wait", &self.service, e))?;
+            wait_on(&self.listener, left, &self.service)?;
             if let Some(s) = self.receive()? {
                 return Ok(Some(s));
             }
