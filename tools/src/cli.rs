@@ -145,9 +145,10 @@ pub enum Cmd {
         #[arg(long, required_unless_present = "training_log")]
         session: Option<PathBuf>,
         /// A training log (`training.csv`, e.g. models/qpick-light.training.csv): print its
-        /// figures and write its curve beside it.
+        /// figures and write its curve beside it. Repeat it for several seeds of one recipe:
+        /// each log's figures and their mean, spread and median.
         #[arg(long, conflicts_with = "session")]
-        training_log: Option<PathBuf>,
+        training_log: Vec<PathBuf>,
         #[arg(long)]
         json: bool,
     },
@@ -450,8 +451,25 @@ pub fn run(cli: Cli) -> Result<()> {
             training_log,
             json,
         } => {
-            if let Some(log) = training_log {
-                let (figures, png) = crate::plot::plot_training_log(&log)?;
+            if training_log.len() > 1 {
+                let mut logs = Vec::new();
+                for log in &training_log {
+                    let rows = controller::transition_log::read_training_csv(log)?;
+                    anyhow::ensure!(
+                        !rows.is_empty(),
+                        "{}: the training log holds no rows",
+                        log.display()
+                    );
+                    logs.push((
+                        log.display().to_string(),
+                        crate::training_log::figures(&rows),
+                    ));
+                }
+                let summary = crate::training_log::seed_summary(logs);
+                return emit(json, &summary, crate::training_log::format_seed_summary);
+            }
+            if let Some(log) = training_log.first() {
+                let (figures, png) = crate::plot::plot_training_log(log)?;
                 emit(json, &figures, crate::training_log::format_figures)?;
                 if !json {
                     println!("wrote {}", png.display());

@@ -192,6 +192,129 @@ pub fn format_figures(f: &TrainingFigures) -> String {
     out
 }
 
+/// Mean, spread and median of one figure over several training logs (seeds).
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct Spread {
+    pub n: usize,
+    pub mean: f64,
+    pub median: f64,
+    pub min: f64,
+    pub max: f64,
+    /// Sample standard deviation (0 for one log).
+    pub sd: f64,
+}
+
+impl Spread {
+    /// `None` for no values.
+    pub fn of(values: &[f64]) -> Option<Spread> {
+        if values.is_empty() {
+            return None;
+        }
+        let n = values.len();
+        let mut v = values.to_vec();
+        v.sort_by(|a, b| a.total_cmp(b));
+        let mean = v.iter().sum::<f64>() / n as f64;
+        let median = match n % 2 {
+            1 => v[n / 2],
+            _ => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+        };
+        let var = match n {
+            1 => 0.0,
+            _ => v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64,
+        };
+        Some(Spread {
+            n,
+            mean,
+            median,
+            min: v[0],
+            max: v[n - 1],
+            sd: var.sqrt(),
+        })
+    }
+}
+
+/// The figures of several logs of one recipe (seeds) side by side, each figure's spread over
+/// the logs that reach it.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SeedSummary {
+    pub logs: Vec<(String, TrainingFigures)>,
+    /// Greedy success over the last 200 greedy attempts at 1,000 and at 3,000 iterations.
+    pub greedy_last_200_at_1000: Option<Spread>,
+    pub greedy_last_200_at_3000: Option<Spread>,
+    pub success_last_200_at_3000: Option<Spread>,
+    pub greedy_last_1000: Option<Spread>,
+    pub success_last_1000: Option<Spread>,
+}
+
+pub fn seed_summary(logs: Vec<(String, TrainingFigures)>) -> SeedSummary {
+    let at = |m: u64, greedy: bool| -> Vec<f64> {
+        logs.iter()
+            .filter_map(|(_, f)| {
+                let a = f.at.iter().find(|a| a.iteration == m)?;
+                match greedy {
+                    true => a.greedy_success_last_200,
+                    false => Some(a.success_last_200),
+                }
+            })
+            .collect()
+    };
+    let greedy_1000: Vec<f64> = logs
+        .iter()
+        .filter_map(|(_, f)| f.greedy_success_last_1000)
+        .collect();
+    let all_1000: Vec<f64> = logs.iter().map(|(_, f)| f.success_last_1000).collect();
+    SeedSummary {
+        greedy_last_200_at_1000: Spread::of(&at(1000, true)),
+        greedy_last_200_at_3000: Spread::of(&at(3000, true)),
+        success_last_200_at_3000: Spread::of(&at(3000, false)),
+        greedy_last_1000: Spread::of(&greedy_1000),
+        success_last_1000: Spread::of(&all_1000),
+        logs,
+    }
+}
+
+/// The summary as a table for people: one row per log, then the spread of each column.
+pub fn format_seed_summary(s: &SeedSummary) -> String {
+    let pct = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{:.1} %", 100.0 * v));
+    let at = |f: &TrainingFigures, m: u64| f.at.iter().find(|a| a.iteration == m).copied();
+    let mut out = String::from(
+        "| log | iterations | greedy, last 200 at 1,000 | greedy, last 200 at 3,000 | all, last 200 at 3,000 | greedy, last 1,000 | all, last 1,000 |\n|---|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for (name, f) in &s.logs {
+        out.push_str(&format!(
+            "| {name} | {} | {} | {} | {} | {} | {} |\n",
+            f.iterations,
+            pct(at(f, 1000).and_then(|a| a.greedy_success_last_200)),
+            pct(at(f, 3000).and_then(|a| a.greedy_success_last_200)),
+            pct(at(f, 3000).map(|a| a.success_last_200)),
+            pct(f.greedy_success_last_1000),
+            pct(Some(f.success_last_1000)),
+        ));
+    }
+    let spread = |v: &Option<Spread>| {
+        v.map_or("—".to_string(), |v| {
+            format!(
+                "{:.1} ± {:.1} (median {:.1}, {:.1}–{:.1})",
+                100.0 * v.mean,
+                100.0 * v.sd,
+                100.0 * v.median,
+                100.0 * v.min,
+                100.0 * v.max
+            )
+        })
+    };
+    out.push_str(&format!(
+        "| mean ± sd over {} logs | | {} | {} | {} | {} | {} |\n",
+        s.logs.len(),
+        spread(&s.greedy_last_200_at_1000),
+        spread(&s.greedy_last_200_at_3000),
+        spread(&s.success_last_200_at_3000),
+        spread(&s.greedy_last_1000),
+        spread(&s.success_last_1000),
+    ));
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -223,6 +346,43 @@ mod tests {
         r.push(&row(4, true, false, true));
         assert_eq!(r.success(), 0.25, "the oldest success left the window");
         assert_eq!(r.greedy_rate(), Some(2.0 / 3.0));
+    }
+
+    #[test]
+    fn seed_spread_has_the_median_and_sample_deviation_of_the_logs() {
+        let log = |every: u64| -> Vec<TrainingRow> {
+            (0..3000u64)
+                .map(|i| row(i, i % every != 0, false, true))
+                .collect()
+        };
+        // Success rates 1/2, 2/3 and 3/4 of attempts.
+        let logs: Vec<(String, TrainingFigures)> = [2u64, 3, 4]
+            .iter()
+            .map(|&e| (format!("every{e}"), figures(&log(e))))
+            .collect();
+        let s = seed_summary(logs);
+        let g = s.greedy_last_1000.unwrap();
+        assert_eq!(g.n, 3);
+        assert!((g.median - 2.0 / 3.0).abs() < 0.01, "{g:?}");
+        assert!((g.min - 0.5).abs() < 0.01 && (g.max - 0.75).abs() < 0.01);
+        let expected_sd = {
+            let m = (0.5 + 2.0 / 3.0 + 0.75) / 3.0;
+            (((0.5f64 - m).powi(2) + (2.0 / 3.0 - m).powi(2) + (0.75 - m).powi(2)) / 2.0).sqrt()
+        };
+        assert!((g.sd - expected_sd).abs() < 0.01, "{g:?}");
+        assert_eq!(s.greedy_last_200_at_3000.unwrap().n, 3);
+        let t = format_seed_summary(&s);
+        assert!(
+            t.contains("| every2 | 3000 |") && t.contains("mean ± sd over 3 logs"),
+            "{t}"
+        );
+        // A log that stops before 3,000 iterations does not enter the 3,000 column.
+        let short = figures(&log(2)[..1500]);
+        let s = seed_summary(vec![
+            ("short".into(), short),
+            ("full".into(), figures(&log(2))),
+        ]);
+        assert_eq!(s.greedy_last_200_at_3000.unwrap().n, 1);
     }
 
     #[test]
