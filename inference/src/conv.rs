@@ -306,15 +306,20 @@ impl CustomOp3 for Conv2dOp {
             false => grad.clone(),
         }
         .contiguous()?;
-        let dx = grad.apply_op2_no_bwd(
-            &w.contiguous()?,
-            &InputGradOp {
-                stride: self.stride,
-                pad: self.pad,
-                h: x.dim(2)?,
-                w: x.dim(3)?,
-            },
-        )?;
+        // No input gradient for an input nothing upstream learns from (the network's input):
+        // it would be computed and thrown away.
+        let dx = match x.track_op() {
+            true => Some(grad.apply_op2_no_bwd(
+                &w.contiguous()?,
+                &InputGradOp {
+                    stride: self.stride,
+                    pad: self.pad,
+                    h: x.dim(2)?,
+                    w: x.dim(3)?,
+                },
+            )?),
+            false => None,
+        };
         let dw = x.contiguous()?.apply_op2_no_bwd(
             &grad,
             &WeightGradOp {
@@ -324,7 +329,7 @@ impl CustomOp3 for Conv2dOp {
             },
         )?;
         let db = grad.sum((0, 2, 3))?;
-        Ok((Some(dx), Some(dw), Some(db)))
+        Ok((dx, Some(dw), Some(db)))
     }
 }
 

@@ -2,22 +2,22 @@
 //!
 //! ```text
 //! (B,4,H,W) ─ pad to a multiple of 8
-//!   stem   conv4×4 /4 (4→C1) BN ReLU                 H/4   (as a patchify matmul)
+//!   stem   conv4×4 /4 (4→C1) BN ReLU                 H/4
 //!   down   conv3×3 /2 (C1→C2) BN ReLU                 H/8
 //!   block ×2 [conv3×3 BN ReLU conv3×3 BN] + skip, ReLU H/8  receptive field 76 cells (15 cm)
 //!   head   conv1×1 (C2→C3) BN ReLU conv1×1 (C3→1)     H/8
 //!   bilinear ×8 (two matmuls, differentiable) and crop → (B,1,H,W)
 //! ```
-//! Everything runs at 1/4 or 1/8 resolution; only the 1-channel Q-map is upsampled. The
-//! stem's non-overlapping 4×4/4 convolution is computed as space-to-depth + one matmul:
-//! candle's im2col for it cost more than the rest of the network together (36 ms of a
-//! 16 × 224² batch on this CPU).
+//! Everything runs at 1/4 or 1/8 resolution; only the 1-channel Q-map is upsampled. Every
+//! convolution goes through [`crate::conv`] (im2col + GEMM, batch norm folded in inference):
+//! candle's own im2col made the stem alone cost more than the rest of the network, and a
+//! space-to-depth permute in its place still took a third of a padded forward pass.
 
 use candle_core::{ModuleT, Result, Tensor};
 use candle_nn::{batch_norm, conv2d, BatchNorm, BatchNormConfig, Conv2d, Conv2dConfig, VarBuilder};
 
 use crate::backbone::QNetwork;
-use crate::conv::{conv_bn_relu_inference, fold_batch_norm};
+use crate::conv::conv_bn_relu_inference;
 use crate::ops::upsample_bilinear;
 
 /// Channel widths of the light network.
@@ -107,21 +107,6 @@ impl ConvBn {
             false => conv_bn_relu_inference(x, &self.conv, &self.bn, true),
         }
     }
-
-    /// `relu(bn(patchify(x)))` for a k×k stride-k kernel (see [`patchify_conv`]).
-    pub(crate) fn patch_relu(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        match train {
-            true => self
-                .bn
-                .forward_t(&patchify_conv(x, &self.conv)?, true)?
-                .relu(),
-            false if crate::conv::is_candle_reference() => self
-                .bn
-                .forward_t(&patchify_conv(x, &self.conv)?, false)?
-                .relu(),
-            false => patchify_conv(x, &fold_batch_norm(&self.conv, &self.bn)?)?.relu(),
-        }
-    }
 }
 
 pub(crate) struct Residual {
@@ -142,34 +127,6 @@ impl Residual {
         let y = self.b.forward(&y, train)?;
         (y + x)?.relu()
     }
-}
-
-/// A k×k, stride-k, unpadded convolution as space-to-depth and one matmul (same result as
-/// `conv.forward(x)`; differentiable through reshape, permute and matmul).
-pub fn patchify_conv(x: &Tensor, conv: &Conv2d) -> Result<Tensor> {
-    let (b, c, h, w) = x.dims4()?;
-    let weight = conv.weight();
-    let (cout, cin, k, _) = weight.dims4()?;
-    if cin != c || h % k != 0 || w % k != 0 {
-        candle_core::bail!(
-            "patchify_conv: input {:?} vs kernel {:?}",
-            x.dims(),
-            weight.dims()
-        );
-    }
-    let (oh, ow) = (h / k, w / k);
-    let patches = x
-        .reshape((b, c, oh, k, ow, k))?
-        .permute(vec![0, 2, 4, 1, 3, 5])?
-        .contiguous()?
-        .reshape((b * oh * ow, c * k * k))?;
-    let mut y = patches.matmul(&weight.reshape((cout, c * k * k))?.t()?)?;
-    if let Some(bias) = conv.bias() {
-        y = y.broadcast_add(bias)?;
-    }
-    y.reshape((b, oh, ow, cout))?
-        .permute((0, 3, 1, 2))?
-        .contiguous()
 }
 
 /// The light Q-network (see the module docs).
@@ -210,7 +167,7 @@ impl QNetwork for LightQNet {
         } else {
             input.clone()
         };
-        let x = self.stem.patch_relu(&x, train)?;
+        let x = self.stem.forward_relu(&x, train)?;
         let x = self.down.forward_relu(&x, train)?;
         let x = self.block2.forward(&x, train)?;
         let x = self.block3.forward(&x, train)?;
@@ -228,28 +185,8 @@ impl QNetwork for LightQNet {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::{DType, Device, Module};
+    use candle_core::{DType, Device};
     use candle_nn::VarMap;
-
-    #[test]
-    fn patchify_equals_strided_convolution() {
-        let vm = VarMap::new();
-        let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
-        let c = conv(4, 6, 4, 4, 0, vb).unwrap();
-        let x = Tensor::randn(0f32, 1.0, (2, 4, 16, 24), &Device::Cpu).unwrap();
-        let a = patchify_conv(&x, &c).unwrap();
-        let b = c.forward(&x).unwrap();
-        assert_eq!(a.dims(), b.dims());
-        let d = (a - b)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
-        assert!(d < 1e-4, "{d}");
-    }
 
     #[test]
     fn output_has_input_resolution_even_when_not_a_multiple_of_the_stride() {

@@ -13,7 +13,7 @@
 //! The light network's Q-map lives on a 16 mm grid and is upsampled: the arg-max of a bilinear
 //! map lies on that grid, so its grasps are placed to within 8 mm at best. Here the map is
 //! decided on a 4 mm grid. "unpatch" is the 2×2 stride-2 transposed convolution written as a 1×1
-//! convolution and a depth-to-space reshape (the inverse of the encoder's patchify matmul), so
+//! convolution and a depth-to-space reshape (the inverse of the encoder's 2×2 patches), so
 //! nothing is upsampled by interpolation (a dense interpolation matmul at 160 × 160 would cost
 //! more than the trunk); a 1×1 convolution of a concatenation is written as the sum of the two
 //! 1×1 convolutions.
@@ -46,7 +46,7 @@ impl Default for UnetSize {
 pub const UNET_STRIDE: usize = 8;
 
 /// `(B, 4·C, h, w)` → `(B, C, 2h, 2w)`; channel `4c + 2·dy + dx` lands at `(2y + dy, 2x + dx)`,
-/// the inverse of [`patchify_conv`]'s layout. Differentiable (reshape and permute).
+/// the inverse of a 2×2 stride-2 convolution's im2col layout. Differentiable (reshape and permute).
 pub fn depth_to_space2(x: &Tensor) -> Result<Tensor> {
     let (b, c4, h, w) = x.dims4()?;
     if c4 % 4 != 0 {
@@ -149,8 +149,8 @@ impl QNetwork for UnetQNet {
         } else {
             input.clone()
         };
-        let e2 = self.enc2.patch_relu(&x, train)?;
-        let e4 = self.enc4.patch_relu(&e2, train)?;
+        let e2 = self.enc2.forward_relu(&x, train)?;
+        let e4 = self.enc4.forward_relu(&e2, train)?;
         let x8 = self.down.forward_relu(&e4, train)?;
         let x8 = self.block2.forward(&x8, train)?;
         let x8 = self.block3.forward(&x8, train)?;
@@ -168,7 +168,6 @@ impl QNetwork for UnetQNet {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::light::patchify_conv;
     use candle_core::{DType, Device, IndexOp};
     use candle_nn::VarMap;
 
@@ -196,8 +195,9 @@ mod tests {
     }
 
     #[test]
-    fn depth_to_space_inverts_patchify() {
-        // patchify with an identity kernel is space-to-depth; depth-to-space must undo it.
+    fn depth_to_space_inverts_a_2x2_stride_2_identity_convolution() {
+        // A 2×2 stride-2 convolution with an identity kernel is space-to-depth; depth-to-space
+        // must undo it.
         let vm = VarMap::new();
         let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
         let c = conv(3, 12, 2, 2, 0, vb).unwrap();
@@ -207,7 +207,7 @@ mod tests {
             .unwrap();
         let identity = Conv2d::new(eye, None, *c.config());
         let x = Tensor::randn(0f32, 1.0, (2, 3, 6, 8), &Device::Cpu).unwrap();
-        let packed = patchify_conv(&x, &identity).unwrap();
+        let packed = crate::conv::conv2d(&x, &identity).unwrap();
         assert_eq!(packed.dims(), &[2, 12, 3, 4]);
         let back = depth_to_space2(&packed).unwrap();
         assert!(max_abs_diff(&back, &x) < 1e-6);
