@@ -30,7 +30,46 @@ use crate::ops::bilinear_taps;
 /// Q-value of pixels that a rotation cannot see (outside the rotated view).
 pub const INVALID_Q: f32 = f32::NEG_INFINITY;
 
-type Taps = Option<[(usize, f32); 4]>;
+/// The 4 bilinear taps of one sample point, packed (32 bytes: the sampling tables are
+/// streamed once per forward pass, so their size is most of the resampling's cost); a point
+/// outside the source grid has `index[0] == u32::MAX`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Taps {
+    index: [u32; 4],
+    weight: [f32; 4],
+}
+
+impl Taps {
+    const OUTSIDE: Taps = Taps {
+        index: [u32::MAX; 4],
+        weight: [0.0; 4],
+    };
+
+    fn pack(taps: Option<[(usize, f32); 4]>) -> Taps {
+        match taps {
+            Some(t) => Taps {
+                index: t.map(|(k, _)| k as u32),
+                weight: t.map(|(_, w)| w),
+            },
+            None => Taps::OUTSIDE,
+        }
+    }
+
+    fn unpack(&self) -> Option<[(usize, f32); 4]> {
+        (self.index[0] != u32::MAX)
+            .then(|| std::array::from_fn(|j| (self.index[j] as usize, self.weight[j])))
+    }
+
+    #[inline]
+    fn sample(&self, src: &[f32]) -> f32 {
+        let i = self.index;
+        let w = self.weight;
+        w[0] * src[i[0] as usize]
+            + w[1] * src[i[1] as usize]
+            + w[2] * src[i[2] as usize]
+            + w[3] * src[i[3] as usize]
+    }
+}
 
 /// Precomputed bilinear sampling maps of every rotation, both ways.
 #[derive(Debug, Clone)]
@@ -105,14 +144,14 @@ impl Rotations {
             for r in 0..view_rows {
                 for c in 0..view_cols {
                     let (sr, sc) = rotate_between(view_c, hm_c, r as f64, c as f64, yaw);
-                    f.push(bilinear_taps(rows, cols, sr, sc));
+                    f.push(Taps::pack(bilinear_taps(rows, cols, sr, sc)));
                 }
             }
             let mut b = Vec::with_capacity(rows * cols);
             for r in 0..rows {
                 for c in 0..cols {
                     let (br, bc) = rotate_between(hm_c, view_c, r as f64, c as f64, -yaw);
-                    b.push(bilinear_taps(view_rows, view_cols, br, bc));
+                    b.push(Taps::pack(bilinear_taps(view_rows, view_cols, br, bc)));
                 }
             }
             forward.push(f);
@@ -159,14 +198,19 @@ impl Rotations {
     ) {
         let n = self.rows * self.cols;
         let v = self.view_rows * self.view_cols;
-        for ch in 0..channels {
-            let src = &planes[ch * n..(ch + 1) * n];
-            let dst = &mut out[ch * v..(ch + 1) * v];
-            for (d, taps) in dst.iter_mut().zip(&self.forward[i]) {
-                *d = match taps {
-                    Some(t) => t.iter().map(|&(k, w)| w * src[k]).sum(),
-                    None => fill[ch],
-                };
+        assert!(
+            planes.len() >= channels * n && out.len() >= channels * v && fill.len() >= channels
+        );
+        // Pixel-major: each tap is read once for all channels.
+        for (p, taps) in self.forward[i].iter().enumerate() {
+            if taps.index[0] == u32::MAX {
+                for ch in 0..channels {
+                    out[ch * v + p] = fill[ch];
+                }
+            } else {
+                for ch in 0..channels {
+                    out[ch * v + p] = taps.sample(&planes[ch * n..(ch + 1) * n]);
+                }
             }
         }
     }
@@ -175,9 +219,9 @@ impl Rotations {
     /// frame; invalid → [`INVALID_Q`].
     pub fn unrotate_map(&self, i: usize, rotated: &[f32], out: &mut [f32]) {
         for (d, taps) in out.iter_mut().zip(&self.backward[i]) {
-            *d = match taps {
-                Some(t) => t.iter().map(|&(k, w)| w * rotated[k]).sum(),
-                None => INVALID_Q,
+            *d = match taps.index[0] {
+                u32::MAX => INVALID_Q,
+                _ => taps.sample(rotated),
             };
         }
     }
@@ -185,7 +229,7 @@ impl Rotations {
     /// The bilinear taps into rotated map `i` (indices into its `view_rows · view_cols`) for
     /// heightmap pixel (row, col); `None` if invalid.
     pub fn taps_for_pixel(&self, i: usize, row: usize, col: usize) -> Option<[(usize, f32); 4]> {
-        self.backward[i][row * self.cols + col]
+        self.backward[i][row * self.cols + col].unpack()
     }
 
     /// Whether heightmap pixel (row, col) is seen by rotation `i`.
