@@ -12,6 +12,7 @@
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 use ipc_types::config::{RobotConfig, RobotModel};
+use ipc_types::robot_model::DhTable;
 
 /// Joint configuration (rad).
 pub type Joints = [f64; 6];
@@ -28,30 +29,26 @@ pub struct DhParams {
 }
 
 impl DhParams {
+    /// The closed-form solver's view of the shared table ([`ipc_types::robot_model`], the one
+    /// the simulator moves the links with).
+    pub const fn from_table(t: &DhTable) -> DhParams {
+        DhParams {
+            d1: t.d[0],
+            a2: t.a[1],
+            a3: t.a[2],
+            d4: t.d[3],
+            d5: t.d[4],
+            d6: t.d[5],
+        }
+    }
+
     /// UR5 CB3.
-    pub const UR5: DhParams = DhParams {
-        d1: 0.089159,
-        a2: -0.425,
-        a3: -0.39225,
-        d4: 0.10915,
-        d5: 0.09465,
-        d6: 0.0823,
-    };
+    pub const UR5: DhParams = DhParams::from_table(&ipc_types::robot_model::UR5);
     /// UR5e.
-    pub const UR5E: DhParams = DhParams {
-        d1: 0.1625,
-        a2: -0.425,
-        a3: -0.3922,
-        d4: 0.1333,
-        d5: 0.0997,
-        d6: 0.0996,
-    };
+    pub const UR5E: DhParams = DhParams::from_table(&ipc_types::robot_model::UR5E);
 
     pub fn for_model(model: RobotModel) -> DhParams {
-        match model {
-            RobotModel::Ur5 => Self::UR5,
-            RobotModel::Ur5e => Self::UR5E,
-        }
+        DhParams::from_table(&ipc_types::robot_model::dh_table(model))
     }
 
     /// (d, a, α) of joint i (0-based).

@@ -9,6 +9,7 @@ pub mod config;
 pub mod conventions;
 pub mod messages;
 pub mod process;
+pub mod robot_model;
 pub mod services;
 pub mod time;
 pub mod transport;

@@ -3,8 +3,8 @@
 //! # Frames
 //! * World = robot base frame (DH frame 0), z up; the base stands on the table top (z = 0).
 //! * Flange = DH frame 6. The gripper is mounted on it without rotation: the **tool frame** is
-//!   the flange frame translated by [`TOOL_OFFSET_FROM_FLANGE_M`] along the flange z axis
-//!   (`robot.tool_length_m` in the config carries the same number for the controller).
+//!   the flange frame translated by `robot.tool_length_m` (config) along the flange z axis.
+//!   The DH table is [`ipc_types::robot_model`]'s, the one the controller plans with.
 //!   The tool point is the centre between the two fingertips.
 //! * The fingers close along the **tool x axis** (= flange x axis); tool z is the approach
 //!   direction (from the flange toward the fingertips).
@@ -27,43 +27,24 @@
 
 use nalgebra::{Isometry3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
-/// Flange → tool point (centre between the fingertips) along the flange z axis (m).
-pub const TOOL_OFFSET_FROM_FLANGE_M: f64 = 0.145;
+pub use ipc_types::robot_model::DhTable as DhParams;
 
-/// Standard DH parameters of one robot: `(d, a, alpha)` per joint.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DhParams {
-    pub d: [f64; 6],
-    pub a: [f64; 6],
-    pub alpha: [f64; 6],
+/// Forward kinematics over a DH table.
+pub trait DhFrames {
+    /// One DH transform `Rz(θ) Tz(d) Tx(a) Rx(α)`.
+    fn link_transform(&self, i: usize, theta: f64) -> Isometry3<f64>;
+    /// World poses of DH frames 1..=6 (index 5 is the flange).
+    fn frames(&self, q: &[f64; 6]) -> [Isometry3<f64>; 6];
+    /// The origin of frame i−1 expressed in frame i (constant: independent of θi).
+    fn parent_origin_in_frame(&self, i: usize) -> Point3<f64>;
+    /// World pose of the flange.
+    fn flange(&self, q: &[f64; 6]) -> Isometry3<f64> {
+        self.frames(q)[5]
+    }
 }
 
-const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
-
-/// UR5 (CB3).
-pub const UR5_DH: DhParams = DhParams {
-    d: [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823],
-    a: [0.0, -0.425, -0.39225, 0.0, 0.0, 0.0],
-    alpha: [HALF_PI, 0.0, 0.0, HALF_PI, -HALF_PI, 0.0],
-};
-
-/// UR5e.
-pub const UR5E_DH: DhParams = DhParams {
-    d: [0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996],
-    a: [0.0, -0.425, -0.3922, 0.0, 0.0, 0.0],
-    alpha: [HALF_PI, 0.0, 0.0, HALF_PI, -HALF_PI, 0.0],
-};
-
-impl DhParams {
-    pub fn for_model(model: ipc_types::config::RobotModel) -> DhParams {
-        match model {
-            ipc_types::config::RobotModel::Ur5 => UR5_DH,
-            ipc_types::config::RobotModel::Ur5e => UR5E_DH,
-        }
-    }
-
-    /// One DH transform `Rz(θ) Tz(d) Tx(a) Rx(α)`.
-    pub fn link_transform(&self, i: usize, theta: f64) -> Isometry3<f64> {
+impl DhFrames for DhParams {
+    fn link_transform(&self, i: usize, theta: f64) -> Isometry3<f64> {
         let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta);
         let rx = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), self.alpha[i]);
         Isometry3::from_parts(Translation3::identity(), rz)
@@ -71,8 +52,7 @@ impl DhParams {
             * Isometry3::from_parts(Translation3::identity(), rx)
     }
 
-    /// World poses of DH frames 1..=6 (index 5 is the flange).
-    pub fn frames(&self, q: &[f64; 6]) -> [Isometry3<f64>; 6] {
+    fn frames(&self, q: &[f64; 6]) -> [Isometry3<f64>; 6] {
         let mut out = [Isometry3::identity(); 6];
         let mut t = Isometry3::identity();
         for i in 0..6 {
@@ -82,15 +62,9 @@ impl DhParams {
         out
     }
 
-    /// The origin of frame i−1 expressed in frame i (constant: independent of θi).
-    pub fn parent_origin_in_frame(&self, i: usize) -> Point3<f64> {
+    fn parent_origin_in_frame(&self, i: usize) -> Point3<f64> {
         let rx = Rotation3::from_axis_angle(&Vector3::x_axis(), -self.alpha[i]);
         rx * Point3::new(-self.a[i], 0.0, -self.d[i])
-    }
-
-    /// World pose of the flange.
-    pub fn flange(&self, q: &[f64; 6]) -> Isometry3<f64> {
-        self.frames(q)[5]
     }
 }
 
@@ -183,7 +157,7 @@ mod tests {
     #[test]
     fn zero_pose_is_stretched_along_minus_x() {
         // At q = 0 the UR5 lies stretched along −x: x = a2 + a3, y = −(d4 + d6), z = d1 − d5.
-        let f = UR5_DH.flange(&[0.0; 6]);
+        let f = ipc_types::robot_model::UR5.flange(&[0.0; 6]);
         let p = f.translation.vector;
         assert!((p.x - (-0.425 - 0.39225)).abs() < 1e-9, "{p}");
         assert!((p.y - (-(0.10915 + 0.0823))).abs() < 1e-9, "{p}");
@@ -193,13 +167,13 @@ mod tests {
     #[test]
     fn parent_origin_matches_frames() {
         let q = [0.3, -1.1, 1.4, -0.7, -1.2, 0.5];
-        let frames = UR5_DH.frames(&q);
+        let frames = ipc_types::robot_model::UR5.frames(&q);
         for i in 1..6 {
             let expected = frames[i - 1].translation.vector;
-            let got = frames[i] * UR5_DH.parent_origin_in_frame(i);
+            let got = frames[i] * ipc_types::robot_model::UR5.parent_origin_in_frame(i);
             assert!((got.coords - expected).norm() < 1e-9, "link {i}");
         }
-        let got = frames[0] * UR5_DH.parent_origin_in_frame(0);
+        let got = frames[0] * ipc_types::robot_model::UR5.parent_origin_in_frame(0);
         assert!(got.coords.norm() < 1e-9);
     }
 
@@ -209,7 +183,10 @@ mod tests {
             for (q2, q3) in [(-PI / 2.0, PI / 2.0), (-1.2, 1.8), (-0.8, 1.1)] {
                 let q4 = -PI / 2.0 - q2 - q3;
                 let q = [q1, q2, q3, q4, -PI / 2.0, q6];
-                let tool = tool_from_flange(&UR5_DH.flange(&q), TOOL_OFFSET_FROM_FLANGE_M);
+                let tool = tool_from_flange(
+                    &ipc_types::robot_model::UR5.flange(&q),
+                    ipc_types::config::RobotConfig::default().tool_length_m,
+                );
                 let z = tool.rotation * Vector3::z();
                 assert!(
                     (z - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-9,
@@ -228,14 +205,20 @@ mod tests {
     #[test]
     fn home_points_down_with_yaw_half_pi() {
         let home = ipc_types::config::RobotConfig::default().home_joint_positions_rad;
-        let tool = tool_from_flange(&UR5_DH.flange(&home), TOOL_OFFSET_FROM_FLANGE_M);
+        let tool = tool_from_flange(
+            &ipc_types::robot_model::UR5.flange(&home),
+            ipc_types::config::RobotConfig::default().tool_length_m,
+        );
         let z = tool.rotation * Vector3::z();
         assert!(z.z < -0.999, "{z}");
         assert!((gripper_yaw(&tool) - PI / 2.0).abs() < 1e-9);
         // yaw 0: fingers close along world x.
         let mut q = home;
         q[5] = q[0] + PI / 2.0;
-        let tool = tool_from_flange(&UR5_DH.flange(&q), TOOL_OFFSET_FROM_FLANGE_M);
+        let tool = tool_from_flange(
+            &ipc_types::robot_model::UR5.flange(&q),
+            ipc_types::config::RobotConfig::default().tool_length_m,
+        );
         let x = tool.rotation * Vector3::x();
         assert!((x - Vector3::x()).norm() < 1e-9, "{x}");
     }
@@ -244,17 +227,18 @@ mod tests {
     fn numeric_ik_round_trips() {
         let home = ipc_types::config::RobotConfig::default().home_joint_positions_rad;
         let target = tool_pose_down(0.5, 0.1, 0.05, 0.4);
-        let q = ik_near(&UR5_DH, TOOL_OFFSET_FROM_FLANGE_M, &target, home).unwrap();
-        let t = tool_from_flange(&UR5_DH.flange(&q), TOOL_OFFSET_FROM_FLANGE_M);
+        let q = ik_near(
+            &ipc_types::robot_model::UR5,
+            ipc_types::config::RobotConfig::default().tool_length_m,
+            &target,
+            home,
+        )
+        .unwrap();
+        let t = tool_from_flange(
+            &ipc_types::robot_model::UR5.flange(&q),
+            ipc_types::config::RobotConfig::default().tool_length_m,
+        );
         assert!((t.translation.vector - target.translation.vector).norm() < 1e-8);
         assert!((gripper_yaw(&t) - 0.4).abs() < 1e-8);
-    }
-
-    #[test]
-    fn tool_constant_matches_config_default() {
-        assert_eq!(
-            ipc_types::config::RobotConfig::default().tool_length_m,
-            TOOL_OFFSET_FROM_FLANGE_M
-        );
     }
 }

@@ -18,5 +18,4 @@ pub mod server;
 pub mod servo;
 pub mod world;
 
-pub use fk::TOOL_OFFSET_FROM_FLANGE_M;
 pub use server::{run, serve, snapshot, ServeStats};

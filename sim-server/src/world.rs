@@ -11,7 +11,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rapier3d::prelude::*;
 
-use crate::fk::DhParams;
+use crate::fk::{DhFrames, DhParams};
 use crate::objects::{ShapeKind, COLORS};
 use crate::scene::{Scene, SceneObject};
 
@@ -148,7 +148,7 @@ pub fn check_bin(config: &Config) -> Result<(), WorldError> {
         return Err(bad("the bin overlaps the pick workspace".into()));
     }
     // Reach: the far inner corner, 0.25 m above the table, from the shoulder (z = d1).
-    let d1 = DhParams::for_model(config.robot.model).d[0];
+    let d1 = ipc_types::robot_model::dh_table(config.robot.model).d[0];
     let far = ((cx.abs() + sx / 2.0).powi(2) + (cy.abs() + sy / 2.0).powi(2) + (0.25 - d1).powi(2))
         .sqrt();
     if far > UR5_REACH_M - 0.05 {
@@ -237,7 +237,7 @@ impl SimWorld {
         // Contacts are read as sensors (collision forces, finger stall): no stale distances.
         ip.contact_recycling = false;
 
-        let dh = DhParams::for_model(config.robot.model);
+        let dh = ipc_types::robot_model::dh_table(config.robot.model);
         let mut colors = HashMap::new();
         let with_kf = ActiveCollisionTypes::default() | ActiveCollisionTypes::KINEMATIC_FIXED;
 
