@@ -143,9 +143,11 @@ pub struct Episode {
     pub stats: EpisodeStats,
     pub log_path: Option<std::path::PathBuf>,
     policy: Box<dyn Policy>,
-    /// Actions that failed or could not be planned on the scene as it is now (cleared when
-    /// the scene changes): greedy policies do not repeat them.
-    failed_here: Vec<Action>,
+    /// Actions that failed on the scene as it is now (cleared when the scene changes) and
+    /// actions the arm could not plan in this run (kept until a reset or a new run): greedy
+    /// policies do not repeat them (see [`policy::Exclusion`]).
+    failed_here: Vec<policy::Exclusion>,
+    unplannable: Vec<policy::Exclusion>,
     rng: rand::rngs::StdRng,
 }
 
@@ -174,6 +176,7 @@ impl Episode {
                 log_path,
                 policy: policy::for_config(c, config.robot.gripper_max_width_m),
                 failed_here: Vec::new(),
+                unplannable: Vec::new(),
                 rng: rand::rngs::StdRng::seed_from_u64(c.seed ^ iteration.wrapping_mul(0x9e37)),
             },
             tail,
@@ -185,6 +188,7 @@ impl Episode {
         self.consecutive_failures = 0;
         self.stats = EpisodeStats::default();
         self.failed_here.clear();
+        self.unplannable.clear();
     }
 
     /// Runs until `iterations` transitions were published (0: forever), or in eval mode until
@@ -275,13 +279,17 @@ impl Episode {
                     self.consecutive_failures = 0;
                 } else {
                     self.consecutive_failures += 1;
-                    if !changed {
-                        self.failed_here.push(Action {
-                            rotation_index: rec.rotation_index,
-                            row: rec.row,
-                            col: rec.col,
-                            _pad: 0,
-                        });
+                    let action = Action {
+                        rotation_index: rec.rotation_index,
+                        row: rec.row,
+                        col: rec.col,
+                        _pad: 0,
+                    };
+                    if rec.outcome & outcome::INVALID != 0 {
+                        self.unplannable
+                            .push(policy::Exclusion::unplannable(action));
+                    } else if !changed {
+                        self.failed_here.push(policy::Exclusion::failed(action));
                     }
                 }
                 let failures_out = self.failures_out();
@@ -325,6 +333,7 @@ impl Episode {
                     self.stats.resets += 1;
                     self.consecutive_failures = 0;
                     self.failed_here.clear();
+                    self.unplannable.clear();
                     let seed = c.seed.wrapping_add(self.iteration);
                     if !env.reset(seed)? {
                         env.ask_operator(
@@ -372,12 +381,18 @@ impl Episode {
         } else {
             None
         };
+        let excluded: Vec<policy::Exclusion> = self
+            .failed_here
+            .iter()
+            .chain(&self.unplannable)
+            .copied()
+            .collect();
         let ctx = policy::Context {
             obs,
             epsilon: eps,
             num_rotations: rotations,
             span_deg: span,
-            excluded: &self.failed_here,
+            excluded: &excluded,
             truth: truth.as_deref(),
         };
         let choice = self.policy.choose(&ctx, &mut self.rng);

@@ -259,27 +259,22 @@ impl<L: RobotLink> Arm<L> {
         let above = GraspPose::new(x, y, z + self.cfg.approach_height_m, yaw);
         let grasp = GraspPose::new(x, y, z, yaw);
         let lift = GraspPose::new(x, y, z + self.cfg.lift_height_m, yaw);
-        let candidates = self
+        let q_above = self
             .planner
             .kin
-            .ik_candidates(&above.isometry(), &start.q)
+            .ik_nearest(&above.isometry(), &start.q)
             .map_err(|source| InvalidAction::Unreachable {
                 what: "pre-grasp",
                 source,
             })?;
-        // The nearest pre-grasp configuration first; another IK branch only when the straight
-        // descent or lift from it cannot be planned (a branch switch or a link too low on the
-        // way), as an arm's planner would rather than refuse a reachable grasp.
-        let mut first_err = None;
-        for q_above in candidates {
-            match self.plan_from_pre_grasp(start, q_above, &grasp, &lift) {
-                Ok(segs) => return Ok((grasp, segs)),
-                Err(e) => {
-                    first_err.get_or_insert(e);
-                }
-            }
-        }
-        Err(first_err.unwrap_or(InvalidAction::NotFinite))
+        // Only the nearest configuration: another IK branch can plan a straight descent the
+        // nearest cannot, but it swings the links through a pile (measured on the flat suite,
+        // 2026-12-15: more objects knocked out and the heuristic's dense-pile grasps down
+        // from 54.5 to 45.4 %). An unplannable action is refused and excluded instead.
+        Ok((
+            grasp,
+            self.plan_from_pre_grasp(start, q_above, &grasp, &lift)?,
+        ))
     }
 
     /// Descent and lift from one pre-grasp configuration, then the approach to it.
@@ -565,27 +560,6 @@ mod tests {
             "{out:?}"
         );
         assert!(arm.servo.link.commands.is_empty());
-    }
-
-    #[test]
-    fn descents_that_cross_a_branch_of_the_nearest_pre_grasp_are_planned_from_another() {
-        // Targets the evaluation logged as "needs joint 1 velocity 73 rad/s" (flat suite,
-        // 2026-12-15): the straight-line descent from the nearest pre-grasp configuration
-        // jumps between IK branches; another pre-grasp configuration descends smoothly.
-        let mut arm = arm();
-        let home = JointSample::at_rest(arm.cfg.home);
-        for (x, y, surface_z, yaw) in [
-            (0.637, 0.085, 0.0124, 0.1963),
-            (0.625, 0.151, 0.0332, 0.1963),
-            (0.581, 0.065, 0.1499, 0.0),
-            (0.483, 0.111, 0.1496, std::f64::consts::FRAC_PI_4),
-        ] {
-            let planned = arm.plan_grasp(&home, x, y, surface_z, yaw);
-            assert!(
-                planned.is_ok(),
-                "({x}, {y}, {surface_z}, {yaw}): {planned:?}"
-            );
-        }
     }
 
     #[test]

@@ -3,7 +3,7 @@
 use ipc_types::messages::Action;
 use ipc_types::yaw_to_rotation;
 
-use super::{is_excluded, Context, Decision, Policy};
+use super::{is_excluded, Context, Decision, Exclusion, Policy};
 use crate::observation::Heightmap;
 
 /// Cells above this height (m) belong to an object blob.
@@ -111,7 +111,7 @@ pub fn heuristic_action(
     hm: &Heightmap,
     num_rotations: u32,
     span_deg: f64,
-    excluded: &[Action],
+    excluded: &[Exclusion],
 ) -> Option<HeuristicGrasp> {
     blobs(hm)
         .iter()
@@ -270,8 +270,17 @@ mod tests {
         fill(&mut hm, 150..170, 150..170, 0.03);
         let first = heuristic_action(&hm, 16, 180.0, &[]).unwrap();
         assert!(first.action.row < 60);
-        let next = heuristic_action(&hm, 16, 180.0, &[first.action]).unwrap();
+        let next = heuristic_action(&hm, 16, 180.0, &[Exclusion::failed(first.action)]).unwrap();
         assert!(next.action.row >= 150, "{next:?}");
-        assert!(heuristic_action(&hm, 16, 180.0, &[first.action, next.action]).is_none());
+        assert!(heuristic_action(
+            &hm,
+            16,
+            180.0,
+            &[
+                Exclusion::failed(first.action),
+                Exclusion::failed(next.action)
+            ]
+        )
+        .is_none());
     }
 }

@@ -3,9 +3,9 @@
 //! world poses (tests and demos), and a sim-only oracle that reads ground truth (a ceiling,
 //! never deployable).
 //!
-//! Every greedy policy honours `excluded`: the actions that just failed or could not be
-//! planned on a scene that has not changed since. Repeating them would only repeat the
-//! failure, so the next best action is taken instead.
+//! Every greedy policy honours `excluded`: the actions that just failed on a scene that has not
+//! changed since, and the actions the arm could not plan during this run. Repeating them
+//! would only repeat the failure, so the next best action is taken instead.
 
 pub mod heuristic;
 pub mod model;
@@ -22,10 +22,40 @@ use crate::observation::Observation;
 pub use heuristic::{blobs, heuristic_action, minor_axis_yaw, Blob, HeuristicGrasp};
 pub use random::random_action;
 
-/// An excluded action also rules out its neighbours: this many cells (Chebyshev) ...
+/// A failed action also rules out its neighbours: this many cells (Chebyshev) ...
 pub const EXCLUSION_RADIUS_CELLS: u32 = 4;
 /// ... and rotations this many steps away (cyclic).
 pub const EXCLUSION_ROTATION_STEPS: u32 = 1;
+/// An action the arm could not plan (no straight descent or lift from the nearest IK branch)
+/// rules out a wider neighbourhood, for the rest of the run: whether a pose can be planned
+/// depends on the arm, not on the scene, and it changes slowly with position (on the flat
+/// suite the model stepped along one block through five unplannable cells 1–2 cm apart).
+pub const UNPLANNABLE_RADIUS_CELLS: u32 = 12;
+
+/// An action a greedy policy must not take, with the neighbourhood it rules out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Exclusion {
+    pub action: Action,
+    pub radius_cells: u32,
+}
+
+impl Exclusion {
+    /// An action that just failed on the scene as it is.
+    pub fn failed(action: Action) -> Exclusion {
+        Exclusion {
+            action,
+            radius_cells: EXCLUSION_RADIUS_CELLS,
+        }
+    }
+
+    /// An action the arm could not plan.
+    pub fn unplannable(action: Action) -> Exclusion {
+        Exclusion {
+            action,
+            radius_cells: UNPLANNABLE_RADIUS_CELLS,
+        }
+    }
+}
 
 /// What a policy sees.
 pub struct Context<'a> {
@@ -34,8 +64,8 @@ pub struct Context<'a> {
     pub epsilon: f64,
     pub num_rotations: u32,
     pub span_deg: f64,
-    /// Failed or unplannable actions on this unchanged scene.
-    pub excluded: &'a [Action],
+    /// Actions that failed on this unchanged scene, and unplannable ones of this run.
+    pub excluded: &'a [Exclusion],
     /// Sim-only ground truth, present only for a policy that asks for it (the oracle).
     pub truth: Option<&'a [ObjectTruth]>,
 }
@@ -90,15 +120,17 @@ pub fn for_config(c: &ControllerConfig, gripper_max_width_m: f64) -> Box<dyn Pol
     }
 }
 
-/// Whether `a` is one of `excluded` or its neighbour (see the exclusion constants).
-pub fn is_excluded(a: &Action, excluded: &[Action], num_rotations: u32) -> bool {
+/// Whether `a` is one of `excluded` or within its neighbourhood (±`radius_cells`,
+/// ±[`EXCLUSION_ROTATION_STEPS`] rotations, cyclic).
+pub fn is_excluded(a: &Action, excluded: &[Exclusion], num_rotations: u32) -> bool {
     let r = num_rotations.max(1);
-    excluded.iter().any(|e| {
+    excluded.iter().any(|x| {
+        let e = &x.action;
         let d = (a.rotation_index + r - e.rotation_index % r) % r;
         let rot_steps = d.min(r - d);
         rot_steps <= EXCLUSION_ROTATION_STEPS
-            && a.row.abs_diff(e.row) <= EXCLUSION_RADIUS_CELLS
-            && a.col.abs_diff(e.col) <= EXCLUSION_RADIUS_CELLS
+            && a.row.abs_diff(e.row) <= x.radius_cells
+            && a.col.abs_diff(e.col) <= x.radius_cells
     })
 }
 
@@ -117,12 +149,29 @@ mod tests {
 
     #[test]
     fn exclusion_covers_neighbouring_cells_and_rotations_cyclically() {
-        let ex = [a(0, 100, 100)];
+        let ex = [Exclusion::failed(a(0, 100, 100))];
         assert!(is_excluded(&a(0, 100, 100), &ex, 16));
         assert!(is_excluded(&a(1, 104, 96), &ex, 16));
         assert!(is_excluded(&a(15, 100, 100), &ex, 16), "cyclic");
         assert!(!is_excluded(&a(2, 100, 100), &ex, 16));
         assert!(!is_excluded(&a(0, 105, 100), &ex, 16));
         assert!(!is_excluded(&a(0, 100, 100), &[], 16));
+        // An unplannable action rules out a wider neighbourhood.
+        let far = a(
+            0,
+            100 + UNPLANNABLE_RADIUS_CELLS,
+            100 - UNPLANNABLE_RADIUS_CELLS,
+        );
+        assert!(!is_excluded(&far, &ex, 16));
+        assert!(is_excluded(
+            &far,
+            &[Exclusion::unplannable(a(0, 100, 100))],
+            16
+        ));
+        assert!(!is_excluded(
+            &a(2, 100, 100),
+            &[Exclusion::unplannable(a(0, 100, 100))],
+            16
+        ));
     }
 }

@@ -5,7 +5,7 @@ use rand::Rng;
 
 use ipc_types::messages::Action;
 
-use super::{is_excluded, Context, Decision, Policy};
+use super::{is_excluded, Context, Decision, Exclusion, Policy};
 use crate::observation::Observation;
 
 pub struct ModelPolicy;
@@ -21,7 +21,7 @@ impl Policy for ModelPolicy {
 
 /// The proposal's best action, or — when it is excluded — the best of the Q-maps outside the
 /// exclusions (the proposal again when there are no maps or nothing else is left).
-pub fn greedy(obs: &Observation, excluded: &[Action]) -> Decision {
+pub fn greedy(obs: &Observation, excluded: &[Exclusion]) -> Decision {
     let p = &obs.proposal;
     let best = Action {
         rotation_index: p.rotation_index,
@@ -46,7 +46,7 @@ pub fn greedy(obs: &Observation, excluded: &[Action]) -> Decision {
 }
 
 /// The highest finite Q of the maps whose action is not excluded.
-fn best_outside(obs: &Observation, excluded: &[Action], rotations: u32) -> Option<Action> {
+fn best_outside(obs: &Observation, excluded: &[Exclusion], rotations: u32) -> Option<Action> {
     let hm = &obs.heightmap;
     let n = hm.rows * hm.cols;
     if n == 0 || obs.qmaps.len() != rotations as usize * n {
@@ -139,7 +139,7 @@ mod tests {
         let d = greedy(&o, &[]);
         assert_eq!((d.action.row, d.action.col, d.predicted_q), (5, 5, 0.9));
         let failed = d.action;
-        let d = greedy(&o, &[failed]);
+        let d = greedy(&o, &[Exclusion::failed(failed)]);
         assert_eq!(
             (d.action.rotation_index, d.action.row, d.action.col),
             (0, 15, 15),

@@ -13,7 +13,7 @@ use ipc_types::{rotation_to_yaw, world_to_pixel};
 
 use rand::rngs::StdRng;
 
-use super::{is_excluded, Context, Decision, Policy};
+use super::{is_excluded, Context, Decision, Exclusion, Policy};
 use crate::observation::Heightmap;
 
 /// Clearance (m) the open fingers keep around an object: one fits when its width along the
@@ -112,7 +112,7 @@ pub fn oracle_action(
     num_rotations: u32,
     span_deg: f64,
     gripper_max_width_m: f64,
-    excluded: &[Action],
+    excluded: &[Exclusion],
 ) -> Option<Action> {
     if num_rotations == 0 || !span_deg.is_finite() {
         return None;
@@ -221,7 +221,7 @@ mod tests {
         (r as u32, c as u32)
     }
 
-    fn plan(objects: &[ObjectTruth], excluded: &[Action]) -> Option<Action> {
+    fn plan(objects: &[ObjectTruth], excluded: &[Exclusion]) -> Option<Action> {
         oracle_action(objects, &hm(), 16, 180.0, GRIPPER_M, excluded)
     }
 
@@ -303,7 +303,7 @@ mod tests {
         let low = object([0.6, 0.1, 0.025], BRICK, 0.0, 0.0);
         let first = plan(&[top, low], &[]).unwrap();
         assert_eq!((first.row, first.col), cell(&top));
-        let second = plan(&[top, low], &[first]).unwrap();
+        let second = plan(&[top, low], &[Exclusion::failed(first)]).unwrap();
         assert_eq!((second.row, second.col), cell(&low));
         // A neighbour of the failed action (the policies' shared exclusion rule) still
         // counts as the same action ...
@@ -312,7 +312,7 @@ mod tests {
             col: first.col - super::super::EXCLUSION_RADIUS_CELLS,
             ..first
         };
-        assert_eq!(plan(&[top, low], &[near]), Some(second));
+        assert_eq!(plan(&[top, low], &[Exclusion::failed(near)]), Some(second));
         // ... one cell further, or two rotation steps away, does not.
         let far = Action {
             row: first.row + super::super::EXCLUSION_RADIUS_CELLS + 1,
@@ -322,7 +322,8 @@ mod tests {
             rotation_index: (first.rotation_index + 2) % 16,
             ..first
         };
-        assert_eq!(plan(&[top, low], &[far, turned]), Some(first));
-        assert_eq!(plan(&[top, low], &[first, second]), None);
+        let failed = |a: &[Action]| a.iter().copied().map(Exclusion::failed).collect::<Vec<_>>();
+        assert_eq!(plan(&[top, low], &failed(&[far, turned])), Some(first));
+        assert_eq!(plan(&[top, low], &failed(&[first, second])), None);
     }
 }
