@@ -39,7 +39,7 @@ fn bench(c: &mut Criterion) {
             config.robot.joint_acceleration_limit_rad_s2,
         );
         let mut arm = Arm::new(robot, &config);
-        arm.servo.link.object_width_m = Some(0.04);
+        arm.servo.link_mut().object_width_m = Some(0.04);
         arm.grasp(0.5, 0.05, 0.04, 0.3).unwrap();
         assert!(arm.place(0).unwrap().placed);
         arm.motion_time_s

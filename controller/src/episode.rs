@@ -438,12 +438,12 @@ impl Episode {
             return Ok(pending);
         };
         rec.target = Some([x, y, z, yaw]);
-        arm.servo.pending_tag = Some(MotionTag {
+        arm.servo.tag_next_motion(Some(MotionTag {
             source_frame_id: obs.frame_id,
             stamps: obs.stamps,
-        });
+        }));
         let t0 = arm.motion_time_s;
-        let resyncs = arm.servo.stats.resyncs;
+        let resyncs = arm.servo.stats().resyncs;
         let g = arm.grasp(x, y, z, yaw)?;
         let mut stop = false;
         match g {
@@ -451,7 +451,7 @@ impl Episode {
                 tracing::info!("action invalid: {why}");
                 rec.outcome |= outcome::INVALID;
                 self.stats.invalid += 1;
-                arm.servo.pending_tag = None;
+                arm.servo.tag_next_motion(None);
             }
             GraspOutcome::Done {
                 contact,
@@ -494,7 +494,7 @@ impl Episode {
             }
         }
         arm.servo.clear_tag();
-        if arm.servo.stats.resyncs != resyncs {
+        if arm.servo.stats().resyncs != resyncs {
             // The robot restarted (sim-server restart) or was reset under the action: start
             // again from its measured state, at home, and forget this transition.
             pending.discard = true;
@@ -512,7 +512,7 @@ impl Episode {
             self.stats.protective_stops += 1;
             tracing::warn!("protective stop: clearing it and returning home");
             if env.clear_protective_stop()? {
-                arm.servo.commanded = None;
+                arm.servo.forget_commanded();
                 if arm.retreat().is_err() {
                     tracing::warn!("could not return home after a protective stop");
                 }
@@ -703,7 +703,7 @@ mod tests {
         assert!(tail.is_empty());
         // The fake robot holds whatever it closes on; the fake scene loses its block when the
         // gripper closed on it, emulated here by holding 4 cm and clearing the block.
-        arm.servo.link.object_width_m = Some(0.04);
+        arm.servo.link_mut().object_width_m = Some(0.04);
         struct Clearing<'a>(&'a mut FakeEnv);
         impl Environment for Clearing<'_> {
             fn observe(&mut self) -> Result<Observation, ServoError> {
@@ -746,11 +746,11 @@ mod tests {
         // workspace is empty, so the second transition asks for a reset.
         assert!(env.resets >= 1);
         assert!(p.iter().any(|r| r.outcome & outcome::RESET_AFTER != 0));
-        assert_eq!(arm.servo.stats.protective_stops, 0);
+        assert_eq!(arm.servo.stats().protective_stops, 0);
         // Every command of the first motion carries the frame it derives from.
         let first = arm
             .servo
-            .link
+            .link()
             .commands
             .iter()
             .find(|c| c.source_frame_id != 0)
@@ -832,7 +832,7 @@ mod policy_tests {
         let (bx, by) = pixel_to_world(&WorkspaceBounds::DEFAULT, 0.002, 112, 112);
         config.controller.scripted_actions = vec![[bx, by, 0.3], [0.8, 0.0, 0.0], [0.4, 0.15, 1.0]];
         let mut arm = arm(&config);
-        arm.servo.link.object_width_m = Some(0.05);
+        arm.servo.link_mut().object_width_m = Some(0.05);
         let mut env = OneBlock {
             frame: 0,
             published: vec![],
@@ -872,7 +872,7 @@ mod policy_tests {
         );
         assert_eq!(stats.invalid, 1);
         assert_eq!(p[2].target.unwrap()[2], 0.0, "empty table");
-        assert_eq!(arm.servo.stats.protective_stops, 0);
+        assert_eq!(arm.servo.stats().protective_stops, 0);
     }
 
     /// A robot without the sim-only reset service.
@@ -932,14 +932,14 @@ mod policy_tests {
         let mut arm = arm(&config);
         let home = config.robot.home_joint_positions_rad;
         // Well inside the first grasp (the retreat at start takes a few ticks).
-        arm.servo.link.restart_at(200, home);
+        arm.servo.link_mut().restart_at(200, home);
         let mut env = OneBlock {
             frame: 0,
             published: vec![],
         };
         let (mut ep, _) = Episode::new(&config).unwrap();
         let stats = ep.run(&mut arm, &mut env).unwrap();
-        assert_eq!(arm.servo.stats.resyncs, 1);
+        assert_eq!(arm.servo.stats().resyncs, 1);
         assert_eq!(stats.transitions, 2);
         let p = &env.published;
         assert_eq!(
@@ -949,7 +949,7 @@ mod policy_tests {
         // The first published action was observed after the restart.
         assert!(p[0].frame_id_s >= 2, "{:?}", p[0]);
         assert!(p.iter().all(|r| r.outcome & outcome::PROTECTIVE_STOP == 0));
-        assert_eq!(arm.servo.link.state.protective_stop, 0);
+        assert_eq!(arm.servo.link_mut().state.protective_stop, 0);
     }
 
     /// [`OneBlock`] whose proposal is an empty corner, with Q-maps that rank the block's

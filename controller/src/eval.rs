@@ -160,7 +160,7 @@ pub fn run_eval<L: RobotLink, E: Environment>(
                     result.objects_total = gt.total;
                     result.objects_at_start_in_workspace = gt.in_workspace;
                     // Forget the motion and failure history of the previous run.
-                    arm.servo.commanded = None;
+                    arm.servo.forget_commanded();
                     episode.start_run();
                     let t0 = sim_time_s(arm)?;
                     let stats = episode.run_until(arm, env, 0)?;
@@ -421,7 +421,7 @@ mod tests {
         assert_eq!(file, results);
         let again = run_eval(&mut episode, &mut arm, &mut table).unwrap();
         assert!(again.is_empty());
-        assert_eq!(arm.servo.stats.protective_stops, 0);
+        assert_eq!(arm.servo.stats().protective_stops, 0);
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -495,9 +495,10 @@ pub fn run(config: &Config) -> anyhow::Result<()> {
     let mut arm = Arm::new(robot, config);
     // The robot may still be starting: wait for its first state as long as a process may
     // take to become ready, then hold the servo loop to a short timeout.
-    arm.servo.state_timeout = Duration::from_secs_f64(config.supervisor.ready_timeout_s);
+    arm.servo
+        .set_state_timeout(Duration::from_secs_f64(config.supervisor.ready_timeout_s));
     let first = arm.servo.sync();
-    arm.servo.state_timeout = Duration::from_secs(3);
+    arm.servo.set_state_timeout(Duration::from_secs(3));
     let scenes =
         config.controller.mode == ControllerMode::Eval && !config.controller.eval_scenes.is_empty();
     let limit = config.controller.iterations;
@@ -526,11 +527,11 @@ pub fn run(config: &Config) -> anyhow::Result<()> {
             // fresh state as long as a process may take to start, then carry on from there.
             Err(ServoError::RobotSilent(d)) => {
                 tracing::warn!("robot silent for {d:?}: waiting for it to come back");
-                arm.servo.commanded = None;
-                arm.servo.state_timeout =
-                    Duration::from_secs_f64(config.supervisor.ready_timeout_s);
+                arm.servo.forget_commanded();
+                arm.servo
+                    .set_state_timeout(Duration::from_secs_f64(config.supervisor.ready_timeout_s));
                 let back = arm.servo.resync();
-                arm.servo.state_timeout = Duration::from_secs(3);
+                arm.servo.set_state_timeout(Duration::from_secs(3));
                 if let Err(e) = back {
                     break Err(e);
                 }
@@ -538,7 +539,7 @@ pub fn run(config: &Config) -> anyhow::Result<()> {
             other => break other,
         }
     });
-    let s = arm.servo.stats;
+    let s = arm.servo.stats();
     tracing::info!(
         commands = s.commands,
         overruns = s.overruns,

@@ -157,14 +157,14 @@ impl<L: RobotLink> Arm<L> {
         seg: &Segment,
         watch: impl FnMut(&RobotState),
     ) -> Result<MotionEnd, ServoError> {
-        let t0 = self.servo.state.map(|s| s.tick).unwrap_or(0);
+        let t0 = self.servo.last_state().map(|s| s.tick).unwrap_or(0);
         let end = self.servo.execute(seg, |_| false, watch)?;
         self.account(t0);
         Ok(end)
     }
 
     fn account(&mut self, t0: u64) {
-        if let Some(s) = self.servo.state {
+        if let Some(s) = self.servo.last_state().copied() {
             self.motion_time_s += s.tick.saturating_sub(t0) as f64 * self.planner.dt_s;
         }
     }
@@ -175,8 +175,8 @@ impl<L: RobotLink> Arm<L> {
         width: f64,
         watch: impl FnMut(&RobotState),
     ) -> Result<MotionEnd, ServoError> {
-        self.servo.gripper.target_width_m = width;
-        let t0 = self.servo.state.map(|s| s.tick).unwrap_or(0);
+        self.servo.set_gripper_target(width);
+        let t0 = self.servo.last_state().map(|s| s.tick).unwrap_or(0);
         let mut ticks = 0usize;
         // At least a few ticks so the command is applied before "not moving" counts.
         let end = self.servo.hold(
@@ -327,7 +327,7 @@ impl<L: RobotLink> Arm<L> {
             protective_stop,
             pose,
         };
-        self.servo.gripper.target_width_m = self.cfg.open_width_m;
+        self.servo.set_gripper_target(self.cfg.open_width_m);
         if stopped(self.play(&to_above, |_| {})?) || stopped(self.play(&descend, |_| {})?) {
             return Ok(done(false, false, 0.0, true));
         }
@@ -460,7 +460,7 @@ mod tests {
         let mut arm = arm();
         // 3 m away: beyond the UR5's 0.85 m reach, so no drop pose can be planned.
         arm.cfg.bin_center_m = [3.0, 0.0];
-        arm.servo.link.object_width_m = Some(0.04);
+        arm.servo.link_mut().object_width_m = Some(0.04);
         let out = arm.grasp(0.5, 0.05, 0.04, 0.3).unwrap();
         assert!(
             matches!(out, GraspOutcome::Done { held: true, .. }),
@@ -475,7 +475,7 @@ mod tests {
     #[test]
     fn grasp_and_place_an_object_without_protective_stop() {
         let mut arm = arm();
-        arm.servo.link.object_width_m = Some(0.04);
+        arm.servo.link_mut().object_width_m = Some(0.04);
         let out = arm.grasp(0.5, 0.05, 0.04, 0.3).unwrap();
         let GraspOutcome::Done {
             contact,
@@ -491,7 +491,7 @@ mod tests {
         assert!((pose.position_m[2] - 0.01).abs() < 1e-9, "3 cm below 4 cm");
         let placed = arm.place(0).unwrap();
         assert!(placed.placed && !placed.slipped && !placed.protective_stop);
-        let s = arm.servo.state.unwrap();
+        let s = *arm.servo.last_state().unwrap();
         assert_eq!(s.protective_stop, 0);
         for (a, b) in s.joint_positions_rad.iter().zip(&arm.cfg.home) {
             assert!((a - b).abs() < 1e-9);
@@ -500,7 +500,7 @@ mod tests {
         let kin = &arm.planner.kin;
         let lowest = arm
             .servo
-            .link
+            .link()
             .commands
             .iter()
             .map(|c| kin.fk(&c.joint_positions_rad).translation.z)
@@ -530,11 +530,11 @@ mod tests {
     #[test]
     fn slip_before_the_bin_is_reported() {
         let mut arm = arm();
-        arm.servo.link.object_width_m = Some(0.03);
+        arm.servo.link_mut().object_width_m = Some(0.03);
         let out = arm.grasp(0.55, 0.0, 0.03, 0.0).unwrap();
         assert!(matches!(out, GraspOutcome::Done { held: true, .. }));
-        let now = arm.servo.state.unwrap().tick;
-        arm.servo.link.slip_at_tick = Some(now + 5);
+        let now = arm.servo.last_state().unwrap().tick;
+        arm.servo.link_mut().slip_at_tick = Some(now + 5);
         let placed = arm.place(1).unwrap();
         assert!(placed.slipped && !placed.placed);
     }
@@ -559,7 +559,7 @@ mod tests {
             ),
             "{out:?}"
         );
-        assert!(arm.servo.link.commands.is_empty());
+        assert!(arm.servo.link_mut().commands.is_empty());
     }
 
     #[test]

@@ -99,17 +99,17 @@ impl MotionEnd {
 
 /// The servo loop over a [`RobotLink`].
 pub struct Servo<L: RobotLink> {
-    pub link: L,
-    pub state: Option<RobotState>,
-    pub stats: ServoStats,
-    pub gripper: GripperCommand,
+    link: L,
+    state: Option<RobotState>,
+    stats: ServoStats,
+    gripper: GripperCommand,
     /// Set by the episode when a proposal arrived; consumed by the next motion's first set-point.
-    pub pending_tag: Option<MotionTag>,
+    pending_tag: Option<MotionTag>,
     current_tag: MotionTag,
     /// The last set-point sent (the trajectory continues from here).
-    pub commanded: Option<JointSample>,
+    commanded: Option<JointSample>,
     period_ns: u64,
-    pub state_timeout: Duration,
+    state_timeout: Duration,
 }
 
 impl<L: RobotLink> Servo<L> {
@@ -125,6 +125,46 @@ impl<L: RobotLink> Servo<L> {
             period_ns: (period_s * 1e9) as u64,
             state_timeout: Duration::from_secs(3),
         }
+    }
+
+    /// The robot link (the simulator's, a real arm's, or a test's).
+    pub fn link(&self) -> &L {
+        &self.link
+    }
+
+    pub fn link_mut(&mut self) -> &mut L {
+        &mut self.link
+    }
+
+    /// The newest robot state received.
+    pub fn last_state(&self) -> Option<&RobotState> {
+        self.state.as_ref()
+    }
+
+    pub fn stats(&self) -> ServoStats {
+        self.stats
+    }
+
+    /// Tags the next motion's set-points with the frame its decision came from (`None`: the
+    /// next motion is not a decision's, e.g. a refused action's).
+    pub fn tag_next_motion(&mut self, tag: Option<MotionTag>) {
+        self.pending_tag = tag;
+    }
+
+    /// Forgets the last commanded set-point: the next motion starts from the measured state
+    /// (after the robot restarted or a run was interrupted).
+    pub fn forget_commanded(&mut self) {
+        self.commanded = None;
+    }
+
+    /// How long a wait for a robot state may last before the robot counts as silent.
+    pub fn set_state_timeout(&mut self, timeout: Duration) {
+        self.state_timeout = timeout;
+    }
+
+    /// The gripper width the next set-points command (m).
+    pub fn set_gripper_target(&mut self, width_m: f64) {
+        self.gripper.target_width_m = width_m;
     }
 
     /// Waits (up to `state_timeout`) for a fresh robot state after the link went silent, and
