@@ -18,7 +18,7 @@ use candle_nn::{batch_norm, conv2d, BatchNorm, BatchNormConfig, Conv2d, Conv2dCo
 
 use crate::backbone::QNetwork;
 use crate::conv::conv_bn_relu_inference;
-use crate::ops::upsample_bilinear;
+use crate::ops::{crop_to, pad_to_multiple, upsample_bilinear};
 
 /// Channel widths of the light network.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -156,29 +156,15 @@ impl LightQNet {
 impl QNetwork for LightQNet {
     fn forward(&self, input: &Tensor, train: bool) -> Result<Tensor> {
         let (_, _, h, w) = input.dims4()?;
-        let (ph, pw) = (
-            h.div_ceil(LIGHT_STRIDE) * LIGHT_STRIDE,
-            w.div_ceil(LIGHT_STRIDE) * LIGHT_STRIDE,
-        );
-        let x = if (ph, pw) != (h, w) {
-            input
-                .pad_with_zeros(2, 0, ph - h)?
-                .pad_with_zeros(3, 0, pw - w)?
-        } else {
-            input.clone()
-        };
+        let x = pad_to_multiple(input, LIGHT_STRIDE)?;
+        let (_, _, ph, pw) = x.dims4()?;
         let x = self.stem.forward_relu(&x, train)?;
         let x = self.down.forward_relu(&x, train)?;
         let x = self.block2.forward(&x, train)?;
         let x = self.block3.forward(&x, train)?;
         let x = self.head1.forward_relu(&x, train)?;
         let q = crate::conv::conv2d(&x, &self.head2)?;
-        let q = upsample_bilinear(&q, ph, pw)?;
-        if (ph, pw) != (h, w) {
-            q.narrow(2, 0, h)?.narrow(3, 0, w)
-        } else {
-            Ok(q)
-        }
+        crop_to(&upsample_bilinear(&q, ph, pw)?, h, w)
     }
 }
 

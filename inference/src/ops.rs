@@ -36,6 +36,39 @@ pub fn upsample_bilinear(x: &Tensor, out_h: usize, out_w: usize) -> Result<Tenso
     a_h.contiguous()?.matmul(&xw)?.reshape((b, c, out_h, out_w))
 }
 
+/// Zero-pads the last two axes of `(B, C, H, W)` up to multiples of `stride` (a backbone's
+/// input, so every halving divides evenly); [`crop_to`] undoes it on the output.
+pub fn pad_to_multiple(x: &Tensor, stride: usize) -> Result<Tensor> {
+    let (_, _, h, w) = x.dims4()?;
+    let (ph, pw) = (h.div_ceil(stride) * stride, w.div_ceil(stride) * stride);
+    if (ph, pw) == (h, w) {
+        return Ok(x.clone());
+    }
+    x.pad_with_zeros(2, 0, ph - h)?.pad_with_zeros(3, 0, pw - w)
+}
+
+/// The top-left `h × w` of the last two axes.
+pub fn crop_to(x: &Tensor, h: usize, w: usize) -> Result<Tensor> {
+    let (_, _, xh, xw) = x.dims4()?;
+    if (xh, xw) == (h, w) {
+        return Ok(x.clone());
+    }
+    x.narrow(2, 0, h)?.narrow(3, 0, w)
+}
+
+/// Largest absolute difference of two tensors (tests).
+#[cfg(test)]
+pub(crate) fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
+    (a - b)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap()
+}
+
 /// The 4 neighbours and weights of bilinear sampling at fractional (row, col) in an
 /// `rows × cols` grid, or `None` when the point lies outside `[0, rows−1] × [0, cols−1]`.
 pub fn bilinear_taps(rows: usize, cols: usize, r: f64, c: f64) -> Option<[(usize, f32); 4]> {
@@ -173,14 +206,7 @@ mod tests {
             .unwrap();
         let ours = upsample_bilinear(&x, 40, 56).unwrap();
         let theirs = x.upsample_bilinear2d(40, 56, false).unwrap();
-        let d = (ours - theirs)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
+        let d = max_abs_diff(&ours, &theirs);
         assert!(d < 1e-5, "max difference {d}");
     }
 

@@ -23,6 +23,7 @@ use candle_nn::{BatchNorm, Conv2d, VarBuilder};
 
 use crate::backbone::QNetwork;
 use crate::light::{bn, conv, ConvBn, Residual};
+use crate::ops::{crop_to, pad_to_multiple};
 
 /// Channel widths of the U-Net: `c0` at 4 mm, `c1` at 8 mm, `c2` in the 16 mm trunk.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -138,17 +139,7 @@ impl UnetQNet {
 impl QNetwork for UnetQNet {
     fn forward(&self, input: &Tensor, train: bool) -> Result<Tensor> {
         let (_, _, h, w) = input.dims4()?;
-        let (ph, pw) = (
-            h.div_ceil(UNET_STRIDE) * UNET_STRIDE,
-            w.div_ceil(UNET_STRIDE) * UNET_STRIDE,
-        );
-        let x = if (ph, pw) != (h, w) {
-            input
-                .pad_with_zeros(2, 0, ph - h)?
-                .pad_with_zeros(3, 0, pw - w)?
-        } else {
-            input.clone()
-        };
+        let x = pad_to_multiple(input, UNET_STRIDE)?;
         let e2 = self.enc2.forward_relu(&x, train)?;
         let e4 = self.enc4.forward_relu(&e2, train)?;
         let x8 = self.down.forward_relu(&e4, train)?;
@@ -156,31 +147,16 @@ impl QNetwork for UnetQNet {
         let x8 = self.block3.forward(&x8, train)?;
         let d4 = self.up4.forward(&x8, &e4, train)?;
         let d2 = self.up2.forward(&d4, &e2, train)?;
-        let q = depth_to_space2(&pointwise(&d2, &self.head)?)?;
-        if (ph, pw) != (h, w) {
-            q.narrow(2, 0, h)?.narrow(3, 0, w)
-        } else {
-            Ok(q)
-        }
+        crop_to(&depth_to_space2(&pointwise(&d2, &self.head)?)?, h, w)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ops::max_abs_diff;
     use candle_core::{DType, Device, IndexOp};
     use candle_nn::VarMap;
-
-    fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
-        (a - b)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap()
-    }
 
     #[test]
     fn pointwise_equals_candles_convolution() {
