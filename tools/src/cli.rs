@@ -166,6 +166,10 @@ pub enum Cmd {
     Report {
         #[arg(long, num_args = 1.., required = true)]
         eval: Vec<PathBuf>,
+        /// The files are seeds of one recipe on one suite: per class, each seed's grasp and
+        /// completion rates and their mean ± sd and range.
+        #[arg(long)]
+        seeds: bool,
     },
     /// Simulator tools: snapshots and scene suites.
     Sim {
@@ -436,8 +440,12 @@ pub fn run(cli: Cli) -> Result<()> {
             pretrained,
             progress: !quiet,
         }),
-        Cmd::Report { eval } => {
-            print!("{}", crate::report::table(&crate::report::read(&eval)?));
+        Cmd::Report { eval, seeds } => {
+            let files = crate::report::read(&eval)?;
+            match seeds {
+                true => print!("{}", crate::report::seeds_table(&files)),
+                false => print!("{}", crate::report::table(&files)),
+            }
             Ok(())
         }
         Cmd::Ship { session, name, out } => {

@@ -38,6 +38,69 @@ pub fn table(files: &[(String, EvalSummary)]) -> String {
     out
 }
 
+/// Several results files as seeds of one recipe on one suite: per class, each seed's grasp and
+/// completion rates and their mean ± sd and range over the seeds (`qpick report --seeds`).
+pub fn seeds_table(files: &[(String, EvalSummary)]) -> String {
+    use crate::training_log::Spread;
+    let mut classes: Vec<String> = Vec::new();
+    for (_, f) in files {
+        for c in f.classes.iter().chain(std::iter::once(&f.overall)) {
+            if !classes.contains(&c.name) {
+                classes.push(c.name.clone());
+            }
+        }
+    }
+    let labels: Vec<&str> = files.iter().map(|(l, _)| l.as_str()).collect();
+    let mut out = format!(
+        "| class | grasp % per seed ({}) | grasp % mean ± sd (range) | completion % per seed | completion % mean ± sd (range) |\n|---|---|---:|---|---:|\n",
+        labels.join(", ")
+    );
+    let spread = |v: &[f64]| {
+        Spread::of(v).map_or("—".to_string(), |s| {
+            format!(
+                "{:.1} ± {:.1} ({:.1}–{:.1})",
+                100.0 * s.mean,
+                100.0 * s.sd,
+                100.0 * s.min,
+                100.0 * s.max
+            )
+        })
+    };
+    let each = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{:.1}", 100.0 * x))
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
+    for class in classes {
+        let rows: Vec<&crate::eval_summary::Summary> = files
+            .iter()
+            .filter_map(|(_, f)| {
+                f.classes
+                    .iter()
+                    .chain(std::iter::once(&f.overall))
+                    .find(|c| c.name == class)
+            })
+            .collect();
+        let grasp: Vec<f64> = rows
+            .iter()
+            .filter_map(|r| r.grasp_success.map(|g| g.value))
+            .collect();
+        let completion: Vec<f64> = rows
+            .iter()
+            .filter_map(|r| r.completion.map(|g| g.value))
+            .collect();
+        out.push_str(&format!(
+            "| {class} | {} | {} | {} | {} |\n",
+            each(&grasp),
+            spread(&grasp),
+            each(&completion),
+            spread(&completion)
+        ));
+    }
+    out
+}
+
 /// Reads `results.jsonl` files (labelled by their directory's name) or `qpick eval --json`
 /// outputs (labelled by their file stem).
 pub fn read(paths: &[PathBuf]) -> Result<Vec<(String, EvalSummary)>> {
@@ -109,5 +172,23 @@ mod tests {
         assert!(e.contains("results.jsonl:1"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
         assert!(t.contains("| flat | heuristic | overall |"));
+    }
+
+    #[test]
+    fn seeds_table_spreads_each_class_over_the_files() {
+        let mut a = crate::eval_summary::sample_run("flat-sparse-01", 4, 2, 2, 2);
+        a.policy = "model".into();
+        let mut b = crate::eval_summary::sample_run("flat-sparse-01", 4, 4, 4, 4);
+        b.policy = "model".into();
+        let files = vec![
+            ("s1".to_string(), summarise_all("model", None, &[a])),
+            ("s2".to_string(), summarise_all("model", None, &[b])),
+        ];
+        let t = seeds_table(&files);
+        assert!(t.contains("(s1, s2)"), "{t}");
+        assert!(
+            t.contains("| sparse | 50.0 / 100.0 | 75.0 ± 35.4 (50.0–100.0) |"),
+            "{t}"
+        );
     }
 }
