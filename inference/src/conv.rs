@@ -156,10 +156,9 @@ fn copy_row(dst: &mut [f32], src: &[f32], kx: usize, stride: usize, pad: usize) 
     // The first and one-past-last ox whose source column is inside the row.
     let first = (pad as isize - kx as isize).max(0) as usize;
     let first = first.div_ceil(stride).min(ow);
-    let mut last = first;
-    while last < ow && (last * stride + kx) as isize - (pad as isize) < w {
-        last += 1;
-    }
+    // One past the last ox with ox·stride + kx − pad < w.
+    let end = (w + pad as isize - kx as isize).max(0) as usize;
+    let last = end.div_ceil(stride).clamp(first, ow);
     dst[..first].fill(0.0);
     dst[last..].fill(0.0);
     let start = (first * stride + kx) as isize - pad as isize;
