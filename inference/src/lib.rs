@@ -9,6 +9,7 @@ pub mod light;
 pub mod model;
 pub mod ops;
 pub mod optim;
+pub mod refine;
 pub mod rotation;
 pub mod server;
 pub mod unet;

@@ -153,18 +153,35 @@ impl LightQNet {
     }
 }
 
+/// What the light network computes on the way, for a decoder built on it.
+pub(crate) struct LightTrunk {
+    /// Stem output, H/4.
+    pub stem: Tensor,
+    /// Residual-block output, H/8.
+    pub features: Tensor,
+    /// Q-map at the padded input's resolution (bilinear ×8 of the H/8 head).
+    pub q: Tensor,
+}
+
+impl LightQNet {
+    /// The whole network on an input already padded to a multiple of [`LIGHT_STRIDE`].
+    pub(crate) fn trunk(&self, x: &Tensor, train: bool) -> Result<LightTrunk> {
+        let (_, _, ph, pw) = x.dims4()?;
+        let stem = self.stem.forward_relu(x, train)?;
+        let x = self.down.forward_relu(&stem, train)?;
+        let x = self.block2.forward(&x, train)?;
+        let features = self.block3.forward(&x, train)?;
+        let x = self.head1.forward_relu(&features, train)?;
+        let q = upsample_bilinear(&crate::conv::conv2d(&x, &self.head2)?, ph, pw)?;
+        Ok(LightTrunk { stem, features, q })
+    }
+}
+
 impl QNetwork for LightQNet {
     fn forward(&self, input: &Tensor, train: bool) -> Result<Tensor> {
         let (_, _, h, w) = input.dims4()?;
         let x = pad_to_multiple(input, LIGHT_STRIDE)?;
-        let (_, _, ph, pw) = x.dims4()?;
-        let x = self.stem.forward_relu(&x, train)?;
-        let x = self.down.forward_relu(&x, train)?;
-        let x = self.block2.forward(&x, train)?;
-        let x = self.block3.forward(&x, train)?;
-        let x = self.head1.forward_relu(&x, train)?;
-        let q = crate::conv::conv2d(&x, &self.head2)?;
-        crop_to(&upsample_bilinear(&q, ph, pw)?, h, w)
+        crop_to(&self.trunk(&x, train)?.q, h, w)
     }
 }
 

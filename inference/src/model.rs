@@ -120,6 +120,10 @@ pub fn build_backbone(config: &ModelConfig, vb: VarBuilder) -> anyhow::Result<Bo
     match config.backbone {
         Backbone::Light => Ok(Box::new(LightQNet::new(vb, LightSize::default())?)),
         Backbone::Unet => Ok(Box::new(UnetQNet::new(vb, UnetSize::default())?)),
+        Backbone::Refine => Ok(Box::new(crate::refine::RefineQNet::new(
+            vb,
+            LightSize::default(),
+        )?)),
         Backbone::Densenet121 => crate::densenet_backbone(vb, config.use_depth),
     }
 }

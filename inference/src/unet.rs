@@ -84,14 +84,19 @@ pub fn pointwise(x: &Tensor, conv: &Conv2d) -> Result<Tensor> {
 }
 
 /// One decoder level: coarse features unpatched to this level plus the encoder's skip.
-struct Up {
+pub(crate) struct Up {
     unpatch: Conv2d,
     skip: Conv2d,
     bn: BatchNorm,
 }
 
 impl Up {
-    fn new(c_coarse: usize, c_skip: usize, c_out: usize, vb: VarBuilder) -> Result<Self> {
+    pub(crate) fn new(
+        c_coarse: usize,
+        c_skip: usize,
+        c_out: usize,
+        vb: VarBuilder,
+    ) -> Result<Self> {
         Ok(Self {
             unpatch: conv(c_coarse, 4 * c_out, 1, 1, 0, vb.pp("unpatch"))?,
             skip: conv(c_skip, c_out, 1, 1, 0, vb.pp("skip"))?,
@@ -99,7 +104,7 @@ impl Up {
         })
     }
 
-    fn forward(&self, coarse: &Tensor, skip: &Tensor, train: bool) -> Result<Tensor> {
+    pub(crate) fn forward(&self, coarse: &Tensor, skip: &Tensor, train: bool) -> Result<Tensor> {
         let up = depth_to_space2(&pointwise(coarse, &self.unpatch)?)?;
         let y = (up + pointwise(skip, &self.skip)?)?;
         self.bn.forward_t(&y, train)?.relu()

@@ -269,6 +269,8 @@ pub enum Backbone {
     Light,
     /// The light trunk with a skip decoder: Q-values decided on a 4 mm grid.
     Unet,
+    /// The light network plus a fine correction on a 4 mm grid (zero at the start).
+    Refine,
     Densenet121,
 }
 

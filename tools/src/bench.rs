@@ -535,6 +535,8 @@ pub fn fcn_rows(
         (ipc_types::config::Backbone::Light, true) => "light_padded",
         (ipc_types::config::Backbone::Unet, false) => "unet",
         (ipc_types::config::Backbone::Unet, true) => "unet_padded",
+        (ipc_types::config::Backbone::Refine, false) => "refine",
+        (ipc_types::config::Backbone::Refine, true) => "refine_padded",
         (ipc_types::config::Backbone::Densenet121, false) => "densenet121",
         (ipc_types::config::Backbone::Densenet121, true) => "densenet121_padded",
     };
@@ -677,6 +679,7 @@ pub fn run_suite(quick: bool, full: bool, only: &[Group]) -> Result<Vec<BenchRow
             (Backbone::Light, false),
             (Backbone::Light, true),
             (Backbone::Unet, true),
+            (Backbone::Refine, true),
         ] {
             rows.extend(fcn_rows(backbone, pad, fcn_samples)?);
         }
