@@ -170,6 +170,10 @@ pub enum Cmd {
         /// completion rates and their mean ± sd and range.
         #[arg(long)]
         seeds: bool,
+        /// With --seeds: another policy's results on the same suite, for its grasp rate and
+        /// the seeds' mean minus it.
+        #[arg(long, requires = "seeds")]
+        baseline: Option<PathBuf>,
     },
     /// Simulator tools: snapshots and scene suites.
     Sim {
@@ -440,10 +444,18 @@ pub fn run(cli: Cli) -> Result<()> {
             pretrained,
             progress: !quiet,
         }),
-        Cmd::Report { eval, seeds } => {
+        Cmd::Report {
+            eval,
+            seeds,
+            baseline,
+        } => {
             let files = crate::report::read(&eval)?;
+            let baseline = match baseline {
+                Some(b) => crate::report::read(std::slice::from_ref(&b))?.pop(),
+                None => None,
+            };
             match seeds {
-                true => print!("{}", crate::report::seeds_table(&files)),
+                true => print!("{}", crate::report::seeds_table(&files, baseline.as_ref())),
                 false => print!("{}", crate::report::table(&files)),
             }
             Ok(())

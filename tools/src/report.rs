@@ -39,8 +39,13 @@ pub fn table(files: &[(String, EvalSummary)]) -> String {
 }
 
 /// Several results files as seeds of one recipe on one suite: per class, each seed's grasp and
-/// completion rates and their mean ± sd and range over the seeds (`qpick report --seeds`).
-pub fn seeds_table(files: &[(String, EvalSummary)]) -> String {
+/// completion rates and their mean ± sd and range over the seeds (`qpick report --seeds`);
+/// with a `baseline` (another policy on the same suite) its grasp rate and the seeds' mean
+/// minus it.
+pub fn seeds_table(
+    files: &[(String, EvalSummary)],
+    baseline: Option<&(String, EvalSummary)>,
+) -> String {
     use crate::training_log::Spread;
     let mut classes: Vec<String> = Vec::new();
     for (_, f) in files {
@@ -52,9 +57,15 @@ pub fn seeds_table(files: &[(String, EvalSummary)]) -> String {
     }
     let labels: Vec<&str> = files.iter().map(|(l, _)| l.as_str()).collect();
     let mut out = format!(
-        "| class | grasp % per seed ({}) | grasp % mean ± sd (range) | completion % per seed | completion % mean ± sd (range) |\n|---|---|---:|---|---:|\n",
+        "| class | grasp % per seed ({}) | grasp % mean ± sd (range) | completion % per seed | completion % mean ± sd (range) |",
         labels.join(", ")
     );
+    match baseline {
+        Some((label, _)) => out.push_str(&format!(
+            " {label} grasp % | mean − {label} |\n|---|---|---:|---|---:|---:|---:|\n"
+        )),
+        None => out.push_str("\n|---|---|---:|---|---:|\n"),
+    }
     let spread = |v: &[f64]| {
         Spread::of(v).map_or("—".to_string(), |s| {
             format!(
@@ -91,12 +102,31 @@ pub fn seeds_table(files: &[(String, EvalSummary)]) -> String {
             .filter_map(|r| r.completion.map(|g| g.value))
             .collect();
         out.push_str(&format!(
-            "| {class} | {} | {} | {} | {} |\n",
+            "| {class} | {} | {} | {} | {} |",
             each(&grasp),
             spread(&grasp),
             each(&completion),
             spread(&completion)
         ));
+        if let Some((_, b)) = baseline {
+            let base = b
+                .classes
+                .iter()
+                .chain(std::iter::once(&b.overall))
+                .find(|c| c.name == class)
+                .and_then(|c| c.grasp_success)
+                .map(|g| g.value);
+            let mean = Spread::of(&grasp).map(|s| s.mean);
+            let cell = |v: Option<f64>, sign: bool| {
+                v.map_or("—".to_string(), |v| match sign {
+                    true => format!("{:+.1}", 100.0 * v),
+                    false => format!("{:.1}", 100.0 * v),
+                })
+            };
+            let diff = mean.zip(base).map(|(m, b)| m - b);
+            out.push_str(&format!(" {} | {} |", cell(base, false), cell(diff, true)));
+        }
+        out.push('\n');
     }
     out
 }
@@ -184,11 +214,17 @@ mod tests {
             ("s1".to_string(), summarise_all("model", None, &[a])),
             ("s2".to_string(), summarise_all("model", None, &[b])),
         ];
-        let t = seeds_table(&files);
+        let t = seeds_table(&files, None);
         assert!(t.contains("(s1, s2)"), "{t}");
         assert!(
             t.contains("| sparse | 50.0 / 100.0 | 75.0 ± 35.4 (50.0–100.0) |"),
             "{t}"
         );
+        let mut h = crate::eval_summary::sample_run("flat-sparse-01", 4, 4, 4, 4);
+        h.policy = "heuristic".into();
+        let base = ("heur".to_string(), summarise_all("heuristic", None, &[h]));
+        let t = seeds_table(&files, Some(&base));
+        assert!(t.contains("heur grasp % | mean − heur |"), "{t}");
+        assert!(t.contains("| 100.0 | -25.0 |"), "{t}");
     }
 }
