@@ -56,6 +56,26 @@ pub fn crop_to(x: &Tensor, h: usize, w: usize) -> Result<Tensor> {
     x.narrow(2, 0, h)?.narrow(3, 0, w)
 }
 
+/// Backpropagates Q at pixel (20, 30) of the first map and asserts that each named variable
+/// of `vm` gets a non-zero gradient (tests of a backbone's wiring).
+#[cfg(test)]
+pub(crate) fn assert_gradients_reach(q: &Tensor, vm: &candle_nn::VarMap, names: &[&str]) {
+    use candle_core::IndexOp;
+    let grads = q.i((0, 0, 20, 30)).unwrap().backward().unwrap();
+    let data = vm.data().lock().unwrap();
+    for name in names {
+        let g = grads.get(data[*name].as_tensor()).expect(name);
+        let norm = g
+            .sqr()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!(norm > 0.0, "{name} gets no gradient");
+    }
+}
+
 /// Largest absolute difference of two tensors (tests).
 #[cfg(test)]
 pub(crate) fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {

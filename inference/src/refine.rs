@@ -72,7 +72,7 @@ impl QNetwork for RefineQNet {
 mod tests {
     use super::*;
     use crate::ops::max_abs_diff;
-    use candle_core::{DType, Device, IndexOp};
+    use candle_core::{DType, Device};
     use candle_nn::VarMap;
 
     #[test]
@@ -86,18 +86,10 @@ mod tests {
         let light = net.light.forward(&x, false).unwrap();
         assert!(max_abs_diff(&q, &light) < 1e-6, "zero correction at start");
         let q = net.forward(&x, true).unwrap();
-        let grads = q.i((0, 0, 20, 30)).unwrap().backward().unwrap();
-        let data = vm.data().lock().unwrap();
-        for name in ["fine.weight", "stem.conv.weight", "head2.weight"] {
-            let g = grads.get(data[name].as_tensor()).expect(name);
-            let norm = g
-                .sqr()
-                .unwrap()
-                .sum_all()
-                .unwrap()
-                .to_scalar::<f32>()
-                .unwrap();
-            assert!(norm > 0.0, "{name} gets no gradient");
-        }
+        crate::ops::assert_gradients_reach(
+            &q,
+            &vm,
+            &["fine.weight", "stem.conv.weight", "head2.weight"],
+        );
     }
 }

@@ -160,7 +160,7 @@ impl QNetwork for UnetQNet {
 mod tests {
     use super::*;
     use crate::ops::max_abs_diff;
-    use candle_core::{DType, Device, IndexOp};
+    use candle_core::{DType, Device};
     use candle_nn::VarMap;
 
     #[test]
@@ -205,18 +205,10 @@ mod tests {
         }
         let x = Tensor::randn(0f32, 1.0, (1, 4, 64, 64), &Device::Cpu).unwrap();
         let q = net.forward(&x, true).unwrap();
-        let grads = q.i((0, 0, 20, 30)).unwrap().backward().unwrap();
-        let data = vm.data().lock().unwrap();
-        for name in ["enc2.conv.weight", "up2.skip.weight", "up4.unpatch.weight"] {
-            let g = grads.get(data[name].as_tensor()).expect(name);
-            let norm = g
-                .sqr()
-                .unwrap()
-                .sum_all()
-                .unwrap()
-                .to_scalar::<f32>()
-                .unwrap();
-            assert!(norm > 0.0, "{name} gets no gradient");
-        }
+        crate::ops::assert_gradients_reach(
+            &q,
+            &vm,
+            &["enc2.conv.weight", "up2.skip.weight", "up4.unpatch.weight"],
+        );
     }
 }
