@@ -123,6 +123,12 @@ pub fn build_backbone(config: &ModelConfig, vb: VarBuilder) -> anyhow::Result<Bo
         Backbone::Refine => Ok(Box::new(crate::refine::RefineQNet::new(
             vb,
             LightSize::default(),
+            None,
+        )?)),
+        Backbone::RefineBounded => Ok(Box::new(crate::refine::RefineQNet::new(
+            vb,
+            LightSize::default(),
+            Some(crate::refine::BOUNDED_CORRECTION),
         )?)),
         Backbone::Densenet121 => crate::densenet_backbone(vb, config.use_depth),
     }

@@ -23,6 +23,9 @@ use crate::light::{ConvBn, LightQNet, LightSize, LIGHT_STRIDE};
 use crate::ops::{crop_to, pad_to_multiple};
 use crate::unet::{depth_to_space2, pointwise, Up};
 
+/// The `refine-bounded` backbone's largest correction (Q units; Q lies in [0, 2] for γ = 0.5).
+pub const BOUNDED_CORRECTION: f64 = 0.1;
+
 /// Channels of the fine branch at 4 mm.
 const FINE_CHANNELS: usize = 8;
 
@@ -34,10 +37,13 @@ pub struct RefineQNet {
     up2: Up,
     /// Zero-initialised 1×1 to the 2×2 corrections of each 4 mm cell.
     fine: Conv2d,
+    /// `Some(b)`: the correction is `b·tanh(raw)`, so it can reorder near-equal light values
+    /// but not lift an untrained pixel above a trained one (a test of the arg-max bias).
+    bound: Option<f64>,
 }
 
 impl RefineQNet {
-    pub fn new(vb: VarBuilder, size: LightSize) -> Result<Self> {
+    pub fn new(vb: VarBuilder, size: LightSize, bound: Option<f64>) -> Result<Self> {
         let c0 = FINE_CHANNELS;
         let fine_vb = vb.pp("fine");
         let zero = Init::Const(0.0);
@@ -51,6 +57,7 @@ impl RefineQNet {
                 Some(fine_vb.get_with_hints(4, "bias", zero)?),
                 Conv2dConfig::default(),
             ),
+            bound,
         })
     }
 }
@@ -63,7 +70,10 @@ impl QNetwork for RefineQNet {
         let e2 = self.enc2.forward_relu(&x, train)?;
         let d4 = self.up4.forward(&trunk.features, &trunk.stem, train)?;
         let d2 = self.up2.forward(&d4, &e2, train)?;
-        let correction = depth_to_space2(&pointwise(&d2, &self.fine)?)?;
+        let mut correction = depth_to_space2(&pointwise(&d2, &self.fine)?)?;
+        if let Some(b) = self.bound {
+            correction = (correction.tanh()? * b)?;
+        }
         crop_to(&(trunk.q + correction)?, h, w)
     }
 }
@@ -79,13 +89,25 @@ mod tests {
     fn starts_as_the_light_network_and_the_correction_learns() {
         let vm = VarMap::new();
         let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
-        let net = RefineQNet::new(vb, LightSize::default()).unwrap();
+        let net = RefineQNet::new(vb, LightSize::default(), None).unwrap();
         let x = Tensor::randn(0f32, 1.0, (2, 4, 50, 37), &Device::Cpu).unwrap();
         let q = net.forward(&x, false).unwrap();
         assert_eq!(q.dims(), &[2, 1, 50, 37]);
         let light = net.light.forward(&x, false).unwrap();
         assert!(max_abs_diff(&q, &light) < 1e-6, "zero correction at start");
         let q = net.forward(&x, true).unwrap();
+        let bounded = RefineQNet::new(
+            VarBuilder::from_varmap(&VarMap::new(), DType::F32, &Device::Cpu),
+            LightSize::default(),
+            Some(0.1),
+        )
+        .unwrap();
+        let qb = bounded.forward(&x, false).unwrap();
+        let lb = bounded.light.forward(&x, false).unwrap();
+        assert!(
+            max_abs_diff(&qb, &lb) < 1e-6,
+            "bounded: zero correction at start too"
+        );
         crate::ops::assert_gradients_reach(
             &q,
             &vm,

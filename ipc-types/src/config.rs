@@ -271,6 +271,9 @@ pub enum Backbone {
     Unet,
     /// The light network plus a fine correction on a 4 mm grid (zero at the start).
     Refine,
+    /// `refine` with the correction bounded to ±0.1 (tanh).
+    #[serde(rename = "refine-bounded")]
+    RefineBounded,
     Densenet121,
 }
 

@@ -537,6 +537,8 @@ pub fn fcn_rows(
         (ipc_types::config::Backbone::Unet, true) => "unet_padded",
         (ipc_types::config::Backbone::Refine, false) => "refine",
         (ipc_types::config::Backbone::Refine, true) => "refine_padded",
+        (ipc_types::config::Backbone::RefineBounded, false) => "refine_bounded",
+        (ipc_types::config::Backbone::RefineBounded, true) => "refine_bounded_padded",
         (ipc_types::config::Backbone::Densenet121, false) => "densenet121",
         (ipc_types::config::Backbone::Densenet121, true) => "densenet121_padded",
     };
