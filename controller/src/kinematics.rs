@@ -322,23 +322,11 @@ impl Kinematics {
     /// nearest the current one), within the joint limits, with θ5 on the same side of zero as
     /// the current configuration (no wrist flip) and away from the wrist singularity.
     pub fn ik_nearest(&self, tool: &Isometry3<f64>, current: &Joints) -> Result<Joints, IkError> {
-        self.ik_candidates(tool, current)
-            .map(|candidates| candidates[0])
-    }
-
-    /// Every solution [`Kinematics::ik_nearest`] accepts, nearest `current` first (never
-    /// empty). A planner that needs a straight-line move from the pose tries them in turn:
-    /// the nearest branch can run into a link-height or branch limit on the way.
-    pub fn ik_candidates(
-        &self,
-        tool: &Isometry3<f64>,
-        current: &Joints,
-    ) -> Result<Vec<Joints>, IkError> {
         let solutions = self.ik_all(tool);
         if solutions.is_empty() {
             return Err(IkError::Unreachable);
         }
-        let mut accepted: Vec<(f64, Joints)> = Vec::new();
+        let mut best: Option<(f64, Joints)> = None;
         let mut any_in_limits = false;
         let mut any_high_enough = false;
         let cur_s5 = current[4].sin();
@@ -359,14 +347,15 @@ impl Kinematics {
                 continue;
             }
             let dist: f64 = q.iter().zip(current).map(|(a, b)| (a - b) * (a - b)).sum();
-            accepted.push((dist, q));
+            if best.is_none_or(|(d, _)| dist < d) {
+                best = Some((dist, q));
+            }
         }
-        accepted.sort_by(|a, b| a.0.total_cmp(&b.0));
-        match accepted.is_empty() {
-            false => Ok(accepted.into_iter().map(|(_, q)| q).collect()),
-            true if any_high_enough => Err(IkError::WristFlip),
-            true if any_in_limits => Err(IkError::LinksTooLow),
-            true => Err(IkError::JointLimits),
+        match best {
+            Some((_, q)) => Ok(q),
+            None if any_high_enough => Err(IkError::WristFlip),
+            None if any_in_limits => Err(IkError::LinksTooLow),
+            None => Err(IkError::JointLimits),
         }
     }
 

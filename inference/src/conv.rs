@@ -456,7 +456,7 @@ pub fn conv2d(x: &Tensor, conv: &Conv2d) -> Result<Tensor> {
 }
 
 /// The convolution and bias of `bn(conv(·))` with an inference-mode batch norm folded in.
-pub fn fold_batch_norm(conv: &Conv2d, bn: &BatchNorm) -> Result<Conv2d> {
+fn fold_batch_norm(conv: &Conv2d, bn: &BatchNorm) -> Result<Conv2d> {
     let w = conv.weight();
     let c_out = w.dim(0)?;
     let bias = match conv.bias() {
@@ -503,7 +503,7 @@ pub fn with_candle_reference<T>(f: impl FnOnce() -> T) -> T {
 }
 
 /// Whether [`with_candle_reference`] is in force on this thread.
-pub fn is_candle_reference() -> bool {
+fn is_candle_reference() -> bool {
     CANDLE_REFERENCE.with(|c| c.get())
 }
 
