@@ -211,6 +211,19 @@ impl Kinematics {
         t
     }
 
+    /// The origins of the base and of DH frames 1–6 in the base frame (m): the arm's stick
+    /// figure, for drawing it.
+    pub fn frame_origins_m(&self, q: &Joints) -> [[f64; 3]; 7] {
+        let mut t = Matrix4::identity();
+        let mut out = [[0.0; 3]; 7];
+        for (i, qi) in q.iter().enumerate() {
+            let (d, a, alpha) = self.dh.row(i);
+            t *= dh(*qi, d, a, alpha);
+            out[i + 1] = [t[(0, 3)], t[(1, 3)], t[(2, 3)]];
+        }
+        out
+    }
+
     /// Height (world z, m) of the lowest of the elbow, wrist 1 and wrist 2 joint origins.
     pub fn lowest_link_origin_z(&self, q: &Joints) -> f64 {
         let mut t = Matrix4::identity();
@@ -432,6 +445,23 @@ mod tests {
                 checked += 1;
             }
             assert!(checked > 4900);
+        }
+    }
+
+    #[test]
+    fn frame_origins_end_at_the_flange_and_agree_with_the_lowest_link() {
+        let kin = Kinematics::new(DhParams::UR5, 0.16);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(9);
+        for _ in 0..200 {
+            let q = random_q(&mut rng);
+            let o = kin.frame_origins_m(&q);
+            assert_eq!(o[0], [0.0; 3]);
+            let flange = kin.fk_flange(&q).translation.vector;
+            for i in 0..3 {
+                assert!((o[6][i] - flange[i]).abs() < 1e-12);
+            }
+            let lowest = o[2][2].min(o[3][2]).min(o[4][2]);
+            assert!((lowest - kin.lowest_link_origin_z(&q)).abs() < 1e-12);
         }
     }
 

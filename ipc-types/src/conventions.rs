@@ -122,6 +122,28 @@ pub fn look_at(eye: [f64; 3], target: [f64; 3], up: [f64; 3]) -> [f64; 16] {
     ]
 }
 
+/// The image pixel (u right, v down) a world point projects to through a pinhole camera at
+/// `camera_to_world` (rotation orthonormal), or `None` behind the camera.
+pub fn world_to_image(
+    camera_to_world: &[f64; 16],
+    intrinsics_px: [f64; 4],
+    p_world_m: [f64; 3],
+) -> Option<(f64, f64)> {
+    let m = camera_to_world;
+    let d = [
+        p_world_m[0] - m[3],
+        p_world_m[1] - m[7],
+        p_world_m[2] - m[11],
+    ];
+    // Rᵀ·d: the optical-frame coordinates.
+    let cam: [f64; 3] = std::array::from_fn(|i| m[i] * d[0] + m[4 + i] * d[1] + m[8 + i] * d[2]);
+    if cam[2] <= 1e-9 {
+        return None;
+    }
+    let [fx, fy, cx, cy] = intrinsics_px;
+    Some((fx * cam[0] / cam[2] + cx, fy * cam[1] / cam[2] + cy))
+}
+
 /// Whether every entry of a pose is finite and its last row is (0, 0, 0, 1).
 pub fn pose_is_valid(camera_to_world: &[f64; 16]) -> bool {
     camera_to_world.iter().all(|v| v.is_finite()) && camera_to_world[12..16] == [0.0, 0.0, 0.0, 1.0]
@@ -132,6 +154,20 @@ mod tests {
     use super::*;
 
     const WS: WorkspaceBounds = WorkspaceBounds::DEFAULT;
+
+    #[test]
+    fn world_to_image_inverts_the_pinhole_back_projection() {
+        let pose = look_at([0.5, 0.0, 0.7], [0.5, 0.0, 0.0], [1.0, 0.0, 0.0]);
+        let k = [450.0, 450.0, 320.0, 240.0];
+        for (u, v, z) in [(320.0, 240.0, 0.7), (10.0, 470.0, 0.65), (600.0, 33.0, 0.5)] {
+            let cam = [(u - k[2]) * z / k[0], (v - k[3]) * z / k[1], z];
+            let world = transform_point(&pose, cam);
+            let (u2, v2) = world_to_image(&pose, k, world).unwrap();
+            assert!((u2 - u).abs() < 1e-9 && (v2 - v).abs() < 1e-9, "{u2} {v2}");
+        }
+        // The camera looks down: a point above it is behind it.
+        assert_eq!(world_to_image(&pose, k, [0.5, 0.0, 1.0]), None);
+    }
 
     #[test]
     fn workspace_is_224_cells_square() {

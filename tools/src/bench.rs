@@ -592,21 +592,23 @@ pub fn fcn_rows(
     ])
 }
 
-/// Median gap between consecutive transitions of a short real `qpick train` run (seconds),
-/// beside the paper's ≈ 30 s per iteration on a CPU.
-pub fn training_iteration_rows(iterations: u64) -> Result<Vec<BenchRow>> {
-    let dir = std::env::temp_dir().join(format!("qpick-bench-train-{}", std::process::id()));
+/// Gaps between consecutive transitions (s) and each iteration's simulated robot time (s) of
+/// one short real `qpick train` run with `extra` arguments.
+fn train_run(iterations: u64, tag: &str, extra: &[&str]) -> Result<(Vec<f64>, Vec<f64>)> {
+    let dir = std::env::temp_dir().join(format!("qpick-bench-train-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir)?;
+    let session = dir.join("session");
     let exe = std::env::current_exe()?;
     let status = Command::new(&exe)
-        .args([
-            "train",
-            "--quiet",
-            "--iterations",
-            &iterations.to_string(),
-            "--session",
-        ])
-        .arg(&dir)
+        .args(["train", "--quiet", "--iterations", &iterations.to_string()])
+        .arg("--session")
+        .arg(&session)
+        .args(
+            extra
+                .iter()
+                .map(|a| a.replace("{dir}", &dir.display().to_string())),
+        )
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .status()
@@ -614,20 +616,40 @@ pub fn training_iteration_rows(iterations: u64) -> Result<Vec<BenchRow>> {
     if !status.success() {
         bail!(
             "qpick train for the iteration benchmark failed ({status}); logs in {}",
-            dir.join("logs").display()
+            session.join("logs").display()
         );
     }
-    let records = controller::episode::read_records(&dir.join("transitions.jsonl"))?;
-    let mut gaps: Vec<f64> = records
+    let records = controller::episode::read_records(&session.join("transitions.jsonl"))?;
+    let gaps: Vec<f64> = records
         .windows(2)
         .map(|w| (w[1].stamp_ns.saturating_sub(w[0].stamp_ns)) as f64 / 1e9)
         .collect();
     if gaps.is_empty() {
         bail!("the iteration benchmark produced fewer than two transitions");
     }
-    let mut motion: Vec<f64> = records.iter().map(|r| r.motion_time_s).collect();
+    let motion: Vec<f64> = records.iter().map(|r| r.motion_time_s).collect();
     let _ = std::fs::remove_dir_all(&dir);
-    let wall = Stats::of(&mut gaps);
+    Ok((gaps, motion))
+}
+
+/// Median gap between consecutive transitions of short real `qpick train` runs (seconds),
+/// beside the paper's ≈ 30 s per iteration on a CPU; and the same with the viewer recording
+/// everything to MCAP, beside the viewer off (runs alternate, two of each, same seeds).
+pub fn training_iteration_rows(iterations: u64) -> Result<Vec<BenchRow>> {
+    let (mut off, mut on, mut motion) = (Vec::new(), Vec::new(), Vec::new());
+    for round in 0..2 {
+        let (gaps, m) = train_run(iterations, &format!("off{round}"), &[])?;
+        off.extend(gaps);
+        motion.extend(m);
+        let (gaps, _) = train_run(
+            iterations,
+            &format!("rec{round}"),
+            &["--record", "{dir}/run.mcap"],
+        )?;
+        on.extend(gaps);
+    }
+    let wall = Stats::of(&mut off);
+    let viewer = Stats::of(&mut on);
     Ok(vec![
         row(
             "training_iteration_wall_125hz_lockstep",
@@ -640,6 +662,12 @@ pub fn training_iteration_rows(iterations: u64) -> Result<Vec<BenchRow>> {
             Stats::of(&mut motion),
             "s",
             Some(target("target_cycle_6s", 6.0)),
+        ),
+        row(
+            "training_iteration_wall_viewer_recording",
+            viewer,
+            "s",
+            Some(("training_iteration_wall_125hz_lockstep", wall)),
         ),
     ])
 }

@@ -65,6 +65,20 @@ pub enum Cmd {
         only: Vec<bench::Group>,
     },
     /// Attach to a running deployment and report per-stage and servo-loop latencies.
+    /// Attach the viewer to a running deployment (`qpick run`) until Ctrl-C or --duration:
+    /// live to the Foxglove app and/or recorded to MCAP.
+    View {
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
+        /// Override `deployment.prefix` (the deployment to attach to).
+        #[arg(long)]
+        prefix: Option<String>,
+        /// Stop after this long (e.g. 60s, 2m); default: until Ctrl-C.
+        #[arg(long, value_parser = crate::profile::parse_duration)]
+        duration: Option<std::time::Duration>,
+        #[command(flatten)]
+        view: ViewerArgs,
+    },
     Profile {
         #[arg(long, default_value = "configs/sim.toml")]
         config: PathBuf,
@@ -138,6 +152,8 @@ pub enum Cmd {
         /// No progress bar (logs only).
         #[arg(long)]
         quiet: bool,
+        #[command(flatten)]
+        view: ViewerArgs,
     },
     /// Plot a training session: grasp success over iterations (PNG in <session>/plots).
     Plot {
@@ -200,8 +216,11 @@ pub enum Cmd {
         /// Where results and logs go (default runs/eval/<policy>-<pid>).
         #[arg(long)]
         out: Option<PathBuf>,
+        #[command(flatten)]
+        view: ViewerArgs,
     },
-    /// Start everything, load the shipped model, clear a medium scene, print the metrics.
+    /// Start everything, load the shipped model, clear a medium scene, print the metrics and
+    /// write an animated GIF of the episode (each grasp marked in its outcome's colour).
     Demo {
         #[arg(long, default_value = "models/qpick-light.safetensors")]
         model: PathBuf,
@@ -209,6 +228,11 @@ pub enum Cmd {
         scene: PathBuf,
         #[arg(long, default_value = "configs/sim.toml")]
         config: PathBuf,
+        /// Where the GIF, results and logs go (default runs/demo-<pid>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        view: ViewerArgs,
     },
     /// Internal: the echo process of the IPC benchmark.
     #[command(name = "__bench-echo", hide = true)]
@@ -216,6 +240,53 @@ pub enum Cmd {
         #[arg(long)]
         prefix: String,
     },
+}
+
+/// The viewer's flags, shared by `train`, `eval` and `demo`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ViewerArgs {
+    /// Serve the run live to the Foxglove app (Open connection → Foxglove WebSocket,
+    /// ws://127.0.0.1:PORT).
+    #[arg(long)]
+    pub viewer: bool,
+    #[arg(long, value_name = "PORT", default_value_t = crate::viewer::DEFAULT_LIVE_PORT)]
+    pub viewer_port: u16,
+    /// Record the run to an MCAP file (opens in Foxglove unchanged).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+    /// Log every rotation's Q-map, not only the chosen one.
+    #[arg(long)]
+    pub all_rotations: bool,
+    /// Images (camera, point cloud, heightmaps, Q-maps) for every Nth camera frame only;
+    /// actions, transitions and robot state always.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub record_every: u64,
+}
+
+impl ViewerArgs {
+    pub fn options(&self, gif: Option<PathBuf>) -> Result<crate::viewer::ViewerOptions> {
+        if self.record_every == 0 {
+            anyhow::bail!("--record-every 0: expected a frame count of at least 1");
+        }
+        if let Some(dir) = self.record.as_ref().and_then(|p| p.parent()) {
+            if !dir.as_os_str().is_empty() && !dir.is_dir() {
+                anyhow::bail!(
+                    "--record {}: the directory {} does not exist",
+                    self.record
+                        .as_ref()
+                        .map_or(String::new(), |p| p.display().to_string()),
+                    dir.display()
+                );
+            }
+        }
+        Ok(crate::viewer::ViewerOptions {
+            record: self.record.clone(),
+            live_port: self.viewer.then_some(self.viewer_port),
+            gif,
+            all_rotations: self.all_rotations,
+            image_every: self.record_every,
+        })
+    }
 }
 
 #[derive(Subcommand, Debug)]
@@ -355,6 +426,28 @@ pub fn run(cli: Cli) -> Result<()> {
             let rows = bench::run_suite(quick, full, &only)?;
             emit(json, rows.as_slice(), bench::format_table)
         }
+        Cmd::View {
+            config,
+            prefix,
+            duration,
+            view,
+        } => {
+            let cfg = load_config(&config, prefix.as_deref())?;
+            let options = view.options(None)?;
+            anyhow::ensure!(
+                options.wanted(),
+                "qpick view: nothing to do: pass --viewer (live) and/or --record FILE"
+            );
+            let viewer = crate::viewer::Viewer::start(&cfg.deployment.prefix, &cfg, options)?;
+            let deadline = duration.map(|d| std::time::Instant::now() + d);
+            // The viewer's bus notices Ctrl-C / SIGTERM and ends its thread.
+            while deadline.is_none_or(|d| std::time::Instant::now() < d) && viewer.is_running() {
+                std::thread::sleep(std::time::Duration::from_millis(100));
+            }
+            let s = viewer.finish()?;
+            println!("{}", serde_json::to_string_pretty(&s)?);
+            Ok(())
+        }
         Cmd::Profile {
             config,
             prefix,
@@ -433,6 +526,7 @@ pub fn run(cli: Cli) -> Result<()> {
             no_pretrain,
             pretrained,
             quiet,
+            view,
         } => crate::train::train(&crate::train::TrainOptions {
             session,
             base_config: config,
@@ -443,6 +537,7 @@ pub fn run(cli: Cli) -> Result<()> {
             no_pretrain,
             pretrained,
             progress: !quiet,
+            viewer: view.options(None)?,
         }),
         Cmd::Report {
             eval,
@@ -554,6 +649,7 @@ pub fn run(cli: Cli) -> Result<()> {
             json,
             config,
             out,
+            view,
         } => {
             let out_dir = out.unwrap_or_else(|| {
                 PathBuf::from(format!("runs/eval/{policy}-{}", std::process::id()))
@@ -565,6 +661,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 runs,
                 policy,
                 out_dir,
+                viewer: view.options(None)?,
             })?;
             emit(json, &summary, crate::eval::format_table)
         }
@@ -572,16 +669,32 @@ pub fn run(cli: Cli) -> Result<()> {
             model,
             scene,
             config,
+            out,
+            view,
         } => {
-            let summary = crate::eval::eval(&crate::eval::EvalOptions {
+            let out_dir =
+                out.unwrap_or_else(|| PathBuf::from(format!("runs/demo-{}", std::process::id())));
+            std::fs::create_dir_all(&out_dir)
+                .with_context(|| format!("cannot create {}", out_dir.display()))?;
+            let gif = out_dir.join("episode.gif");
+            let (summary, viewed) = crate::eval::eval_viewed(&crate::eval::EvalOptions {
                 config,
                 model: Some(model),
                 suite: scene.display().to_string(),
                 runs: 1,
                 policy: "model".into(),
-                out_dir: PathBuf::from(format!("runs/demo-{}", std::process::id())),
+                out_dir,
+                viewer: view.options(Some(gif.clone()))?,
             })?;
             print!("{}", crate::eval::format_table(&summary));
+            if let Some(v) = viewed {
+                println!(
+                    "wrote {} ({} camera frames, {} grasps marked: green placed, amber held then lost, orange touched, red missed, grey unexecutable)",
+                    gif.display(),
+                    v.gif_frames,
+                    v.gif_grasps_marked
+                );
+            }
             Ok(())
         }
         Cmd::BenchEcho { prefix } => bench::bench_echo(&prefix),

@@ -61,9 +61,18 @@ pub struct EvalOptions {
     pub policy: String,
     /// Where the config, results and logs go.
     pub out_dir: PathBuf,
+    /// `--viewer` / `--record` (and the demo's GIF): what the viewer logs, if anything.
+    pub viewer: crate::viewer::ViewerOptions,
 }
 
 pub fn eval(opts: &EvalOptions) -> Result<EvalSummary> {
+    Ok(eval_viewed(opts)?.0)
+}
+
+/// [`eval`], with what the viewer logged when one was asked for.
+pub fn eval_viewed(
+    opts: &EvalOptions,
+) -> Result<(EvalSummary, Option<crate::viewer::ViewerSummary>)> {
     if !["model", "random", "heuristic", "oracle"].contains(&opts.policy.as_str()) {
         bail!(
             "--policy {:?}: expected model, random, heuristic or oracle (sim-only ceiling)",
@@ -118,7 +127,7 @@ pub fn eval(opts: &EvalOptions) -> Result<EvalSummary> {
         .map_err(|e: String| anyhow::anyhow!(e))?;
     let config_path = out_dir.join("config.toml");
     std::fs::write(&config_path, toml::to_string(&config)?)?;
-    supervisor::run(&SupervisorOptions {
+    let sup = SupervisorOptions {
         config_path,
         config: config.clone(),
         external: vec![],
@@ -126,7 +135,8 @@ pub fn eval(opts: &EvalOptions) -> Result<EvalSummary> {
         bin_dir: supervisor::default_bin_dir()?,
         log_dir: out_dir.join("logs"),
         primary: Some(ProcessKind::Controller),
-    })?;
+    };
+    let viewer = crate::viewer::supervise(&sup, &opts.viewer)?;
     let text = std::fs::read_to_string(&results_path).with_context(|| {
         format!(
             "the controller wrote no results at {}",
@@ -142,9 +152,10 @@ pub fn eval(opts: &EvalOptions) -> Result<EvalSummary> {
                 .with_context(|| format!("{}:{}: unreadable result", results_path.display(), i + 1))
         })
         .collect::<Result<_>>()?;
-    Ok(summarise_all(
+    let summary = summarise_all(
         &opts.policy,
         opts.model.as_ref().map(|m| m.display().to_string()),
         &results,
-    ))
+    );
+    Ok((summary, viewer))
 }

@@ -15,3 +15,4 @@ pub mod ship;
 pub mod supervisor;
 pub mod train;
 pub mod training_log;
+pub mod viewer;

@@ -10,6 +10,7 @@ use controller::transition_log::{read_training_csv, TrainingRow};
 use plotters::prelude::*;
 
 use crate::training_log::{figures, success_curve, CurvePoint, TrainingFigures};
+use crate::viewer::qmap_image::{self, DrawnGrasp};
 
 /// The training rows of a session (from its transitions log, as `training.csv` holds them).
 fn session_rows(transitions: &Path) -> Result<Vec<TrainingRow>> {
@@ -98,19 +99,9 @@ fn newest_heightmap(session: &Path) -> Result<u64> {
     newest.with_context(|| format!("{}: no heightmaps", dir.display()))
 }
 
-/// Colour of a normalised value on a blue → red ramp.
-fn heat(v: f32) -> [u8; 3] {
-    let v = v.clamp(0.0, 1.0);
-    [
-        (255.0 * v) as u8,
-        (255.0 * (1.0 - (2.0 * v - 1.0).abs())) as u8,
-        (255.0 * (1.0 - v)) as u8,
-    ]
-}
-
 /// Runs the session's latest checkpoint on its newest heightmap and writes the best Q over
-/// rotations per cell, blended over the colour heightmap, with the chosen grasp marked
-/// (a line along the closing axis).
+/// rotations per cell over the colour heightmap at full resolution (3 pixels per 2 mm cell,
+/// +y up), the chosen grasp along its closing axis, and a labelled colour bar.
 pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<()> {
     use inference::checkpoint;
     let meta = checkpoint::read_meta(checkpoint)?;
@@ -142,42 +133,36 @@ pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<()>
             *b = b.max(*v);
         }
     }
-    let finite: Vec<f32> = best.iter().copied().filter(|v| v.is_finite()).collect();
-    let (lo, hi) = finite
-        .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
-            (a.min(*v), b.max(*v))
-        });
-    let mut img = image::RgbImage::new(cols as u32, rows as u32);
-    for row in 0..rows {
-        for col in 0..cols {
-            let i = row * cols + col;
-            let base = [hm.color[3 * i], hm.color[3 * i + 1], hm.color[3 * i + 2]];
-            let h = if best[i].is_finite() {
-                heat((best[i] - lo) / (hi - lo).max(1e-6))
-            } else {
-                [0, 0, 0]
-            };
-            let px: [u8; 3] =
-                std::array::from_fn(|c| (0.5 * base[c] as f32 + 0.5 * h[c] as f32) as u8);
-            img.put_pixel(col as u32, row as u32, image::Rgb(px));
+    let grasp = q.best().map(|(rot, row, col, _)| DrawnGrasp {
+        row,
+        col,
+        yaw_rad: ipc_types::rotation_to_yaw(rot, q.num_rotations, meta.rotation_span_deg),
+    });
+    let overlay = qmap_image::render(&hm.color, &best, rows, cols, grasp, 3);
+    let (w, h) = (overlay.image.width(), overlay.image.height());
+    // Room on the right for the colour bar's labels.
+    let label_w = 90;
+    let mut canvas = image::RgbImage::from_pixel(w + label_w, h, image::Rgb([255; 3]));
+    image::imageops::overlay(&mut canvas, &overlay.image, 0, 0);
+    if register_font() {
+        let mut buf = canvas.into_raw();
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (w + label_w, h)).into_drawing_area();
+            let style = ("sans-serif", 16).into_font().color(&BLACK);
+            let x = w as i32 + 4;
+            let draw = |text: String, y: i32| root.draw_text(&text, &style, (x, y));
+            draw(format!("{:.3}", overlay.q_max), 2).map_err(|e| anyhow::anyhow!("{e}"))?;
+            draw(format!("{:.3}", overlay.q_min), h as i32 - 20)
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            draw("best Q over".into(), h as i32 / 2 - 18).map_err(|e| anyhow::anyhow!("{e}"))?;
+            draw("rotations".into(), h as i32 / 2).map_err(|e| anyhow::anyhow!("{e}"))?;
+            root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
         }
+        canvas = image::RgbImage::from_raw(w + label_w, h, buf)
+            .context("overlay buffer has the wrong size")?;
     }
-    if let Some((rot, row, col, _)) = q.best() {
-        let yaw = ipc_types::rotation_to_yaw(rot, q.num_rotations, meta.rotation_span_deg);
-        let (dx, dy) = ipc_types::closing_axis(yaw);
-        for t in -15i32..=15 {
-            // Columns grow with world x, rows with world y.
-            let c = col as f64 + t as f64 * dx;
-            let r = row as f64 + t as f64 * dy;
-            if c >= 0.0 && r >= 0.0 && (c as usize) < cols && (r as usize) < rows {
-                img.put_pixel(c as u32, r as u32, image::Rgb([255, 255, 255]));
-            }
-        }
-    }
-    // Row 0 is y-min: flip so that +y points up in the picture, as seen from above.
-    image::imageops::flip_vertical_in_place(&mut img);
-    img.save(out)
+    canvas
+        .save(out)
         .with_context(|| format!("cannot write {}", out.display()))?;
     Ok(())
 }

@@ -58,6 +58,15 @@ struct Managed {
 
 /// Runs a deployment until Ctrl-C / SIGTERM, a fatal process death, or the primary finishing.
 pub fn run(opts: &SupervisorOptions) -> Result<()> {
+    run_attached(opts, &mut || Ok(()))
+}
+
+/// [`run`], calling `attach` once the prefix is claimed and before any process starts: a
+/// passive subscriber (the viewer) attached there sees the deployment's first message.
+pub fn run_attached(
+    opts: &SupervisorOptions,
+    attach: &mut dyn FnMut() -> Result<()>,
+) -> Result<()> {
     let prefix = opts.config.deployment.prefix.clone();
     // Live nodes named like a process we would start (or another supervisor) mean a second
     // deployment on this prefix; an external driver (e.g. `--external sim-server`) may be up.
@@ -97,6 +106,7 @@ pub fn run(opts: &SupervisorOptions) -> Result<()> {
     let result = {
         let bus = Bus::open(&prefix, "supervisor")?;
         let heartbeats = bus.inbox::<Heartbeat>(&services::HEARTBEAT)?;
+        attach()?;
         let mut procs: Vec<Managed> = ProcessKind::ALL
             .into_iter()
             .filter(|k| !opts.external.contains(k))

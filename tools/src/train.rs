@@ -37,6 +37,8 @@ pub struct TrainOptions {
     /// Use the densenet121 backbone with ImageNet weights (blocked unless present).
     pub pretrained: bool,
     pub progress: bool,
+    /// `--viewer` / `--record`: what the viewer logs, if anything.
+    pub viewer: crate::viewer::ViewerOptions,
 }
 
 /// Where the session's files live.
@@ -193,7 +195,7 @@ pub fn train(opts: &TrainOptions) -> Result<()> {
         log_dir: paths.logs.clone(),
         primary: Some(ProcessKind::Controller),
     };
-    let result = supervisor::run(&sup);
+    let result = crate::viewer::supervise(&sup, &opts.viewer);
     stop.store(true, Ordering::Relaxed);
     let summary = monitor
         .join()
