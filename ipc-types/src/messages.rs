@@ -215,6 +215,7 @@ pub enum ProtectiveStopReason {
     JointAccelerationLimit = 3,
     Collision = 4,
     InvalidCommand = 5,
+    JointJerkLimit = 6,
 }
 
 impl ProtectiveStopReason {
@@ -227,6 +228,7 @@ impl ProtectiveStopReason {
             JointAccelerationLimit,
             Collision,
             InvalidCommand,
+            JointJerkLimit,
         ]
         .into_iter()
         .find(|r| *r as u32 == code)

@@ -9,6 +9,9 @@ use crate::world::SimWorld;
 /// limit-respecting trajectory sampled at the servo rate may read slightly above it.
 pub const VELOCITY_MARGIN: f64 = 1.02;
 pub const ACCELERATION_MARGIN: f64 = 1.10;
+/// The third difference of a jerk-limited trajectory sampled exactly is an average of its
+/// jerk, so within the limit; the margin covers rounding and the set-point quantisation.
+pub const JERK_MARGIN: f64 = 1.10;
 
 /// A limit violation found in a command.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,6 +30,8 @@ pub struct Robot {
     late_commands: u32,
     /// Commanded joint velocity of the last applied tick (for the acceleration check).
     last_velocity: [f64; 6],
+    /// Commanded joint acceleration of the last applied tick (for the jerk check).
+    last_acceleration: [f64; 6],
 }
 
 impl Robot {
@@ -39,6 +44,7 @@ impl Robot {
             stop: None,
             late_commands: 0,
             last_velocity: [0.0; 6],
+            last_acceleration: [0.0; 6],
         }
     }
 
@@ -50,7 +56,8 @@ impl Robot {
         self.stop.as_ref()
     }
 
-    /// Checks a command against the robot's own limits (position, velocity, acceleration).
+    /// Checks a command against the robot's own limits (position, velocity, acceleration,
+    /// jerk), from finite differences over the applied set-points.
     pub fn check_command(&self, cmd: &ServoCommand) -> Result<(), Violation> {
         let r = &self.world.config().robot;
         let dt = self.world.config().clock.servo_period_s();
@@ -102,6 +109,16 @@ impl Robot {
                     ),
                 });
             }
+            let j = (a - self.last_acceleration[i]) / dt;
+            if j.abs() > r.joint_jerk_limit_rad_s3 * JERK_MARGIN {
+                return Err(Violation {
+                    reason: ProtectiveStopReason::JointJerkLimit,
+                    detail: format!(
+                        "{} joint jerk {j:.1} rad/s³ over the limit {:.1}",
+                        names[i], r.joint_jerk_limit_rad_s3
+                    ),
+                });
+            }
         }
         Ok(())
     }
@@ -109,7 +126,13 @@ impl Robot {
     fn enter_stop(&mut self, v: Violation) {
         tracing::warn!(reason = ?v.reason, "protective stop: {}", v.detail);
         self.stop = Some(v);
+        self.forget_motion();
+    }
+
+    /// The arm is at rest: no velocity or acceleration to difference against.
+    fn forget_motion(&mut self) {
         self.last_velocity = [0.0; 6];
+        self.last_acceleration = [0.0; 6];
     }
 
     /// Steps one servo tick. `cmd` is applied unless in protective stop or it violates a limit
@@ -140,11 +163,13 @@ impl Robot {
         let q0 = self.world.joint_positions();
         let collision = self.world.step_tick(target);
         let dt = self.world.config().clock.servo_period_s();
-        self.last_velocity = if moved && self.stop.is_none() {
-            std::array::from_fn(|i| (target[i] - q0[i]) / dt)
+        if moved && self.stop.is_none() {
+            let v: [f64; 6] = std::array::from_fn(|i| (target[i] - q0[i]) / dt);
+            self.last_acceleration = std::array::from_fn(|i| (v[i] - self.last_velocity[i]) / dt);
+            self.last_velocity = v;
         } else {
-            [0.0; 6]
-        };
+            self.forget_motion();
+        }
         if let Some(c) = collision {
             if self.stop.is_none() {
                 self.enter_stop(Violation {
@@ -162,13 +187,13 @@ impl Robot {
         if self.stop.take().is_none() {
             return Err("not in protective stop".into());
         }
-        self.last_velocity = [0.0; 6];
+        self.forget_motion();
         Ok(())
     }
 
     /// After a scene reset (the arm is home, at rest): forget the motion history.
     pub fn after_reset(&mut self) {
-        self.last_velocity = [0.0; 6];
+        self.forget_motion();
     }
 
     /// The current state, stamped now.
@@ -222,10 +247,11 @@ mod tests {
     fn over_velocity_command_stops_and_is_ignored_until_cleared() {
         let mut r = robot();
         let dt = r.world.config().clock.servo_period_s();
-        // Accelerate gently within the limits.
-        let mut v = 0.0;
+        // Accelerate gently within the limits (jerk 30 rad/s³).
+        let (mut a, mut v) = (0.0, 0.0);
         for _ in 0..20 {
-            v += 2.0 * dt;
+            a += 30.0 * dt;
+            v += a * dt;
             let c = command(&r, [v * dt, 0.0, 0.0, 0.0, 0.0, 0.0]);
             let s = r.servo(Some(&c), false);
             assert_eq!(s.protective_stop, 0, "{:?}", r.protective_stop());
@@ -251,7 +277,8 @@ mod tests {
         assert_eq!(s.protective_stop, 1);
         assert_eq!(r.world.joint_positions(), before);
         r.clear_protective_stop().unwrap();
-        let c = command(&r, [0.0001, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        // A creep from rest within every limit, jerk included.
+        let c = command(&r, [1e-6, 0.0, 0.0, 0.0, 0.0, 0.0]);
         let s = r.servo(Some(&c), false);
         assert_eq!(s.protective_stop, 0);
         assert_ne!(r.world.joint_positions(), before);
@@ -282,6 +309,34 @@ mod tests {
             s.protective_stop_reason,
             ProtectiveStopReason::InvalidCommand as u32
         );
+    }
+
+    #[test]
+    fn a_jump_in_acceleration_within_its_limit_is_a_jerk_violation() {
+        let mut r = robot();
+        let dt = r.world.config().clock.servo_period_s();
+        let limits = r.world.config().robot.clone();
+        // From rest, 60 % of the acceleration limit in one tick: jerk 0.6·a_max/dt.
+        let a = 0.6 * limits.joint_acceleration_limit_rad_s2;
+        assert!(a / dt > limits.joint_jerk_limit_rad_s3 * JERK_MARGIN);
+        let c = command(&r, [0.0, 0.0, a * dt * dt, 0.0, 0.0, 0.0]);
+        let v = r.check_command(&c).unwrap_err();
+        assert_eq!(v.reason, ProtectiveStopReason::JointJerkLimit);
+        assert!(v.detail.contains("elbow joint jerk"), "{}", v.detail);
+        // The same acceleration reached by a ramp at half the jerk limit is fine.
+        let j = 0.5 * limits.joint_jerk_limit_rad_s3;
+        let (mut acc, mut vel) = (0.0, 0.0);
+        while acc < a {
+            acc += j * dt;
+            vel += acc * dt;
+            let c = command(&r, [0.0, 0.0, vel * dt, 0.0, 0.0, 0.0]);
+            assert_eq!(
+                r.servo(Some(&c), false).protective_stop,
+                0,
+                "{:?}",
+                r.protective_stop()
+            );
+        }
     }
 
     #[test]

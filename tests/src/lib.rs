@@ -312,3 +312,18 @@ pub fn qpick(args: &[&str]) -> Result<(ExitStatus, String, String)> {
         String::from_utf8_lossy(&out.stderr).into_owned(),
     ))
 }
+
+/// A scene file of two objects lying apart (a cube and a brick), for whole-system runs that
+/// must finish quickly.
+pub const TWO_OBJECTS_SCENE: &str = r#"name = "two-objects"
+[[object]]
+shape = "cube"
+position = [0.45, -0.08, 0.03]
+orientation = [0.0, 0.0, 0.2]
+color = [78, 121, 167]
+
+[[object]]
+shape = "brick"
+position = [0.58, 0.09, 0.03]
+orientation = [0.0, 0.0, 1.1]
+"#;

@@ -2,20 +2,7 @@
 //! and overall, fractions in [0, 1] (or null where nothing was there to rate), through the
 //! real processes.
 
-use qpick_system_tests::{qpick, scratch_dir, unique_prefix, workspace_root};
-
-const TWO_OBJECTS: &str = r#"name = "two-objects"
-[[object]]
-shape = "cube"
-position = [0.45, -0.08, 0.03]
-orientation = [0.0, 0.0, 0.2]
-color = [78, 121, 167]
-
-[[object]]
-shape = "brick"
-position = [0.58, 0.09, 0.03]
-orientation = [0.0, 0.0, 1.1]
-"#;
+use qpick_system_tests::{qpick, scratch_dir, unique_prefix, workspace_root, TWO_OBJECTS_SCENE};
 
 fn check_rates(v: &serde_json::Value) {
     for key in ["grasp_success", "completion", "cleared"] {
@@ -34,7 +21,7 @@ fn check_rates(v: &serde_json::Value) {
 fn eval_json(args: &[&str]) -> serde_json::Value {
     let dir = scratch_dir(&unique_prefix(&format!("eval{}", args.join("")))).unwrap();
     let scene = dir.join("two.toml");
-    std::fs::write(&scene, TWO_OBJECTS).unwrap();
+    std::fs::write(&scene, TWO_OBJECTS_SCENE).unwrap();
     let out = dir.join("out");
     let mut all = vec![
         "eval",

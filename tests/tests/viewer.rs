@@ -6,20 +6,7 @@
 
 use std::collections::HashMap;
 
-use qpick_system_tests::{qpick, scratch_dir, unique_prefix, workspace_root};
-
-const TWO_OBJECTS: &str = r#"name = "two-objects"
-[[object]]
-shape = "cube"
-position = [0.45, -0.08, 0.03]
-orientation = [0.0, 0.0, 0.2]
-color = [78, 121, 167]
-
-[[object]]
-shape = "brick"
-position = [0.58, 0.09, 0.03]
-orientation = [0.0, 0.0, 1.1]
-"#;
+use qpick_system_tests::{qpick, scratch_dir, unique_prefix, workspace_root, TWO_OBJECTS_SCENE};
 
 /// Messages per topic and each topic's schema name.
 fn read_recording(path: &std::path::Path) -> (HashMap<String, usize>, HashMap<String, String>) {
@@ -41,7 +28,7 @@ fn read_recording(path: &std::path::Path) -> (HashMap<String, usize>, HashMap<St
 fn a_demo_recording_reads_back_with_every_stream_and_the_expected_counts() {
     let dir = scratch_dir(&unique_prefix("viewerdemo")).unwrap();
     let scene = dir.join("two.toml");
-    std::fs::write(&scene, TWO_OBJECTS).unwrap();
+    std::fs::write(&scene, TWO_OBJECTS_SCENE).unwrap();
     let out = dir.join("out");
     let recording = dir.join("run.mcap");
     let model = workspace_root().join("models/qpick-light.safetensors");

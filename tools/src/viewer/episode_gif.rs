@@ -183,14 +183,7 @@ mod tests {
     fn header(frame_id: u64) -> FrameHeader {
         FrameHeader {
             frame_id,
-            fx: 450.0,
-            fy: 450.0,
-            cx: 320.0,
-            cy: 240.0,
-            camera_to_world: ipc_types::look_at([0.5, 0.0, 0.7], [0.5, 0.0, 0.0], [1.0, 0.0, 0.0]),
-            width: 640,
-            height: 480,
-            ..Default::default()
+            ..crate::viewer::test_camera_header()
         }
     }
 

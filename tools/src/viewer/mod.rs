@@ -269,6 +269,21 @@ fn run(
     Ok(summary)
 }
 
+/// The shipped camera (640 × 480, 0.7 m above the workspace centre, looking down), for tests.
+#[cfg(test)]
+pub(crate) fn test_camera_header() -> FrameHeader {
+    FrameHeader {
+        fx: 450.0,
+        fy: 450.0,
+        cx: 320.0,
+        cy: 240.0,
+        camera_to_world: ipc_types::look_at([0.5, 0.0, 0.7], [0.5, 0.0, 0.0], [1.0, 0.0, 0.0]),
+        width: 640,
+        height: 480,
+        ..Default::default()
+    }
+}
+
 /// Runs the deployment with the viewer attached when one is asked for; the recording and
 /// the GIF are finished (and reported on stderr) before an error of the deployment returns.
 pub fn supervise(

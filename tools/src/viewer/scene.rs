@@ -289,16 +289,7 @@ mod tests {
 
     #[test]
     fn the_point_cloud_puts_the_optical_axis_pixel_under_the_camera() {
-        let header = FrameHeader {
-            fx: 450.0,
-            fy: 450.0,
-            cx: 320.0,
-            cy: 240.0,
-            camera_to_world: ipc_types::look_at([0.5, 0.0, 0.7], [0.5, 0.0, 0.0], [1.0, 0.0, 0.0]),
-            width: 640,
-            height: 480,
-            ..Default::default()
-        };
+        let header = crate::viewer::test_camera_header();
         let color = vec![7u8; 640 * 480 * 3];
         let mut depth = vec![0.7f32; 640 * 480];
         depth[0] = f32::NAN;
