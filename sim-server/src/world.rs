@@ -640,6 +640,26 @@ impl SimWorld {
                 }
             }
         }
+        // The arm is kinematic: it would press an object with any force. A real UR stops
+        // above its force limit; so does this one, for the fingers and every rigid part.
+        let parts = self
+            .finger_colliders
+            .iter()
+            .map(|c| (*c, "finger"))
+            .chain(self.rigid_parts.iter().copied());
+        for (c, part) in parts {
+            for (pair, other) in self.object_contacts(c) {
+                let force = pair.total_impulse_magnitude() as f64 / self.step_dt;
+                if force > limit {
+                    return Some(Collision {
+                        part,
+                        detail: format!(
+                            "{part} pressed object {other} with {force:.0} N (limit {limit:.0} N)"
+                        ),
+                    });
+                }
+            }
+        }
         for &(c, part) in &self.rigid_parts {
             for (pair, other) in self.static_contacts(c) {
                 let deepest = pair
@@ -680,6 +700,27 @@ impl SimWorld {
                 (pair, other)
             })
             .filter(|(_, other)| self.is_static(*other))
+    }
+
+    /// Contact pairs of collider `c` with a block, each with the block's index.
+    fn object_contacts(
+        &self,
+        c: ColliderHandle,
+    ) -> impl Iterator<Item = (&rapier3d::geometry::ContactPair, usize)> + '_ {
+        self.phys
+            .narrow_phase
+            .contact_pairs_with(c)
+            .filter_map(move |pair| {
+                let other = if pair.collider1 == c {
+                    pair.collider2
+                } else {
+                    pair.collider1
+                };
+                self.objects
+                    .iter()
+                    .position(|o| o.collider == other)
+                    .map(|i| (pair, i))
+            })
     }
 
     fn static_name(&self, h: ColliderHandle) -> &'static str {
@@ -1004,5 +1045,68 @@ mod tests {
         assert!(s.width_m < 1e-3, "width {}", s.width_m);
         assert!(!s.object_detected);
         assert!(!s.moving);
+    }
+
+    /// Joint positions that put the closed gripper's tool centre at `z_m` over (0.5, 0) and
+    /// drive the arm there in small steps; the first collision on the way, if any.
+    fn lower_tool_to(
+        w: &mut SimWorld,
+        kin: &controller::kinematics::Kinematics,
+        from_z_m: f64,
+        to_z_m: f64,
+    ) -> Option<Collision> {
+        let steps = ((from_z_m - to_z_m) / 0.0004).ceil() as usize;
+        for k in 0..=steps {
+            let z = from_z_m + (to_z_m - from_z_m) * k as f64 / steps.max(1) as f64;
+            let pose = controller::kinematics::GraspPose::new(0.5, 0.0, z, 0.0).isometry();
+            let q = kin
+                .ik_nearest(&pose, &w.joint_positions())
+                .expect("reachable");
+            if let Some(c) = w.step_tick(q) {
+                return Some(c);
+            }
+        }
+        None
+    }
+
+    #[test]
+    fn pressing_a_block_into_the_table_stops_above_the_force_limit() {
+        let config = Config::default();
+        let kin = controller::kinematics::Kinematics::from_config(&config.robot);
+        let mut w = SimWorld::new(&config).unwrap();
+        // Over the workspace centre, fingers closed, well above the table.
+        let above = controller::kinematics::GraspPose::new(0.5, 0.0, 0.2, 0.0).isometry();
+        let target = kin.ik_nearest(&above, &w.joint_positions()).unwrap();
+        let home = w.joint_positions();
+        for k in 1..=300 {
+            let f = k as f64 / 300.0;
+            let q: [f64; 6] = std::array::from_fn(|i| home[i] + (target[i] - home[i]) * f);
+            assert!(w.step_tick(q).is_none());
+        }
+        w.set_gripper(0.0, config.robot.gripper_force_n);
+        w.run_for(0.5);
+        // Without a block, down to 2 cm over the table: nothing is touched.
+        assert!(lower_tool_to(&mut w, &kin, 0.2, 0.02).is_none());
+        assert!(lower_tool_to(&mut w, &kin, 0.02, 0.2).is_none());
+        // A plank (15 × 7.5 × 3.75 cm, too wide to tip) under the closed fingers: pressing it
+        // into the table stops the arm.
+        w.add_object(&SceneObject {
+            shape: ShapeKind::Plank,
+            position_m: [0.5, 0.0, 0.01875],
+            orientation_rpy: [0.0; 3],
+            color: COLORS[0],
+            scale: 1.5,
+        });
+        w.run_for(0.5);
+        let c = lower_tool_to(&mut w, &kin, 0.2, 0.02).expect("a protective stop");
+        assert!(c.detail.contains("pressed object 0"), "{}", c.detail);
+        let force: f64 = c
+            .detail
+            .split(" with ")
+            .nth(1)
+            .and_then(|t| t.split(' ').next())
+            .and_then(|n| n.parse().ok())
+            .unwrap();
+        assert!(force > config.robot.collision_force_limit_n, "{}", c.detail);
     }
 }
