@@ -85,39 +85,47 @@ impl Robot {
                 });
             }
         }
-        for i in 0..6 {
-            let v = (cmd.joint_positions_rad[i] - q0[i]) / dt;
-            if v.abs() > r.joint_velocity_limit_rad_s * VELOCITY_MARGIN {
-                return Err(Violation {
-                    reason: ProtectiveStopReason::JointVelocityLimit,
-                    detail: format!(
-                        "{} joint velocity {v:.3} rad/s over the limit {:.3}",
-                        names[i], r.joint_velocity_limit_rad_s
-                    ),
-                });
-            }
-        }
-        for i in 0..6 {
-            let v = (cmd.joint_positions_rad[i] - q0[i]) / dt;
-            let a = (v - self.last_velocity[i]) / dt;
-            if a.abs() > r.joint_acceleration_limit_rad_s2 * ACCELERATION_MARGIN {
-                return Err(Violation {
-                    reason: ProtectiveStopReason::JointAccelerationLimit,
-                    detail: format!(
-                        "{} joint acceleration {a:.2} rad/s² over the limit {:.2}",
-                        names[i], r.joint_acceleration_limit_rad_s2
-                    ),
-                });
-            }
-            let j = (a - self.last_acceleration[i]) / dt;
-            if j.abs() > r.joint_jerk_limit_rad_s3 * JERK_MARGIN {
-                return Err(Violation {
-                    reason: ProtectiveStopReason::JointJerkLimit,
-                    detail: format!(
-                        "{} joint jerk {j:.1} rad/s³ over the limit {:.1}",
-                        names[i], r.joint_jerk_limit_rad_s3
-                    ),
-                });
+        // Velocity, acceleration and jerk by finite differences over the applied set-points;
+        // every joint's velocity is checked before any acceleration, and so on.
+        let v: [f64; 6] = std::array::from_fn(|i| (cmd.joint_positions_rad[i] - q0[i]) / dt);
+        let a: [f64; 6] = std::array::from_fn(|i| (v[i] - self.last_velocity[i]) / dt);
+        let j: [f64; 6] = std::array::from_fn(|i| (a[i] - self.last_acceleration[i]) / dt);
+        let checks = [
+            (
+                ProtectiveStopReason::JointVelocityLimit,
+                "velocity",
+                "rad/s",
+                v,
+                r.joint_velocity_limit_rad_s,
+                VELOCITY_MARGIN,
+            ),
+            (
+                ProtectiveStopReason::JointAccelerationLimit,
+                "acceleration",
+                "rad/s²",
+                a,
+                r.joint_acceleration_limit_rad_s2,
+                ACCELERATION_MARGIN,
+            ),
+            (
+                ProtectiveStopReason::JointJerkLimit,
+                "jerk",
+                "rad/s³",
+                j,
+                r.joint_jerk_limit_rad_s3,
+                JERK_MARGIN,
+            ),
+        ];
+        for (reason, what, unit, values, limit, margin) in checks {
+            for (name, x) in names.iter().zip(values) {
+                if x.abs() > limit * margin {
+                    return Err(Violation {
+                        reason,
+                        detail: format!(
+                            "{name} joint {what} {x:.3} {unit} over the limit {limit:.3}"
+                        ),
+                    });
+                }
             }
         }
         Ok(())
