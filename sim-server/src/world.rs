@@ -641,12 +641,15 @@ impl SimWorld {
             }
         }
         // The arm is kinematic: it would press an object with any force. A real UR stops
-        // above its force limit; so does this one, for the fingers and every rigid part.
+        // above its force limit; so does this one when asked, for the fingers and every
+        // rigid part.
+        let object_force_stop = self.config.robot.stop_on_object_force;
         let parts = self
             .finger_colliders
             .iter()
             .map(|c| (*c, "finger"))
-            .chain(self.rigid_parts.iter().copied());
+            .chain(self.rigid_parts.iter().copied())
+            .filter(|_| object_force_stop);
         for (c, part) in parts {
             for (pair, other) in self.object_contacts(c) {
                 let force = pair.total_impulse_magnitude() as f64 / self.step_dt;
@@ -1069,12 +1072,12 @@ mod tests {
         None
     }
 
-    #[test]
-    fn pressing_a_block_into_the_table_stops_above_the_force_limit() {
-        let config = Config::default();
+    /// A world with the arm over the workspace centre, 20 cm up, fingers closed.
+    fn closed_gripper_over_centre(
+        config: &Config,
+    ) -> (SimWorld, controller::kinematics::Kinematics) {
         let kin = controller::kinematics::Kinematics::from_config(&config.robot);
-        let mut w = SimWorld::new(&config).unwrap();
-        // Over the workspace centre, fingers closed, well above the table.
+        let mut w = SimWorld::new(config).unwrap();
         let above = controller::kinematics::GraspPose::new(0.5, 0.0, 0.2, 0.0).isometry();
         let target = kin.ik_nearest(&above, &w.joint_positions()).unwrap();
         let home = w.joint_positions();
@@ -1085,11 +1088,11 @@ mod tests {
         }
         w.set_gripper(0.0, config.robot.gripper_force_n);
         w.run_for(0.5);
-        // Without a block, down to 2 cm over the table: nothing is touched.
-        assert!(lower_tool_to(&mut w, &kin, 0.2, 0.02).is_none());
-        assert!(lower_tool_to(&mut w, &kin, 0.02, 0.2).is_none());
-        // A plank (15 × 7.5 × 3.75 cm, too wide to tip) under the closed fingers: pressing it
-        // into the table stops the arm.
+        (w, kin)
+    }
+
+    /// A plank (15 × 7.5 × 3.75 cm: too wide to tip) flat under the tool, settled.
+    fn add_plank_under_tool(w: &mut SimWorld) {
         w.add_object(&SceneObject {
             shape: ShapeKind::Plank,
             position_m: [0.5, 0.0, 0.01875],
@@ -1098,6 +1101,17 @@ mod tests {
             scale: 1.5,
         });
         w.run_for(0.5);
+    }
+
+    #[test]
+    fn pressing_a_block_into_the_table_stops_above_the_force_limit() {
+        let mut config = Config::default();
+        config.robot.stop_on_object_force = true;
+        let (mut w, kin) = closed_gripper_over_centre(&config);
+        // Without a block, down to 2 cm over the table: nothing is touched.
+        assert!(lower_tool_to(&mut w, &kin, 0.2, 0.02).is_none());
+        assert!(lower_tool_to(&mut w, &kin, 0.02, 0.2).is_none());
+        add_plank_under_tool(&mut w);
         let c = lower_tool_to(&mut w, &kin, 0.2, 0.02).expect("a protective stop");
         assert!(c.detail.contains("pressed object 0"), "{}", c.detail);
         let force: f64 = c
@@ -1108,5 +1122,10 @@ mod tests {
             .and_then(|n| n.parse().ok())
             .unwrap();
         assert!(force > config.robot.collision_force_limit_n, "{}", c.detail);
+
+        // With the knob off (the default) the same press goes on.
+        let (mut w, kin) = closed_gripper_over_centre(&Config::default());
+        add_plank_under_tool(&mut w);
+        assert!(lower_tool_to(&mut w, &kin, 0.2, 0.02).is_none());
     }
 }
