@@ -285,11 +285,10 @@ impl Episode {
                         col: rec.col,
                         _pad: 0,
                     };
-                    if rec.outcome & outcome::INVALID != 0 {
-                        self.unplannable
-                            .push(policy::Exclusion::unplannable(action));
-                    } else if !changed {
-                        self.failed_here.push(policy::Exclusion::failed(action));
+                    match policy::Exclusion::after_failure(action, rec.outcome, changed) {
+                        policy::AfterFailure::ForTheRun(e) => self.unplannable.push(e),
+                        policy::AfterFailure::UntilSceneChanges(e) => self.failed_here.push(e),
+                        policy::AfterFailure::Nothing => {}
                     }
                 }
                 let failures_out = self.failures_out();

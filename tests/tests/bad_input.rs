@@ -119,7 +119,7 @@ proptest! {
 fn a_truncated_checkpoint_is_refused_with_a_clear_error() {
     let dir =
         qpick_system_tests::scratch_dir(&qpick_system_tests::unique_prefix("truncck")).unwrap();
-    let shipped = workspace_root().join("models/qpick-light");
+    let shipped = workspace_root().join("models/qpick");
     let bytes = std::fs::read(shipped.with_extension("safetensors")).unwrap();
     std::fs::write(dir.join("cut.safetensors"), &bytes[..bytes.len() / 2]).unwrap();
     std::fs::copy(shipped.with_extension("json"), dir.join("cut.json")).unwrap();

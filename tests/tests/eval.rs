@@ -65,7 +65,7 @@ fn the_oracle_reads_ground_truth_and_clears_two_separate_blocks() {
 
 #[test]
 fn eval_with_the_shipped_model_loads_it_and_reports() {
-    let model = workspace_root().join("models/qpick-light.safetensors");
+    let model = workspace_root().join("models/qpick.safetensors");
     assert!(
         model.exists(),
         "the shipped model is missing: {}",

@@ -31,7 +31,7 @@ fn a_demo_recording_reads_back_with_every_stream_and_the_expected_counts() {
     std::fs::write(&scene, TWO_OBJECTS_SCENE).unwrap();
     let out = dir.join("out");
     let recording = dir.join("run.mcap");
-    let model = workspace_root().join("models/qpick-light.safetensors");
+    let model = workspace_root().join("models/qpick.safetensors");
     let (status, stdout, stderr) = qpick(&[
         "demo",
         "--model",

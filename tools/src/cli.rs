@@ -198,7 +198,7 @@ pub enum Cmd {
     },
     /// Evaluate a policy on scene files with the paper's protocol (Table I).
     Eval {
-        /// Checkpoint (safetensors + JSON sidecar), e.g. models/qpick-light.safetensors.
+        /// Checkpoint (safetensors + JSON sidecar), e.g. models/qpick.safetensors.
         #[arg(long)]
         model: Option<PathBuf>,
         /// `paper` (scenes/paper), a directory of scene files, or one scene file.
@@ -222,7 +222,7 @@ pub enum Cmd {
     /// Start everything, load the shipped model, clear a medium scene, print the metrics and
     /// write an animated GIF of the episode (each grasp marked in its outcome's colour).
     Demo {
-        #[arg(long, default_value = "models/qpick-light.safetensors")]
+        #[arg(long, default_value = "models/qpick.safetensors")]
         model: PathBuf,
         #[arg(long, default_value = "scenes/paper/medium-01.toml")]
         scene: PathBuf,

@@ -85,10 +85,9 @@ pub fn eval_viewed(
     let scenes = resolve_suite(&opts.suite)?;
     let mut config = Config::load(&opts.config)?;
     if opts.policy == "model" {
-        let model = opts
-            .model
-            .as_ref()
-            .context("--policy model needs --model <checkpoint.safetensors> (e.g. models/qpick-light.safetensors)")?;
+        let model = opts.model.as_ref().context(
+            "--policy model needs --model <checkpoint.safetensors> (e.g. models/qpick.safetensors)",
+        )?;
         let (weights, sidecar) = inference::checkpoint::paths(model);
         if !weights.exists() || !sidecar.exists() {
             bail!(

@@ -55,6 +55,30 @@ impl Exclusion {
             radius_cells: UNPLANNABLE_RADIUS_CELLS,
         }
     }
+
+    /// What a failed action rules out, from its outcome flags: unplannable, or stopped by a
+    /// protective stop on the way (like planning, a matter of the arm's path to that pose,
+    /// not of the scene), its wide neighbourhood for the run; otherwise, on a scene it left
+    /// unchanged, its near neighbourhood until the scene changes; nothing when it changed
+    /// the scene.
+    pub fn after_failure(action: Action, outcome_flags: u32, scene_changed: bool) -> AfterFailure {
+        use ipc_types::messages::outcome;
+        if outcome_flags & (outcome::INVALID | outcome::PROTECTIVE_STOP) != 0 {
+            AfterFailure::ForTheRun(Exclusion::unplannable(action))
+        } else if !scene_changed {
+            AfterFailure::UntilSceneChanges(Exclusion::failed(action))
+        } else {
+            AfterFailure::Nothing
+        }
+    }
+}
+
+/// See [`Exclusion::after_failure`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AfterFailure {
+    ForTheRun(Exclusion),
+    UntilSceneChanges(Exclusion),
+    Nothing,
 }
 
 /// What a policy sees.
@@ -137,6 +161,33 @@ pub fn is_excluded(a: &Action, excluded: &[Exclusion], num_rotations: u32) -> bo
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_protective_stop_rules_out_the_neighbourhood_for_the_run_as_unplannable_does() {
+        use ipc_types::messages::outcome;
+        let a = Action {
+            rotation_index: 3,
+            row: 50,
+            col: 60,
+            _pad: 0,
+        };
+        for flags in [outcome::INVALID, outcome::PROTECTIVE_STOP] {
+            for changed in [false, true] {
+                assert_eq!(
+                    Exclusion::after_failure(a, flags, changed),
+                    AfterFailure::ForTheRun(Exclusion::unplannable(a))
+                );
+            }
+        }
+        assert_eq!(
+            Exclusion::after_failure(a, outcome::CONTACT, false),
+            AfterFailure::UntilSceneChanges(Exclusion::failed(a))
+        );
+        assert_eq!(
+            Exclusion::after_failure(a, outcome::CONTACT, true),
+            AfterFailure::Nothing
+        );
+    }
 
     fn a(rotation_index: u32, row: u32, col: u32) -> Action {
         Action {
