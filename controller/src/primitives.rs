@@ -67,6 +67,9 @@ pub enum InvalidAction {
     },
 }
 
+/// How high over the table the joint-space approach keeps the tool and the joint origins (m).
+pub const APPROACH_CLEARANCE_M: f64 = 0.05;
+
 /// What a grasp attempt did.
 #[derive(Debug, Clone, PartialEq)]
 pub enum GraspOutcome {
@@ -299,6 +302,9 @@ impl<L: RobotLink> Arm<L> {
         let to_above = self
             .planner
             .joint_move(start, &q_above)
+            .map_err(plan("approach"))?;
+        self.planner
+            .check_clearance(&to_above, self.cfg.table_height_m + APPROACH_CLEARANCE_M)
             .map_err(plan("approach"))?;
         Ok([to_above, descend, up])
     }

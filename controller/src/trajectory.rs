@@ -108,6 +108,13 @@ pub enum PlanError {
     },
     #[error("a straight-line move must start at rest")]
     NotAtRest,
+    #[error("the move sweeps the {part} down to z = {z_m:.3} m, below the clearance {min_z_m:.3} m over the table, {at_s:.2} s in")]
+    Clearance {
+        part: &'static str,
+        z_m: f64,
+        min_z_m: f64,
+        at_s: f64,
+    },
     #[error("target is not finite")]
     NotFinite,
 }
@@ -241,6 +248,37 @@ impl Planner {
         })
     }
 
+    /// Checks the path a segment sweeps against the table plane (known geometry, not the
+    /// scene): the tool point and every joint origin above the base stay at or above
+    /// `min_z_m`, sampled every 40 ms. A joint-space move to the nearest IK solution can swing
+    /// the gripper down behind the base (measured on `flat-sparse-03`, 2026-12-15).
+    pub fn check_clearance(&self, seg: &Segment, min_z_m: f64) -> Result<(), PlanError> {
+        let stride = ((0.04 / seg.dt_s).round() as usize).max(1);
+        let last = seg.samples.len().saturating_sub(1);
+        for (k, s) in seg.samples.iter().enumerate() {
+            if k % stride != 0 && k != last {
+                continue;
+            }
+            let tool_z = self.kin.fk(&s.q).translation.vector.z;
+            let origins = self.kin.frame_origins_m(&s.q);
+            let (part, z_m) = std::iter::once(("tool", tool_z))
+                .chain(origins[2..].iter().map(|o| ("wrist or forearm", o[2])))
+                .fold(
+                    ("tool", f64::INFINITY),
+                    |lo, c| if c.1 < lo.1 { c } else { lo },
+                );
+            if z_m < min_z_m {
+                return Err(PlanError::Clearance {
+                    part,
+                    z_m,
+                    min_z_m,
+                    at_s: (k + 1) as f64 * seg.dt_s,
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// Plans the 1-D path-parameter profile with limits (v, a, j) on u; returns its duration.
     pub fn plan_path(&mut self, v: f64, a: f64, j: f64) -> Result<f64, PlanError> {
         let inp = &mut self.input1;
@@ -372,6 +410,29 @@ mod tests {
             yaw_speed_rad_s: 2.0,
         };
         (Planner::new(kin, 1.0 / 125.0, robot.scaled(0.8), cart), cfg)
+    }
+
+    #[test]
+    fn a_joint_move_that_swings_the_gripper_into_the_table_fails_the_clearance_check() {
+        let (mut p, cfg) = planner();
+        let home = JointSample::at_rest(cfg.home_joint_positions_rad);
+        // The pose the shipped model's approach on flat-sparse-03 stopped in (recorded): the
+        // elbow folded behind the base, the fingers at the table.
+        let into_table = [0.23, -1.63, 2.47, -2.45, -std::f64::consts::FRAC_PI_2, 0.09];
+        let seg = p.joint_move(&home, &into_table).unwrap();
+        let err = p.check_clearance(&seg, 0.05).unwrap_err();
+        assert!(matches!(err, PlanError::Clearance { .. }), "{err}");
+        assert!(err.to_string().contains("below the clearance"), "{err}");
+        // The approach from home to a pre-grasp over the workspace on the usual branch clears it.
+        let above = p
+            .kin
+            .ik_nearest(
+                &crate::kinematics::GraspPose::new(0.5, 0.0, 0.2, 0.0).isometry(),
+                &cfg.home_joint_positions_rad,
+            )
+            .unwrap();
+        let seg = p.joint_move(&home, &above).unwrap();
+        p.check_clearance(&seg, 0.05).unwrap();
     }
 
     #[test]
