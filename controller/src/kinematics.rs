@@ -201,41 +201,41 @@ impl Kinematics {
         }
     }
 
+    /// DH frames 1–6 in the base frame, one after the other (each the previous times one DH
+    /// transform), lazily: callers that need only the first few stop early.
+    fn frames<'a>(&'a self, q: &'a Joints) -> impl Iterator<Item = Matrix4<f64>> + 'a {
+        q.iter()
+            .enumerate()
+            .scan(Matrix4::identity(), |t, (i, qi)| {
+                let (d, a, alpha) = self.dh.row(i);
+                *t *= dh(*qi, d, a, alpha);
+                Some(*t)
+            })
+    }
+
     /// Flange (DH frame 6) pose in the base frame, as a 4 × 4 matrix.
     pub fn flange_matrix(&self, q: &Joints) -> Matrix4<f64> {
-        let mut t = Matrix4::identity();
-        for (i, qi) in q.iter().enumerate() {
-            let (d, a, alpha) = self.dh.row(i);
-            t *= dh(*qi, d, a, alpha);
-        }
-        t
+        self.frames(q).last().unwrap_or_else(Matrix4::identity)
     }
 
     /// The origins of the base and of DH frames 1–6 in the base frame (m): the arm's stick
-    /// figure, for drawing it.
+    /// figure, for drawing it and for checking a swept path.
     pub fn frame_origins_m(&self, q: &Joints) -> [[f64; 3]; 7] {
-        let mut t = Matrix4::identity();
         let mut out = [[0.0; 3]; 7];
-        for (i, qi) in q.iter().enumerate() {
-            let (d, a, alpha) = self.dh.row(i);
-            t *= dh(*qi, d, a, alpha);
-            out[i + 1] = [t[(0, 3)], t[(1, 3)], t[(2, 3)]];
+        for (o, t) in out[1..].iter_mut().zip(self.frames(q)) {
+            *o = [t[(0, 3)], t[(1, 3)], t[(2, 3)]];
         }
         out
     }
 
-    /// Height (world z, m) of the lowest of the elbow, wrist 1 and wrist 2 joint origins.
+    /// Height (world z, m) of the lowest of the elbow, wrist 1 and wrist 2 joint origins
+    /// (DH frames 2–4).
     pub fn lowest_link_origin_z(&self, q: &Joints) -> f64 {
-        let mut t = Matrix4::identity();
-        let mut lowest = f64::INFINITY;
-        for (i, qi) in q.iter().enumerate().take(4) {
-            let (d, a, alpha) = self.dh.row(i);
-            t *= dh(*qi, d, a, alpha);
-            if i >= 1 {
-                lowest = lowest.min(t[(2, 3)]);
-            }
-        }
-        lowest
+        self.frames(q)
+            .take(4)
+            .skip(1)
+            .map(|t| t[(2, 3)])
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// Flange pose in the base frame.

@@ -122,6 +122,20 @@ pub fn look_at(eye: [f64; 3], target: [f64; 3], up: [f64; 3]) -> [f64; 16] {
     ]
 }
 
+/// The world point seen at image pixel (u right, v down) with optical-axis depth `depth_m`
+/// (the frame's depth convention) through a pinhole camera at `camera_to_world`.
+pub fn image_to_world(
+    camera_to_world: &[f64; 16],
+    intrinsics_px: [f64; 4],
+    u: f64,
+    v: f64,
+    depth_m: f64,
+) -> [f64; 3] {
+    let [fx, fy, cx, cy] = intrinsics_px;
+    let p_cam = [(u - cx) / fx * depth_m, (v - cy) / fy * depth_m, depth_m];
+    transform_point(camera_to_world, p_cam)
+}
+
 /// The image pixel (u right, v down) a world point projects to through a pinhole camera at
 /// `camera_to_world` (rotation orthonormal), or `None` behind the camera.
 pub fn world_to_image(
@@ -156,12 +170,11 @@ mod tests {
     const WS: WorkspaceBounds = WorkspaceBounds::DEFAULT;
 
     #[test]
-    fn world_to_image_inverts_the_pinhole_back_projection() {
+    fn world_to_image_inverts_image_to_world() {
         let pose = look_at([0.5, 0.0, 0.7], [0.5, 0.0, 0.0], [1.0, 0.0, 0.0]);
         let k = [450.0, 450.0, 320.0, 240.0];
         for (u, v, z) in [(320.0, 240.0, 0.7), (10.0, 470.0, 0.65), (600.0, 33.0, 0.5)] {
-            let cam = [(u - k[2]) * z / k[0], (v - k[3]) * z / k[1], z];
-            let world = transform_point(&pose, cam);
+            let world = image_to_world(&pose, k, u, v, z);
             let (u2, v2) = world_to_image(&pose, k, world).unwrap();
             assert!((u2 - u).abs() < 1e-9 && (v2 - v).abs() < 1e-9, "{u2} {v2}");
         }

@@ -7,7 +7,7 @@
 //! its colour. Depth heightmap = z − table height (the table top is z = 0), negatives → 0;
 //! empty cells are 0 in both maps. Depth pixels that are 0, NaN or ±∞ are no return.
 
-use ipc_types::conventions::{transform_point, world_to_pixel};
+use ipc_types::conventions::{image_to_world, world_to_pixel};
 use ipc_types::messages::{FrameHeader, FrameLayout, MessageError, WorkspaceBounds};
 
 /// Height of the table top in the world (m).
@@ -207,12 +207,9 @@ pub fn project_naive(
             if !d.is_finite() || d <= 0.0 {
                 continue;
             }
-            let p_cam = [
-                (u as f64 - header.cx) / header.fx * d,
-                (v as f64 - header.cy) / header.fy * d,
-                d,
-            ];
-            points.push((transform_point(&header.camera_to_world, p_cam), i));
+            let intrinsics = [header.fx, header.fy, header.cx, header.cy];
+            let p = image_to_world(&header.camera_to_world, intrinsics, u as f64, v as f64, d);
+            points.push((p, i));
         }
     }
     let mut out = Heightmap::zeros(rows, cols);

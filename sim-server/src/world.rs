@@ -686,8 +686,8 @@ impl SimWorld {
         None
     }
 
-    /// Contact pairs of collider `c` with the table or bin, each with the static collider.
-    fn static_contacts(
+    /// Contact pairs of collider `c`, each with the other collider.
+    fn contacts_of(
         &self,
         c: ColliderHandle,
     ) -> impl Iterator<Item = (&rapier3d::geometry::ContactPair, ColliderHandle)> + '_ {
@@ -702,6 +702,14 @@ impl SimWorld {
                 };
                 (pair, other)
             })
+    }
+
+    /// Contact pairs of collider `c` with the table or bin, each with the static collider.
+    fn static_contacts(
+        &self,
+        c: ColliderHandle,
+    ) -> impl Iterator<Item = (&rapier3d::geometry::ContactPair, ColliderHandle)> + '_ {
+        self.contacts_of(c)
             .filter(|(_, other)| self.is_static(*other))
     }
 
@@ -710,20 +718,12 @@ impl SimWorld {
         &self,
         c: ColliderHandle,
     ) -> impl Iterator<Item = (&rapier3d::geometry::ContactPair, usize)> + '_ {
-        self.phys
-            .narrow_phase
-            .contact_pairs_with(c)
-            .filter_map(move |pair| {
-                let other = if pair.collider1 == c {
-                    pair.collider2
-                } else {
-                    pair.collider1
-                };
-                self.objects
-                    .iter()
-                    .position(|o| o.collider == other)
-                    .map(|i| (pair, i))
-            })
+        self.contacts_of(c).filter_map(|(pair, other)| {
+            self.objects
+                .iter()
+                .position(|o| o.collider == other)
+                .map(|i| (pair, i))
+        })
     }
 
     fn static_name(&self, h: ColliderHandle) -> &'static str {

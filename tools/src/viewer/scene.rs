@@ -154,17 +154,11 @@ impl RobotScene {
         }
     }
 
-    /// The tool-centre position (m) at `q`.
-    pub fn tool_position_m(&self, q: &Joints) -> [f64; 3] {
-        let t = self.kinematics.fk(q).translation.vector;
-        [t.x, t.y, t.z]
-    }
-
     pub fn update(&mut self, q: &Joints, gripper_width_m: f64, ns: u64) -> SceneUpdate {
         let mut arm = entity("arm", ns);
         let origins = self.kinematics.frame_origins_m(q);
         let tool = self.kinematics.fk(q);
-        let tcp = self.tool_position_m(q);
+        let tcp = [tool.translation.x, tool.translation.y, tool.translation.z];
         let mut points: Vec<Point3> = origins.iter().map(|p| point(*p)).collect();
         // The flange to the finger base, 2 cm short of the tool centre.
         let base = tool * nalgebra::Point3::new(0.0, 0.0, -0.02);
@@ -214,6 +208,7 @@ impl RobotScene {
 /// coloured from the image: what the robot's perception sees, in 3D.
 pub fn point_cloud(header: &FrameHeader, color: &[u8], depth_m: &[f32], ns: u64) -> PointCloud {
     let (w, h) = (header.width as usize, header.height as usize);
+    let intrinsics = [header.fx, header.fy, header.cx, header.cy];
     let mut data = Vec::with_capacity((w / POINT_CLOUD_STRIDE) * (h / POINT_CLOUD_STRIDE) * 16);
     for v in (0..h).step_by(POINT_CLOUD_STRIDE) {
         for u in (0..w).step_by(POINT_CLOUD_STRIDE) {
@@ -221,12 +216,13 @@ pub fn point_cloud(header: &FrameHeader, color: &[u8], depth_m: &[f32], ns: u64)
             if !(z.is_finite() && z > 0.0) {
                 continue;
             }
-            let cam = [
-                (u as f64 - header.cx) * z / header.fx,
-                (v as f64 - header.cy) * z / header.fy,
+            let p = ipc_types::image_to_world(
+                &header.camera_to_world,
+                intrinsics,
+                u as f64,
+                v as f64,
                 z,
-            ];
-            let p = ipc_types::transform_point(&header.camera_to_world, cam);
+            );
             for c in p {
                 push_f32(&mut data, c as f32);
             }
