@@ -7,16 +7,18 @@ pub mod densenet;
 pub mod learner;
 pub mod light;
 pub mod model;
+pub mod node;
 pub mod ops;
 pub mod optim;
 pub mod refine;
 pub mod rotation;
-pub mod server;
+pub mod stage;
 pub mod unet;
 
 pub use backbone::QNetwork;
 pub use model::{HeightmapData, HeightmapRef, QMaps, QModel};
-pub use server::{run, serve, InferenceNode};
+pub use node::InferenceNode;
+pub use stage::{run, serve};
 
 /// The `densenet121` backbone behind the pinned interface.
 pub(crate) fn densenet_backbone(

@@ -1,6 +1,7 @@
 //! The inference server in-process over a private bus: a heightmap is answered with a proposal
 //! inside the workspace carrying every Q-map, and a transition with an acknowledgement.
 
+use ipc_types::Receive;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 

@@ -3,7 +3,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use ipc_types::messages::{FrameHeader, FrameLayout};
 use ipc_types::services;
-use ipc_types::transport::{write_bytes, Bus, TransportError};
+use ipc_types::transport::{Bus, Receive, TransportError};
 
 fn bench(c: &mut Criterion) {
     let layout = FrameLayout::new(640, 480);
@@ -20,8 +20,7 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             outbox
                 .send_with::<TransportError>(FrameHeader::default(), bytes.len(), |_, out| {
-                    write_bytes(out, &bytes);
-                    Ok(())
+                    out.put(&bytes)
                 })
                 .expect("send");
             let s = inbox.receive().expect("receive").expect("a sample");
@@ -34,8 +33,7 @@ fn bench(c: &mut Criterion) {
             b.iter(|| {
                 outbox
                     .send_with::<TransportError>(FrameHeader::default(), 64, |_, out| {
-                        write_bytes(out, &bytes[..64]);
-                        Ok(())
+                        out.put(&bytes[..64])
                     })
                     .expect("send");
                 let s = inbox.receive().expect("receive").expect("a sample");

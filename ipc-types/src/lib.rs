@@ -11,9 +11,12 @@ pub mod messages;
 pub mod process;
 pub mod robot_model;
 pub mod services;
+pub mod stage;
 pub mod time;
 pub mod transport;
 
 pub use config::Config;
 pub use conventions::*;
 pub use messages::*;
+/// The receive side of every inbox (in the crate root so that `use ipc_types::*` brings it).
+pub use transport::Receive;

@@ -1,9 +1,21 @@
 //! Service names and their quality of service. Every name derives from one deployment prefix
 //! (`deployment.prefix` in the config), so deployments and tests never share services.
+//!
+//! A [`Topic<P, H>`] ties a service to what it carries: `P` the payload type (a fixed-size
+//! message, or `[u8]` for a laid-out byte payload) and `H` its user header. Opening a port
+//! with the wrong type is then a compile error rather than a run-time layout mismatch.
 
-/// A pub-sub topic and the QoS every process opens it with (they must agree).
+use std::marker::PhantomData;
+
+use crate::messages::{
+    CameraTrigger, FrameHeader, Heartbeat, HeightmapHeader, ProposalHeader, RobotRequest,
+    RobotResponse, RobotState, ServoCommand, SimControlRequest, SimControlResponse, Transition,
+    TransitionAck,
+};
+
+/// A topic's name and the QoS every process opens it with (they must agree).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Topic {
+pub struct TopicSpec {
     /// Name below the prefix, e.g. `robot/state`.
     pub leaf: &'static str,
     /// Samples a subscriber keeps before the oldest is overwritten.
@@ -18,8 +30,41 @@ pub struct Topic {
     pub sim_only: bool,
 }
 
-const fn topic(leaf: &'static str, buffer: usize, max_publishers: usize) -> Topic {
-    Topic {
+/// Marks what a topic carries without owning one (a function pointer type: `Send`, `Sync`,
+/// `Copy` whatever `P` and `H` are).
+type Carries<P, H> = PhantomData<fn() -> (Box<P>, H)>;
+
+/// A pub-sub topic carrying payload `P` behind user header `H`.
+pub struct Topic<P: ?Sized, H = ()> {
+    pub spec: TopicSpec,
+    _carries: Carries<P, H>,
+}
+
+/// A topic whose payload is a byte layout described by its header (frames, heightmaps, Q-maps).
+pub type SliceTopic<H> = Topic<[u8], H>;
+
+impl<P: ?Sized, H> Clone for Topic<P, H> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<P: ?Sized, H> Copy for Topic<P, H> {}
+
+impl<P: ?Sized, H> std::fmt::Debug for Topic<P, H> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Topic({})", self.spec.leaf)
+    }
+}
+
+impl<P: ?Sized, H> std::ops::Deref for Topic<P, H> {
+    type Target = TopicSpec;
+    fn deref(&self) -> &TopicSpec {
+        &self.spec
+    }
+}
+
+const fn spec(leaf: &'static str, buffer: usize, max_publishers: usize) -> TopicSpec {
+    TopicSpec {
         leaf,
         buffer,
         history: 0,
@@ -30,63 +75,71 @@ const fn topic(leaf: &'static str, buffer: usize, max_publishers: usize) -> Topi
     }
 }
 
-const fn seam(mut t: Topic) -> Topic {
+const fn seam(mut t: TopicSpec) -> TopicSpec {
     t.robot_seam = true;
     t
 }
 
-const fn sim_only(mut t: Topic) -> Topic {
+const fn sim_only(mut t: TopicSpec) -> TopicSpec {
     t.sim_only = true;
     t
 }
 
+const fn typed<P: ?Sized, H>(spec: TopicSpec) -> Topic<P, H> {
+    Topic {
+        spec,
+        _carries: PhantomData,
+    }
+}
+
 /// Robot state at the servo rate (robot → controller, profiler).
-pub const ROBOT_STATE: Topic = seam(topic("robot/state", 4, 1));
+pub const ROBOT_STATE: Topic<RobotState> = typed(seam(spec("robot/state", 4, 1)));
 /// Servo set-points (controller → robot).
-pub const SERVO_COMMAND: Topic = seam(topic("robot/command", 4, 2));
+pub const SERVO_COMMAND: Topic<ServoCommand> = typed(seam(spec("robot/command", 4, 2)));
 /// Robot dashboard requests such as clearing a protective stop.
-pub const ROBOT_REQUEST: Topic = seam(topic("robot/request", 4, 4));
-pub const ROBOT_RESPONSE: Topic = seam(topic("robot/response", 4, 1));
+pub const ROBOT_REQUEST: Topic<RobotRequest> = typed(seam(spec("robot/request", 4, 4)));
+pub const ROBOT_RESPONSE: Topic<RobotResponse> = typed(seam(spec("robot/response", 4, 1)));
 /// Camera trigger (controller → camera).
-pub const CAMERA_TRIGGER: Topic = seam(topic("camera/trigger", 4, 4));
-/// RGB-D frames (camera → perception).
-pub const CAMERA_FRAME: Topic = seam(topic("camera/frame", 2, 1));
-/// Heightmaps (perception → inference, controller).
-pub const HEIGHTMAP: Topic = topic("perception/heightmap", 4, 1);
-/// Grasp proposals with Q-maps (inference → controller).
-pub const PROPOSAL: Topic = topic("inference/proposal", 4, 1);
+pub const CAMERA_TRIGGER: Topic<CameraTrigger> = typed(seam(spec("camera/trigger", 4, 4)));
+/// RGB-D frames (camera → perception), laid out by [`crate::messages::FrameLayout`].
+pub const CAMERA_FRAME: SliceTopic<FrameHeader> = typed(seam(spec("camera/frame", 2, 1)));
+/// Heightmaps (perception → inference, controller), laid out by
+/// [`crate::messages::HeightmapLayout`].
+pub const HEIGHTMAP: SliceTopic<HeightmapHeader> = typed(spec("perception/heightmap", 4, 1));
+/// Grasp proposals with their Q-maps as f32 (inference → controller).
+pub const PROPOSAL: SliceTopic<ProposalHeader> = typed(spec("inference/proposal", 4, 1));
 /// Transitions (controller → learner).
-pub const TRANSITION: Topic = topic("learner/transition", 64, 2);
+pub const TRANSITION: Topic<Transition> = typed(spec("learner/transition", 64, 2));
 /// Learner acknowledgements (learner → controller).
-pub const TRANSITION_ACK: Topic = topic("learner/ack", 16, 1);
+pub const TRANSITION_ACK: Topic<TransitionAck> = typed(spec("learner/ack", 16, 1));
 /// Sim-only scene control.
-pub const SIM_REQUEST: Topic = sim_only(topic("sim/request", 8, 4));
-pub const SIM_RESPONSE: Topic = sim_only(topic("sim/response", 8, 1));
+pub const SIM_REQUEST: Topic<SimControlRequest> = typed(sim_only(spec("sim/request", 8, 4)));
+pub const SIM_RESPONSE: Topic<SimControlResponse> = typed(sim_only(spec("sim/response", 8, 1)));
 /// Heartbeats of every process (processes → supervisor).
-pub const HEARTBEAT: Topic = Topic {
+pub const HEARTBEAT: Topic<Heartbeat> = typed(TopicSpec {
     max_publishers: 8,
-    ..topic("health/heartbeat", 32, 8)
-};
+    ..spec("health/heartbeat", 32, 8)
+});
 
 /// Every topic of a deployment.
-pub const ALL_TOPICS: [Topic; 13] = [
-    ROBOT_STATE,
-    SERVO_COMMAND,
-    ROBOT_REQUEST,
-    ROBOT_RESPONSE,
-    CAMERA_TRIGGER,
-    CAMERA_FRAME,
-    HEIGHTMAP,
-    PROPOSAL,
-    TRANSITION,
-    TRANSITION_ACK,
-    SIM_REQUEST,
-    SIM_RESPONSE,
-    HEARTBEAT,
+pub const ALL_TOPICS: [TopicSpec; 13] = [
+    ROBOT_STATE.spec,
+    SERVO_COMMAND.spec,
+    ROBOT_REQUEST.spec,
+    ROBOT_RESPONSE.spec,
+    CAMERA_TRIGGER.spec,
+    CAMERA_FRAME.spec,
+    HEIGHTMAP.spec,
+    PROPOSAL.spec,
+    TRANSITION.spec,
+    TRANSITION_ACK.spec,
+    SIM_REQUEST.spec,
+    SIM_RESPONSE.spec,
+    HEARTBEAT.spec,
 ];
 
 /// Full service name of a topic under a deployment prefix.
-pub fn service_name(prefix: &str, topic: &Topic) -> String {
+pub fn service_name(prefix: &str, topic: &TopicSpec) -> String {
     format!("{prefix}/{}", topic.leaf)
 }
 

@@ -61,6 +61,9 @@ fn grid_size(ws: &WorkspaceBounds, cell_m: f64) -> Result<(usize, usize), Messag
 pub struct Projector {
     best_z: Vec<f32>,
     best_pixel: Vec<u32>,
+    /// The grid of the last [`Projector::scan`].
+    rows: usize,
+    cols: usize,
 }
 
 const NO_PIXEL: u32 = u32::MAX;
@@ -70,9 +73,8 @@ impl Projector {
         Self::default()
     }
 
-    /// Projects a frame into `out` (resized to the workspace grid). Fast path: the world ray of
-    /// pixel (u, v) is `R·((u − cx)/fx, (v − cy)/fy, 1)`, affine in u, so each point costs a
-    /// few multiply-adds in f32.
+    /// Projects a frame into `out` (resized to the workspace grid): [`Projector::scan`] then
+    /// [`Projector::write_cells`].
     pub fn project_into(
         &mut self,
         header: &FrameHeader,
@@ -81,6 +83,32 @@ impl Projector {
         cell_m: f64,
         out: &mut Heightmap,
     ) -> Result<(), MessageError> {
+        let (rows, cols) = self.scan(header, payload, ws, cell_m)?;
+        out.rows = rows;
+        out.cols = cols;
+        out.color.clear();
+        out.color.resize(rows * cols * 3, 0);
+        out.depth.clear();
+        out.depth.resize(rows * cols, 0.0);
+        let layout = FrameLayout::new(header.width as usize, header.height as usize);
+        self.write_cells(
+            &payload[..layout.color_len()],
+            &mut out.color,
+            &mut out.depth,
+        );
+        Ok(())
+    }
+
+    /// Pass 1: finds each cell's highest point in the frame; returns the grid (rows, cols).
+    /// Fast path: the world ray of pixel (u, v) is `R·((u − cx)/fx, (v − cy)/fy, 1)`, affine in
+    /// u, so each point costs a few multiply-adds in f32.
+    pub fn scan(
+        &mut self,
+        header: &FrameHeader,
+        payload: &[u8],
+        ws: &WorkspaceBounds,
+        cell_m: f64,
+    ) -> Result<(usize, usize), MessageError> {
         let layout = header.validate(payload.len())?;
         let (rows, cols) = grid_size(ws, cell_m)?;
         let cells = rows * cols;
@@ -143,33 +171,25 @@ impl Projector {
                 }
             }
         }
-        self.finish(payload, &layout, rows, cols, out);
-        Ok(())
+        (self.rows, self.cols) = (rows, cols);
+        Ok((rows, cols))
     }
 
-    fn finish(
-        &self,
-        payload: &[u8],
-        layout: &FrameLayout,
-        rows: usize,
-        cols: usize,
-        out: &mut Heightmap,
-    ) {
-        out.rows = rows;
-        out.cols = cols;
-        out.color.clear();
-        out.color.resize(rows * cols * 3, 0);
-        out.depth.clear();
-        out.depth.resize(rows * cols, 0.0);
-        let color = &payload[..layout.color_len()];
-        for cell in 0..rows * cols {
+    /// Pass 2: writes the last scan's cells into `color` (RGB8) and `depth` (m above the
+    /// table), which may be a loaned heightmap message. `frame_color` is the scanned frame's
+    /// colour part; `color`/`depth` hold `rows·cols·3` / `rows·cols` elements.
+    pub fn write_cells(&self, frame_color: &[u8], color: &mut [u8], depth: &mut [f32]) {
+        let cells = self.rows * self.cols;
+        for cell in 0..cells.min(depth.len()) {
             let p = self.best_pixel[cell];
             if p == NO_PIXEL {
+                color[cell * 3..cell * 3 + 3].fill(0);
+                depth[cell] = 0.0;
                 continue;
             }
             let p = p as usize * 3;
-            out.color[cell * 3..cell * 3 + 3].copy_from_slice(&color[p..p + 3]);
-            out.depth[cell] = (self.best_z[cell] - TABLE_Z_M as f32).max(0.0);
+            color[cell * 3..cell * 3 + 3].copy_from_slice(&frame_color[p..p + 3]);
+            depth[cell] = (self.best_z[cell] - TABLE_Z_M as f32).max(0.0);
         }
     }
 }

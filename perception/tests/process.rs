@@ -3,6 +3,7 @@
 
 mod support;
 
+use ipc_types::Receive;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 

@@ -3,6 +3,7 @@
 //!
 //! `cargo bench -p sim-server --bench physics`
 
+use ipc_types::Receive;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};

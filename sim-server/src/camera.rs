@@ -6,10 +6,14 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use ipc_types::config::CameraConfig;
+use ipc_types::time::monotonic_ns;
+use ipc_types::transport::{SliceOutbox, TransportError};
+use ipc_types::Config;
 use ipc_types::{FrameHeader, FrameLayout, StageStamps, COLOR_ENCODING_RGB8, DEPTH_ENCODING_F32_M};
 use rapier3d::prelude::ColliderHandle;
 
 use crate::render::{mesh_from_shape, RenderInstance, RenderMesh, Renderer};
+use crate::scene::Scene;
 use crate::world::SimWorld;
 
 /// Renders the world from the configured camera; meshes are cached per collider.
@@ -40,6 +44,38 @@ impl Camera {
 
     /// Renders the current scene: (RGB8, depth in m along the optical axis, 0 = none).
     pub fn render(&mut self, world: &SimWorld) -> (&[u8], &[f32]) {
+        self.sync_meshes(world);
+        let instances = instances(&self.meshes, world);
+        self.renderer.render(&instances)
+    }
+
+    /// Renders the current scene straight into a frame's colour and depth parts (the loaned
+    /// shared memory of the message: no copy).
+    pub fn render_into(&mut self, world: &SimWorld, rgb: &mut [u8], depth: &mut [f32]) {
+        self.sync_meshes(world);
+        let instances = instances(&self.meshes, world);
+        self.renderer.render_into(&instances, rgb, depth);
+    }
+
+    /// Renders the scene straight into a loaned frame message and publishes it, answering
+    /// `trigger_id`.
+    pub fn publish(
+        &mut self,
+        frames: &SliceOutbox<FrameHeader>,
+        world: &SimWorld,
+        trigger_id: u64,
+    ) -> Result<(), TransportError> {
+        let header = self.next_header(trigger_id, monotonic_ns(), world.sim_time_ns());
+        let layout = self.layout();
+        frames.send_with::<TransportError>(header, layout.total_len, |h, out| {
+            let (rgb, depth) = layout.parts_mut(out)?;
+            self.render_into(world, rgb, depth);
+            h.stamps.frame_published_ns = monotonic_ns();
+            Ok(())
+        })
+    }
+
+    fn sync_meshes(&mut self, world: &SimWorld) {
         self.meshes
             .retain(|h, _| world.phys.colliders.get(*h).is_some());
         for (h, c, color) in world.visible_colliders() {
@@ -49,16 +85,6 @@ impl Camera {
                 }
             }
         }
-        let instances: Vec<RenderInstance> = world
-            .visible_colliders()
-            .filter_map(|(h, c, _)| {
-                self.meshes.get(&h).map(|mesh| RenderInstance {
-                    mesh,
-                    pose: *c.position(),
-                })
-            })
-            .collect();
-        self.renderer.render(&instances)
     }
 
     /// The next frame's header (frame id advanced), fully filled but for
@@ -89,6 +115,22 @@ impl Camera {
             depth_encoding: DEPTH_ENCODING_F32_M,
         }
     }
+}
+
+/// The visible colliders that have a mesh, posed for the renderer.
+fn instances<'m>(
+    meshes: &'m HashMap<ColliderHandle, RenderMesh>,
+    world: &'m SimWorld,
+) -> Vec<RenderInstance<'m>> {
+    world
+        .visible_colliders()
+        .filter_map(|(h, c, _)| {
+            meshes.get(&h).map(|mesh| RenderInstance {
+                mesh,
+                pose: *c.position(),
+            })
+        })
+        .collect()
 }
 
 /// Writes `color.png` (RGB8) and `depth.png` (16-bit, millimetres, 0 = none) into `out_dir`.
@@ -123,4 +165,20 @@ pub fn write_pngs(
     img.save(&depth_path)
         .with_context(|| format!("cannot write {}", depth_path.display()))?;
     Ok((color_path, depth_path))
+}
+
+/// Loads `scene_path`, renders one frame and writes `color.png` and `depth.png` (16-bit mm)
+/// into `out_dir`. Returns the two paths.
+pub fn snapshot(
+    config: &Config,
+    scene_path: &Path,
+    out_dir: &Path,
+) -> anyhow::Result<(std::path::PathBuf, std::path::PathBuf)> {
+    let scene = Scene::load(scene_path)?;
+    let mut world = SimWorld::new(config)?;
+    world.load_scene(&scene);
+    let mut camera = Camera::new(&config.camera);
+    let layout = camera.layout();
+    let (rgb, depth) = camera.render(&world);
+    write_pngs(out_dir, layout.width, layout.height, rgb, depth)
 }

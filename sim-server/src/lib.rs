@@ -7,15 +7,30 @@
 //! * [`servo`]: servo ticks, limit checks, protective stop.
 //! * [`scene`] / [`objects`]: scene files and VPG's block set.
 //! * [`camera`] / [`render`]: RGB-D frames.
-//! * [`server`]: the iceoryx2 process ([`run`], [`serve`]) and [`snapshot`].
+//! * [`requests`]: robot dashboard and sim-only control requests.
+//! * [`stage`]: the process's handlers on the stage runner ([`run`], [`serve`]).
+//!
+//! Message flow:
+//! * lockstep: state `t` is published at start and after every step, and re-published every
+//!   ~50 ms while no command arrives; a `ServoCommand{tick: t+1}` is applied, one servo tick is
+//!   stepped, and state `t+1` carries `applied_command_tick`/`applied_command_stamp_ns`.
+//!   Commands for any other tick are ignored (logged). During protective stop a command still
+//!   advances the tick (the arm holds; `applied_command_tick` stays at the last applied one).
+//! * realtime: a wall-clock interval steps the servo with the newest command; a tick without a
+//!   fresh command holds the last set-point and counts in `late_commands`.
+//! * `CameraTrigger` → a frame rendered straight into shared memory, echoing `trigger_id`.
+//! * `SimControlRequest` (reset, load scene, ground truth) → `SimControlResponse`;
+//!   `RobotRequest{ClearProtectiveStop}` → `RobotResponse`.
 
 pub mod camera;
 pub mod fk;
 pub mod objects;
 pub mod render;
+pub mod requests;
 pub mod scene;
-pub mod server;
 pub mod servo;
+pub mod stage;
 pub mod world;
 
-pub use server::{run, serve, snapshot, ServeStats};
+pub use camera::snapshot;
+pub use stage::{run, serve, ServeStats};

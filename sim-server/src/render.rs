@@ -338,16 +338,35 @@ impl Renderer {
     /// Renders the instances; returns RGB8 (`w·h·3`, row-major) and depth (`w·h` f32 metres
     /// along the optical axis, 0.0 = no hit). The buffers are reused from frame to frame.
     pub fn render(&mut self, instances: &[RenderInstance]) -> (&[u8], &[f32]) {
-        self.rgb.fill(0);
-        self.inv_z.fill(0.0);
-        for inst in instances {
-            self.draw_instance(inst);
-        }
-        self.resolve();
+        let (mut rgb, mut depth) = (
+            std::mem::take(&mut self.rgb),
+            std::mem::take(&mut self.depth),
+        );
+        self.render_into(instances, &mut rgb, &mut depth);
+        (self.rgb, self.depth) = (rgb, depth);
         (&self.rgb, &self.depth)
     }
 
-    fn draw_instance(&mut self, inst: &RenderInstance) {
+    /// Renders straight into caller buffers (a loaned shared-memory frame): `rgb` of `w·h·3`
+    /// bytes and `depth` of `w·h` values, every element written.
+    ///
+    /// # Panics
+    /// If a buffer has another length (a programming error: the frame layout fixes both).
+    pub fn render_into(&mut self, instances: &[RenderInstance], rgb: &mut [u8], depth: &mut [f32]) {
+        let pixels = self.width * self.height;
+        assert!(
+            rgb.len() == 3 * pixels && depth.len() == pixels,
+            "frame buffers of another size"
+        );
+        rgb.fill(0);
+        self.inv_z.fill(0.0);
+        for inst in instances {
+            self.draw_instance(inst, rgb);
+        }
+        self.resolve(rgb, depth);
+    }
+
+    fn draw_instance(&mut self, inst: &RenderInstance, rgb: &mut [u8]) {
         let mesh = inst.mesh;
         // world_to_camera · pose as a 3 × 4 matrix in f64.
         let m = &self.camera_to_world;
@@ -430,7 +449,7 @@ impl Renderer {
                 ];
             }
             for k in 1..len - 1 {
-                self.fill_triangle([screen[0], screen[k], screen[k + 1]], plane, color);
+                self.fill_triangle(rgb, [screen[0], screen[k], screen[k + 1]], plane, color);
             }
         }
     }
@@ -452,7 +471,13 @@ impl Renderer {
     }
 
     /// Fills the pixels whose centres lie inside a screen triangle (fixed point), row by row.
-    fn fill_triangle(&mut self, mut v: [[i64; 2]; 3], plane: [f32; 3], color: [u8; 3]) {
+    fn fill_triangle(
+        &mut self,
+        rgb: &mut [u8],
+        mut v: [[i64; 2]; 3],
+        plane: [f32; 3],
+        color: [u8; 3],
+    ) {
         let area =
             (v[1][0] - v[0][0]) * (v[2][1] - v[0][1]) - (v[1][1] - v[0][1]) * (v[2][0] - v[0][0]);
         if area == 0 {
@@ -503,16 +528,16 @@ impl Renderer {
                 let i = row + px;
                 if w > self.inv_z[i] {
                     self.inv_z[i] = w;
-                    self.rgb[3 * i..3 * i + 3].copy_from_slice(&color);
+                    rgb[3 * i..3 * i + 3].copy_from_slice(&color);
                 }
             }
         }
     }
 
     /// 1/z → depth, then noise on hit pixels.
-    fn resolve(&mut self) {
+    fn resolve(&mut self, rgb: &mut [u8], depth: &mut [f32]) {
         let (near, far) = (self.near as f32, self.far as f32);
-        for (d, &w) in self.depth.iter_mut().zip(&self.inv_z) {
+        for (d, &w) in depth.iter_mut().zip(&self.inv_z) {
             // Clipping keeps 1/z inside [1/far, 1/near] up to rounding; clamp that away.
             *d = if w > 0.0 {
                 (1.0 / w).clamp(near, far)
@@ -524,7 +549,7 @@ impl Renderer {
         if self.color_noise_std > 0.0 {
             // Before depth noise, so "hit" is judged on the clean depth.
             let s = self.color_noise_std;
-            for (px, &d) in self.rgb.chunks_exact_mut(3).zip(&self.depth) {
+            for (px, &d) in rgb.chunks_exact_mut(3).zip(depth.iter()) {
                 if d > 0.0 {
                     let bits = self.rng.next_u64();
                     for (k, c) in px.iter_mut().enumerate() {
@@ -537,7 +562,7 @@ impl Renderer {
         }
         if self.depth_noise_std > 0.0 {
             let s = self.depth_noise_std;
-            for quad in self.depth.chunks_mut(4) {
+            for quad in depth.chunks_mut(4) {
                 let bits = self.rng.next_u64();
                 for (k, d) in quad.iter_mut().enumerate() {
                     if *d > 0.0 {

@@ -231,6 +231,21 @@ impl Robot {
     }
 }
 
+impl Robot {
+    /// Builds the world and loads the configured start scene (a scene file or a random drop).
+    pub fn from_config(config: &ipc_types::Config) -> anyhow::Result<Robot> {
+        use anyhow::Context;
+        let mut world = SimWorld::new(config).context("cannot build the simulated cell")?;
+        if config.sim.scene.is_empty() {
+            world.reset_random(config.sim.seed, config.sim.default_object_count as usize);
+        } else {
+            let scene = crate::scene::Scene::load(std::path::Path::new(&config.sim.scene))?;
+            world.load_scene(&scene);
+        }
+        Ok(Robot::new(world))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

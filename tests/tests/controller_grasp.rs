@@ -3,6 +3,7 @@
 //! start (`sim.scene`); outcomes read from the controller's transitions log, checked against
 //! the simulator's ground truth.
 
+use ipc_types::Receive;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 

@@ -1,6 +1,7 @@
 //! Whole-system tests of the foundation: the real processes started by the real supervisor on
 //! a private prefix, one frame followed end to end, and a SIGKILLed process restarted.
 
+use ipc_types::Receive;
 use std::time::{Duration, Instant};
 
 use ipc_types::messages::{ProposalHeader, ServoCommand};

@@ -1,6 +1,7 @@
 //! The robot seam: the conformance suite passes against sim-server and against the replay
 //! driver, and the controller runs against the replay driver unchanged.
 
+use ipc_types::Receive;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 

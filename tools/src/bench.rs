@@ -2,6 +2,7 @@
 //! of each figure beside its baseline as a ratio. The micro benchmarks also exist as criterion
 //! benches in the crates; this command is the whole-system view with the same code paths.
 
+use ipc_types::Receive;
 use std::io::{Read, Write};
 use std::os::unix::net::UnixStream;
 use std::process::{Command, Stdio};
@@ -11,7 +12,7 @@ use anyhow::{bail, Context, Result};
 use ipc_types::messages::{CameraTrigger, FrameHeader, FrameLayout};
 use ipc_types::services;
 use ipc_types::time::monotonic_ns;
-use ipc_types::transport::{self, write_bytes, Bus};
+use ipc_types::transport::{self, Bus};
 use serde::Serialize;
 
 /// One row of the benchmark table.
@@ -230,7 +231,7 @@ fn send_frame(frames: &transport::SliceOutbox<FrameHeader>, fill: &[u8], id: u64
         ..Default::default()
     };
     frames.send_with::<transport::TransportError>(header, fill.len(), |h, out| {
-        write_bytes(out, fill);
+        out.put(fill)?;
         h.stamps.frame_published_ns = monotonic_ns();
         Ok(())
     })?;

@@ -3,6 +3,7 @@
 //! It commands the robot, so nothing else may drive it meanwhile (start the driver alone, e.g.
 //! `qpick run --only sim-server`).
 
+use ipc_types::Receive;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};

@@ -2,6 +2,7 @@
 //! latency of every pipeline stage and of the servo loop, from the stamps the messages carry.
 //! Histograms are fixed-size HDR histograms: recording never allocates.
 
+use ipc_types::Receive;
 use std::collections::{HashMap, VecDeque};
 use std::io::Write;
 use std::path::Path;

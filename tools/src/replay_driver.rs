@@ -3,6 +3,7 @@
 //! driver — it runs on the wall clock, answers with configurable latency and jitter, drops
 //! frames, enforces the joint limits with a protective stop — and offers no sim-only service.
 
+use ipc_types::Receive;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 

@@ -2,6 +2,7 @@
 //! to report ready, watches exits and heartbeats, restarts per policy, and stops everything in
 //! reverse order on Ctrl-C.
 
+use ipc_types::Receive;
 use std::collections::VecDeque;
 use std::fs::File;
 use std::io::{BufRead, BufReader};

@@ -10,6 +10,7 @@ pub mod qmap_image;
 pub mod recorder;
 pub mod scene;
 
+use ipc_types::Receive;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc};

@@ -1,113 +1,35 @@
-//! The controller process: wires the episode, the arm and the servo loop to iceoryx2.
+//! Everything the episode needs besides the arm, over iceoryx2: camera trigger, heightmap and
+//! proposal, transitions and their acknowledgements, sim-only scene control and the robot
+//! dashboard.
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::prelude::CallbackProgression;
-use ipc_types::config::{Config, ControllerMode};
+use ipc_types::config::Config;
 use ipc_types::messages::{
-    FixedText, HeightmapHeader, ObjectTruth, ProcessKind, ProposalHeader, RobotRequest,
-    RobotRequestKind, RobotResponse, RobotState, ServoCommand, SimControlRequest,
-    SimControlResponse, SimRequestKind, Transition, TransitionAck,
+    FixedText, HeightmapHeader, HeightmapView, ObjectTruth, ProposalHeader, RobotRequest,
+    RobotRequestKind, RobotResponse, SimControlRequest, SimControlResponse, SimRequestKind,
+    Transition, TransitionAck,
 };
 use ipc_types::services;
+use ipc_types::stage::StageRunner;
 use ipc_types::time::monotonic_ns;
-use ipc_types::transport::{
-    bytes_as_f32, Bus, HeartbeatHandle, Inbox, Outbox, SliceInbox, TransportError,
-};
+use ipc_types::transport::{bytes_as_f32, Bus, Inbox, Outbox, Receive, SliceInbox, SliceSample};
 
-use crate::episode::{Environment, Episode, GroundTruth, Heightmap, Observation, TransitionRecord};
-use crate::primitives::Arm;
-use crate::servo::{RobotLink, ServoError};
+use crate::episode::{Environment, GroundTruth, Heightmap, Observation, TransitionRecord};
+use crate::ipc_robot::{link_err, SLICE};
+use crate::servo::ServoError;
 
-/// Longest single blocking wait, so that SIGTERM/SIGINT is noticed promptly.
-const SLICE: Duration = Duration::from_millis(50);
 /// Longest wait for a scene reset or load (a 30-object drop settles in about a second).
 const SIM_SCENE_TIMEOUT: Duration = Duration::from_secs(20);
 /// Longest wait for a ground-truth answer.
 const SIM_QUERY_TIMEOUT: Duration = Duration::from_secs(5);
 
-fn link_err(e: TransportError) -> ServoError {
-    match e {
-        // A wait interrupted by SIGINT/SIGTERM is a termination request, not a link failure.
-        TransportError::Interrupted { .. } => ServoError::Terminated,
-        other => ServoError::Link(other.to_string()),
-    }
-}
-
-/// The robot-state and servo-command services.
-pub struct IpcRobot<'b> {
-    bus: &'b Bus,
-    state: Inbox<RobotState>,
-    command: Outbox<ServoCommand>,
-}
-
-impl<'b> IpcRobot<'b> {
-    pub fn open(bus: &'b Bus) -> anyhow::Result<Self> {
-        Ok(Self {
-            bus,
-            state: bus.inbox(&services::ROBOT_STATE)?,
-            command: bus.outbox(&services::SERVO_COMMAND)?,
-        })
-    }
-}
-
-impl RobotLink for IpcRobot<'_> {
-    fn next_state(
-        &mut self,
-        after: Option<u64>,
-        timeout: Duration,
-    ) -> Result<Option<RobotState>, ServoError> {
-        let deadline = Instant::now() + timeout;
-        // A newer tick, or an older one: the robot restarted (the servo loop resynchronises).
-        let wanted = |s: &RobotState| after.is_none_or(|t| s.tick != t);
-        loop {
-            let mut newest = None;
-            while let Some(s) = self.state.receive().map_err(link_err)? {
-                if wanted(&s) {
-                    newest = Some(s);
-                }
-            }
-            if newest.is_some() {
-                return Ok(newest);
-            }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Ok(None);
-            }
-            if self.bus.termination_requested() {
-                return Err(ServoError::Terminated);
-            }
-            if let Some(s) = self
-                .state
-                .receive_timeout(left.min(SLICE))
-                .map_err(link_err)?
-            {
-                if wanted(&s) {
-                    // Newer ones may be queued behind it (real time): take the newest.
-                    let mut newest = s;
-                    while let Some(n) = self.state.receive().map_err(link_err)? {
-                        newest = n;
-                    }
-                    return Ok(Some(newest));
-                }
-            }
-        }
-    }
-
-    fn poll_latest(&mut self) -> Result<Option<RobotState>, ServoError> {
-        self.state.receive_latest().map_err(link_err)
-    }
-
-    fn send(&mut self, command: &ServoCommand) -> Result<(), ServoError> {
-        self.command.send(*command).map_err(link_err)
-    }
-}
-
 /// Camera, perception, inference, learner and sim-control services.
 pub struct IpcEnv<'b> {
     bus: &'b Bus,
     config: Config,
-    heartbeat: &'b HeartbeatHandle,
+    /// The controller's stage: heartbeat counting and the fault tests' injected delay.
+    stage: &'b StageRunner<'b>,
     trigger: Outbox<ipc_types::CameraTrigger>,
     heightmaps: SliceInbox<HeightmapHeader>,
     proposals: SliceInbox<ProposalHeader>,
@@ -124,15 +46,12 @@ pub struct IpcEnv<'b> {
 }
 
 impl<'b> IpcEnv<'b> {
-    pub fn open(
-        bus: &'b Bus,
-        config: &Config,
-        heartbeat: &'b HeartbeatHandle,
-    ) -> anyhow::Result<Self> {
+    pub fn open(stage: &'b StageRunner<'b>, config: &Config) -> anyhow::Result<Self> {
+        let bus = stage.bus();
         Ok(Self {
             bus,
             config: config.clone(),
-            heartbeat,
+            stage,
             trigger: bus.outbox(&services::CAMERA_TRIGGER)?,
             heightmaps: bus.slice_inbox(&services::HEIGHTMAP)?,
             proposals: bus.slice_inbox(&services::PROPOSAL)?,
@@ -261,19 +180,16 @@ impl<'b> IpcEnv<'b> {
         ))
     }
 
-    fn copy_heightmap(
-        sample: &ipc_types::transport::SliceSample<HeightmapHeader>,
-    ) -> Result<Heightmap, String> {
-        let h = *sample.user_header();
-        let bytes = sample.payload();
-        let layout = h.validate(bytes.len()).map_err(|e| e.to_string())?;
-        let depth = bytes_as_f32(&bytes[layout.depth_offset..]).map_err(|e| e.to_string())?;
+    /// The episode keeps the heights past the sample's life (the grasp is planned on them).
+    fn copy_heightmap(sample: &SliceSample<HeightmapHeader>) -> Result<Heightmap, String> {
+        let view = HeightmapView::parse(sample.user_header(), sample.payload())
+            .map_err(|e| e.to_string())?;
         Ok(Heightmap {
-            rows: layout.rows,
-            cols: layout.cols,
-            cell_m: h.cell_m,
-            workspace: h.workspace,
-            depth: depth.to_vec(),
+            rows: view.layout.rows,
+            cols: view.layout.cols,
+            cell_m: view.header.cell_m,
+            workspace: view.header.workspace,
+            depth: view.height_m.to_vec(),
         })
     }
 }
@@ -318,11 +234,8 @@ impl Environment for IpcEnv<'_> {
                     proposal = Some((h, q));
                 }
                 if let (Some(hm), Some((p, q))) = (&heightmap, &proposal) {
-                    let delay = self.config.injected_delay("controller");
-                    if !delay.is_zero() {
-                        std::thread::sleep(delay);
-                    }
-                    self.heartbeat.count_handled();
+                    self.stage.apply_injected_delay();
+                    self.stage.count_handled();
                     return Ok(Observation {
                         trigger_id: id,
                         frame_id: p.source_frame_id,
@@ -442,134 +355,6 @@ impl Environment for IpcEnv<'_> {
             }
         }
         Ok(false)
-    }
-}
-
-/// Blocks until SIGTERM/SIGINT (idle mode, or done with `idle_when_done`).
-fn wait_for_termination(bus: &Bus) -> anyhow::Result<()> {
-    tracing::info!("controller idle: waiting for termination");
-    let ws = bus.waitset()?;
-    let _tick = ws
-        .attach_interval(Duration::from_secs(1))
-        .map_err(|e| anyhow::anyhow!("waitset interval: {e:?}"))?;
-    let r = ws
-        .wait_and_process(|_| {
-            // Alive while idle (the heartbeat watches the main loop).
-            bus.termination_requested();
-            CallbackProgression::Continue
-        })
-        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-    tracing::info!(?r, "controller stopping");
-    Ok(())
-}
-
-/// The controller process: opens its ports, reports ready and runs the episode loop (or, in
-/// idle mode, waits) until the configured iterations are done or SIGTERM/SIGINT arrives.
-pub fn run(config: &Config) -> anyhow::Result<()> {
-    let bus = Bus::open(&config.deployment.prefix, "controller")?;
-    bus.cleanup_dead_nodes();
-    let robot = IpcRobot::open(&bus)?;
-    let heartbeat = bus.start_heartbeat(
-        ProcessKind::Controller,
-        Duration::from_millis(config.supervisor.heartbeat_period_ms),
-    )?;
-    let mut env = IpcEnv::open(&bus, config, &heartbeat)?;
-    heartbeat.set_ready();
-    // Every wait slice of the controller asks the bus whether to stop: that is its progress.
-    heartbeat.watch_main_loop(
-        config.main_loop_stall_limit(),
-        config.injected_hang(ProcessKind::Controller.name()),
-    );
-    let idle = !config.controller.autorun || config.controller.mode == ControllerMode::Idle;
-    if idle {
-        return wait_for_termination(&bus);
-    }
-    let (mut episode, tail) = Episode::new(config)?;
-    env.unacked = tail.into_iter().map(|r| (r, None)).collect();
-    tracing::info!(
-        iteration = episode.iteration,
-        resend = env.unacked.len(),
-        mode = ?config.controller.mode,
-        "controller running"
-    );
-    let mut arm = Arm::new(robot, config);
-    // The robot may still be starting: wait for its first state as long as a process may
-    // take to become ready, then hold the servo loop to a short timeout.
-    arm.servo
-        .set_state_timeout(Duration::from_secs_f64(config.supervisor.ready_timeout_s));
-    let first = arm.servo.sync();
-    arm.servo.set_state_timeout(Duration::from_secs(3));
-    let scenes =
-        config.controller.mode == ControllerMode::Eval && !config.controller.eval_scenes.is_empty();
-    let limit = config.controller.iterations;
-    let result = first.and_then(|_| loop {
-        let r = if scenes {
-            crate::eval::run_eval(&mut episode, &mut arm, &mut env).map(|r| {
-                tracing::info!(runs = r.len(), "evaluation finished");
-                episode.stats.clone()
-            })
-        } else {
-            // With a transitions log, `iterations` is the log's total: a restarted controller
-            // (its iteration read from the log) stops where the first one would have.
-            let done = if episode.log_path.is_some() {
-                episode.iteration
-            } else {
-                episode.stats.transitions
-            };
-            let left = limit.saturating_sub(done);
-            if limit > 0 && left == 0 {
-                break Ok(episode.stats.clone());
-            }
-            episode.run_until(&mut arm, &mut env, left)
-        };
-        match r {
-            // The robot went away mid-motion (e.g. sim-server restarting): wait for its first
-            // fresh state as long as a process may take to start, then carry on from there.
-            Err(ServoError::RobotSilent(d)) => {
-                tracing::warn!("robot silent for {d:?}: waiting for it to come back");
-                arm.servo.forget_commanded();
-                arm.servo
-                    .set_state_timeout(Duration::from_secs_f64(config.supervisor.ready_timeout_s));
-                let back = arm.servo.resync();
-                arm.servo.set_state_timeout(Duration::from_secs(3));
-                if let Err(e) = back {
-                    break Err(e);
-                }
-            }
-            other => break other,
-        }
-    });
-    let s = arm.servo.stats();
-    tracing::info!(
-        commands = s.commands,
-        overruns = s.overruns,
-        max_cycle_us = s.max_cycle_ns / 1000,
-        late_commands = s.late_commands,
-        protective_stops = s.protective_stops,
-        "servo statistics"
-    );
-    match result {
-        Ok(stats) => {
-            tracing::info!(?stats, "episode finished");
-            // Give the learner a moment to acknowledge the last transitions.
-            let deadline =
-                Instant::now() + Duration::from_secs_f64(config.controller.ack_timeout_s);
-            while !env.unacked.is_empty() && Instant::now() < deadline {
-                if env.service_acks().is_err() || bus.termination_requested() {
-                    break;
-                }
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            if config.controller.idle_when_done && !bus.termination_requested() {
-                return wait_for_termination(&bus);
-            }
-            Ok(())
-        }
-        Err(ServoError::Terminated) => {
-            tracing::info!("termination requested");
-            Ok(())
-        }
-        Err(e) => Err(anyhow::anyhow!("controller: {e}")),
     }
 }
 
