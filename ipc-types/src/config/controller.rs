@@ -1,0 +1,220 @@
+//! `[controller]`: the episode loop, its policy and exploration, and the motions it plans.
+
+use serde::{Deserialize, Serialize};
+
+use super::Validator;
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControllerConfig {
+    /// Fraction of the robot's limits the planner uses.
+    pub planning_fraction: f64,
+    pub epsilon_start: f64,
+    pub epsilon_end: f64,
+    /// Iterations over which ε decays linearly from start to end.
+    pub epsilon_decay_iterations: u64,
+    /// Height of the pre-grasp pose above the surface (m).
+    pub approach_height_m: f64,
+    /// How far below the surface point the fingertips descend (m).
+    pub grasp_depth_below_surface_m: f64,
+    /// Height of the lift after closing (m).
+    pub lift_height_m: f64,
+    /// Width below which closed fingers are judged empty (m).
+    pub empty_width_m: f64,
+    /// Reset after this many consecutive failures.
+    pub max_consecutive_failures: u32,
+    /// The workspace counts as empty when fewer cells than this stand above 2 cm.
+    pub empty_workspace_cells: u32,
+    /// Seconds to wait for a frame or proposal before re-triggering.
+    pub frame_timeout_s: f64,
+    /// Run the episode loop at start (false: only serve and wait, e.g. for `qpick run`).
+    pub autorun: bool,
+    /// Seed of the exploration RNG.
+    pub seed: u64,
+    /// What the episode loop does: learn, evaluate (greedy, no resets: stops when the
+    /// workspace is clear or after `max_consecutive_failures`), or nothing.
+    pub mode: ControllerMode,
+    /// Stop after this many transitions (0: run until terminated). With a `transitions_log`
+    /// this is the log's total (a restarted controller stops at the same iteration).
+    pub iterations: u64,
+    /// Iteration number of the first transition (resume); a transitions log that already
+    /// holds later iterations wins.
+    pub start_iteration: u64,
+    /// Append-only JSON-lines log of every transition, flushed before publishing (empty: none).
+    pub transitions_log: String,
+    /// Straight-line tool motion limits (planned; the joint limits are checked on top).
+    pub cartesian_speed_m_s: f64,
+    pub cartesian_acceleration_m_s2: f64,
+    pub cartesian_jerk_m_s3: f64,
+    /// Tool yaw rate limit during straight-line moves (rad/s).
+    pub cartesian_yaw_speed_rad_s: f64,
+    /// World z of the table surface (m); heightmap depth is measured from it.
+    pub table_height_m: f64,
+    /// Lowest the finger tips go above the table (m).
+    pub table_clearance_m: f64,
+    /// Objects the sim drops on a reset.
+    pub reset_object_count: u32,
+    /// Resend unacknowledged transitions after this long (s).
+    pub ack_timeout_s: f64,
+    /// Scene change between s and s′: more than `change_cells` cells changed by more than
+    /// `change_height_m`.
+    pub change_cells: u32,
+    pub change_height_m: f64,
+    /// Longest wait for the fingers to stop while closing or opening (s).
+    pub gripper_timeout_s: f64,
+    /// Who picks the grasp: the inference proposal (ε-greedy in training), a uniformly random
+    /// cell and rotation, a fixed heuristic, or `scripted_actions` in order.
+    pub policy: ControllerPolicy,
+    /// Grasp targets `[x, y, yaw]` (m, m, rad; world frame) for `policy = "scripted"`, executed
+    /// in order (surface height from the heightmap); the episode ends after the last one.
+    pub scripted_actions: Vec<[f64; 3]>,
+    /// Scene files evaluated in `mode = "eval"` (empty: one greedy episode on the current scene).
+    pub eval_scenes: Vec<String>,
+    /// Runs per scene file.
+    pub eval_runs: u32,
+    /// JSON-lines file the evaluation appends one result per run to (empty: none).
+    pub eval_results: String,
+    /// An evaluation run ends after more than this many consecutive failures.
+    pub eval_max_consecutive_failures: u32,
+    /// Upper bound on actions per evaluation run (0: none), so a run always ends.
+    pub eval_max_actions: u32,
+    /// Robot without the sim-only reset service: seconds to wait for the operator to refill
+    /// the workspace after asking, before carrying on.
+    pub operator_wait_s: f64,
+    /// After the episode or evaluation ends, keep serving (idle) until SIGTERM instead of
+    /// exiting, so that a deployment without a primary process (`qpick run`) stays up.
+    pub idle_when_done: bool,
+}
+
+/// Who chooses the grasp ([`ControllerConfig::policy`]).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerPolicy {
+    /// The inference proposal (ε-greedy while training).
+    Model,
+    /// A uniformly random cell and rotation (baseline).
+    Random,
+    /// The highest point of the largest blob, closing across its minor axis (baseline).
+    Heuristic,
+    /// `scripted_actions`, in order (tests, demos).
+    Scripted,
+    /// Sim-only ceiling, NOT deployable: plans from the simulator's ground-truth object poses.
+    Oracle,
+}
+
+impl ControllerPolicy {
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerPolicy::Model => "model",
+            ControllerPolicy::Random => "random",
+            ControllerPolicy::Heuristic => "heuristic",
+            ControllerPolicy::Scripted => "scripted",
+            ControllerPolicy::Oracle => "oracle",
+        }
+    }
+}
+
+impl std::str::FromStr for ControllerPolicy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        [
+            ControllerPolicy::Model,
+            ControllerPolicy::Random,
+            ControllerPolicy::Heuristic,
+            ControllerPolicy::Scripted,
+            ControllerPolicy::Oracle,
+        ]
+        .into_iter()
+        .find(|p| p.name() == s)
+        .ok_or_else(|| {
+            format!("unknown policy {s:?}: expected model, random, heuristic, scripted or oracle")
+        })
+    }
+}
+
+/// What the controller's episode loop does ([`ControllerConfig::mode`]).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerMode {
+    Train,
+    Eval,
+    Idle,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self {
+            planning_fraction: 0.8,
+            epsilon_start: 0.5,
+            epsilon_end: 0.1,
+            epsilon_decay_iterations: 2000,
+            approach_height_m: 0.15,
+            grasp_depth_below_surface_m: 0.03,
+            lift_height_m: 0.2,
+            empty_width_m: 0.005,
+            max_consecutive_failures: 10,
+            empty_workspace_cells: 300,
+            frame_timeout_s: 5.0,
+            autorun: true,
+            seed: 11,
+            mode: ControllerMode::Train,
+            iterations: 0,
+            start_iteration: 0,
+            transitions_log: String::new(),
+            cartesian_speed_m_s: 0.5,
+            cartesian_acceleration_m_s2: 2.5,
+            cartesian_jerk_m_s3: 25.0,
+            cartesian_yaw_speed_rad_s: 2.0,
+            table_height_m: 0.0,
+            table_clearance_m: 0.008,
+            reset_object_count: 10,
+            ack_timeout_s: 2.0,
+            change_cells: 300,
+            change_height_m: 0.01,
+            gripper_timeout_s: 1.5,
+            policy: ControllerPolicy::Model,
+            scripted_actions: Vec::new(),
+            eval_scenes: Vec::new(),
+            eval_runs: 5,
+            eval_results: String::new(),
+            eval_max_consecutive_failures: 5,
+            eval_max_actions: 200,
+            operator_wait_s: 30.0,
+            idle_when_done: false,
+        }
+    }
+}
+
+impl ControllerConfig {
+    pub(super) fn validate(&self, v: &mut Validator) {
+        v.require(
+            self.planning_fraction > 0.0 && self.planning_fraction <= 1.0,
+            "controller.planning_fraction",
+            self.planning_fraction,
+            "a fraction in (0, 1]",
+        );
+        v.fraction("controller.epsilon_start", self.epsilon_start);
+        v.fraction("controller.epsilon_end", self.epsilon_end);
+        v.positive("controller.approach_height_m", self.approach_height_m);
+        v.positive("controller.lift_height_m", self.lift_height_m);
+        v.positive("controller.frame_timeout_s", self.frame_timeout_s);
+        v.at_least_one("controller.eval_runs", self.eval_runs);
+        v.require(
+            self.operator_wait_s >= 0.0 && self.operator_wait_s.is_finite(),
+            "controller.operator_wait_s",
+            self.operator_wait_s,
+            "a finite number ≥ 0",
+        );
+        if let Some(a) = self
+            .scripted_actions
+            .iter()
+            .find(|a| a.iter().any(|x| !x.is_finite()))
+        {
+            v.problem(
+                "controller.scripted_actions",
+                format!("{a:?}"),
+                "finite [x, y, yaw] triples",
+            );
+        }
+    }
+}
