@@ -404,12 +404,16 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    fn random_q(rng: &mut impl Rng) -> Joints {
-        let mut q = [0.0; 6];
-        for v in &mut q {
-            *v = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-        }
-        q
+    /// `n` configurations, each joint uniform in [−π, π), the same ones for the same seed.
+    fn random_configs(seed: u64, n: usize) -> impl Iterator<Item = Joints> {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        (0..n).map(move |_| {
+            let mut q = [0.0; 6];
+            for v in &mut q {
+                *v = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+            }
+            q
+        })
     }
 
     fn pose_err(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
@@ -423,10 +427,8 @@ mod tests {
     fn round_trip_over_random_configurations() {
         for dh in [DhParams::UR5, DhParams::UR5E] {
             let kin = Kinematics::new(dh, 0.16);
-            let mut rng = rand::rngs::StdRng::seed_from_u64(3);
             let mut checked = 0;
-            for _ in 0..5000 {
-                let q = random_q(&mut rng);
+            for q in random_configs(3, 5000) {
                 if q[4].sin().abs() < 1e-3 {
                     continue;
                 }
@@ -451,9 +453,7 @@ mod tests {
     #[test]
     fn frame_origins_end_at_the_flange_and_agree_with_the_lowest_link() {
         let kin = Kinematics::new(DhParams::UR5, 0.16);
-        let mut rng = rand::rngs::StdRng::seed_from_u64(9);
-        for _ in 0..200 {
-            let q = random_q(&mut rng);
+        for q in random_configs(9, 200) {
             let o = kin.frame_origins_m(&q);
             assert_eq!(o[0], [0.0; 3]);
             let flange = kin.fk_flange(&q).translation.vector;
@@ -468,9 +468,7 @@ mod tests {
     #[test]
     fn nearest_solution_is_the_current_one_when_it_matches() {
         let kin = Kinematics::new(DhParams::UR5, 0.16);
-        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
-        for _ in 0..500 {
-            let q = random_q(&mut rng);
+        for q in random_configs(5, 500) {
             if q[4].sin().abs() < 0.1 || kin.lowest_link_origin_z(&q) < MIN_LINK_ORIGIN_HEIGHT_M {
                 continue;
             }

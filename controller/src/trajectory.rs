@@ -215,10 +215,7 @@ impl Planner {
         inp.target_velocity.iter_mut().for_each(|v| *v = 0.0);
         inp.target_acceleration.iter_mut().for_each(|v| *v = 0.0);
         let r = self.ruckig.calculate(inp, &mut self.traj);
-        match r {
-            ruckig::Result::Working | ruckig::Result::Finished => Ok(self.traj.get_duration()),
-            other => Err(PlanError::Ruckig(format!("{other:?}"))),
-        }
+        planned_duration(r, &self.traj)
     }
 
     /// A jerk-limited joint-space move from `start` to rest at `target`.
@@ -291,10 +288,8 @@ impl Planner {
         inp.max_velocity[0] = v;
         inp.max_acceleration[0] = a;
         inp.max_jerk[0] = j;
-        match self.ruckig1.calculate(inp, &mut self.traj1) {
-            ruckig::Result::Working | ruckig::Result::Finished => Ok(self.traj1.get_duration()),
-            other => Err(PlanError::Ruckig(format!("{other:?}"))),
-        }
+        let r = self.ruckig1.calculate(inp, &mut self.traj1);
+        planned_duration(r, &self.traj1)
     }
 
     /// A straight-line tool move from `start` (at rest) to `target`, through IK every tick.
@@ -382,6 +377,14 @@ impl Planner {
             scale *= 0.7;
         }
         Err(last_err.unwrap_or(PlanError::NotAtRest))
+    }
+}
+
+/// The duration of the profile that ruckig computed into `traj`, or why it refused.
+fn planned_duration(result: ruckig::Result, traj: &Trajectory) -> Result<f64, PlanError> {
+    match result {
+        ruckig::Result::Working | ruckig::Result::Finished => Ok(traj.get_duration()),
+        other => Err(PlanError::Ruckig(format!("{other:?}"))),
     }
 }
 

@@ -188,13 +188,12 @@ impl QNetwork for LightQNet {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ops::cpu_vars;
     use candle_core::{DType, Device};
-    use candle_nn::VarMap;
 
     #[test]
     fn output_has_input_resolution_even_when_not_a_multiple_of_the_stride() {
-        let vm = VarMap::new();
-        let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
+        let (_vm, vb) = cpu_vars();
         let net = LightQNet::new(vb, LightSize::default()).unwrap();
         for (h, w) in [(224, 224), (50, 37)] {
             let x = Tensor::zeros((3, 4, h, w), DType::F32, &Device::Cpu).unwrap();

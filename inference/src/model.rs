@@ -33,6 +33,16 @@ pub struct HeightmapData {
 }
 
 impl HeightmapData {
+    /// A heightmap of one grey level and one height (m) everywhere.
+    pub fn uniform(rows: usize, cols: usize, grey: u8, depth_m: f32) -> Self {
+        Self {
+            rows,
+            cols,
+            color: vec![grey; rows * cols * 3],
+            depth: vec![depth_m; rows * cols],
+        }
+    }
+
     pub fn view(&self) -> HeightmapRef<'_> {
         HeightmapRef {
             rows: self.rows,

@@ -76,6 +76,15 @@ pub(crate) fn assert_gradients_reach(q: &Tensor, vm: &candle_nn::VarMap, names: 
     }
 }
 
+/// Fresh variables on the CPU in f32, and a builder that creates a network's weights in them
+/// (tests).
+#[cfg(test)]
+pub(crate) fn cpu_vars() -> (candle_nn::VarMap, candle_nn::VarBuilder<'static>) {
+    let vm = candle_nn::VarMap::new();
+    let vb = candle_nn::VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
+    (vm, vb)
+}
+
 /// Largest absolute difference of two tensors (tests).
 #[cfg(test)]
 pub(crate) fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {

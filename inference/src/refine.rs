@@ -81,14 +81,12 @@ impl QNetwork for RefineQNet {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ops::max_abs_diff;
-    use candle_core::{DType, Device};
-    use candle_nn::VarMap;
+    use crate::ops::{cpu_vars, max_abs_diff};
+    use candle_core::Device;
 
     #[test]
     fn starts_as_the_light_network_and_the_correction_learns() {
-        let vm = VarMap::new();
-        let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
+        let (vm, vb) = cpu_vars();
         let net = RefineQNet::new(vb, LightSize::default(), None).unwrap();
         let x = Tensor::randn(0f32, 1.0, (2, 4, 50, 37), &Device::Cpu).unwrap();
         let q = net.forward(&x, false).unwrap();
@@ -96,12 +94,7 @@ mod tests {
         let light = net.light.forward(&x, false).unwrap();
         assert!(max_abs_diff(&q, &light) < 1e-6, "zero correction at start");
         let q = net.forward(&x, true).unwrap();
-        let bounded = RefineQNet::new(
-            VarBuilder::from_varmap(&VarMap::new(), DType::F32, &Device::Cpu),
-            LightSize::default(),
-            Some(0.1),
-        )
-        .unwrap();
+        let bounded = RefineQNet::new(cpu_vars().1, LightSize::default(), Some(0.1)).unwrap();
         let qb = bounded.forward(&x, false).unwrap();
         let lb = bounded.light.forward(&x, false).unwrap();
         assert!(

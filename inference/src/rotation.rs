@@ -298,6 +298,20 @@ mod tests {
         );
     }
 
+    /// The index of the largest of `(index, value)` pairs.
+    fn brightest<'a>(values: impl Iterator<Item = (usize, &'a f32)>) -> usize {
+        values.max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0
+    }
+
+    /// Asserts that flat index `best` of a map `cols` wide is at most one cell from `(r, c)`.
+    fn assert_within_one_cell(best: usize, cols: usize, (r, c): (usize, usize)) {
+        let (br, bc) = (best / cols, best % cols);
+        assert!(
+            br.abs_diff(r) <= 1 && bc.abs_diff(c) <= 1,
+            "({r},{c}) came back at ({br},{bc})"
+        );
+    }
+
     #[test]
     fn single_bright_pixel_rotated_and_rotated_back_lands_within_one_cell() {
         let (rows, cols) = (224, 224);
@@ -309,25 +323,10 @@ mod tests {
             rot.rotate_input(1, &img, 1, &[0.0], &mut rotated);
             let mut back = vec![0f32; rows * cols];
             rot.unrotate_map(1, &rotated, &mut back);
-            let best = back
-                .iter()
-                .enumerate()
-                .filter(|(_, v)| v.is_finite())
-                .max_by(|a, b| a.1.total_cmp(b.1))
-                .unwrap()
-                .0;
-            let (br, bc) = (best / cols, best % cols);
-            assert!(
-                br.abs_diff(r) <= 1 && bc.abs_diff(c) <= 1,
-                "({r},{c}) came back at ({br},{bc})"
-            );
+            let best = brightest(back.iter().enumerate().filter(|(_, v)| v.is_finite()));
+            assert_within_one_cell(best, cols, (r, c));
             // And the bright spot really moved in the rotated view (not an identity map).
-            let moved = rotated
-                .iter()
-                .enumerate()
-                .max_by(|a, b| a.1.total_cmp(b.1))
-                .unwrap()
-                .0;
+            let moved = brightest(rotated.iter().enumerate());
             if (r, c) != (112, 112) {
                 assert_ne!(moved, r * cols + c);
             }
@@ -355,17 +354,7 @@ mod tests {
             assert!(s > 0.5, "pixel ({r},{c}) near a corner is in the view: {s}");
             let mut back = vec![0f32; rows * cols];
             rot.unrotate_map(5, &rotated, &mut back);
-            let best = back
-                .iter()
-                .enumerate()
-                .max_by(|a, b| a.1.total_cmp(b.1))
-                .unwrap()
-                .0;
-            let (br, bc) = (best / cols, best % cols);
-            assert!(
-                br.abs_diff(r) <= 1 && bc.abs_diff(c) <= 1,
-                "({r},{c}) → ({br},{bc})"
-            );
+            assert_within_one_cell(brightest(back.iter().enumerate()), cols, (r, c));
         }
         // Rotation 0 of a padded view is the heightmap shifted into the view's centre.
         let mut img = vec![0f32; rows * cols];

@@ -159,14 +159,12 @@ impl QNetwork for UnetQNet {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ops::max_abs_diff;
+    use crate::ops::{cpu_vars, max_abs_diff};
     use candle_core::{DType, Device};
-    use candle_nn::VarMap;
 
     #[test]
     fn pointwise_equals_candles_convolution() {
-        let vm = VarMap::new();
-        let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
+        let (_vm, vb) = cpu_vars();
         let c = conv(5, 7, 1, 1, 0, vb).unwrap();
         let bias = Tensor::randn(0f32, 1.0, 7, &Device::Cpu).unwrap();
         let c = Conv2d::new(c.weight().clone(), Some(bias), *c.config());
@@ -179,8 +177,7 @@ mod tests {
     fn depth_to_space_inverts_a_2x2_stride_2_identity_convolution() {
         // A 2×2 stride-2 convolution with an identity kernel is space-to-depth; depth-to-space
         // must undo it.
-        let vm = VarMap::new();
-        let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
+        let (_vm, vb) = cpu_vars();
         let c = conv(3, 12, 2, 2, 0, vb).unwrap();
         let eye = Tensor::eye(12, DType::F32, &Device::Cpu)
             .unwrap()
@@ -196,8 +193,7 @@ mod tests {
 
     #[test]
     fn output_has_input_resolution_and_gradients_reach_every_level() {
-        let vm = VarMap::new();
-        let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
+        let (vm, vb) = cpu_vars();
         let net = UnetQNet::new(vb, UnetSize::default()).unwrap();
         for (h, w) in [(64, 64), (50, 37)] {
             let x = Tensor::randn(0f32, 1.0, (2, 4, h, w), &Device::Cpu).unwrap();

@@ -224,13 +224,8 @@ fn transition(iteration: u64, frame: u64, reward: f32) -> Transition {
 }
 
 fn heightmap(k: u64) -> HeightmapData {
-    let (rows, cols) = (40, 40);
-    let mut hm = HeightmapData {
-        rows,
-        cols,
-        color: vec![60; rows * cols * 3],
-        depth: vec![0.0; rows * cols],
-    };
+    let mut hm = HeightmapData::uniform(40, 40, 60, 0.0);
+    let cols = hm.cols;
     for r in 15..25 {
         for c in (10 + k as usize % 5)..(22 + k as usize % 5) {
             hm.depth[r * cols + c] = 0.03;

@@ -5,12 +5,7 @@ use inference::{HeightmapData, QModel};
 use ipc_types::config::ModelConfig;
 
 fn scene(rows: usize, cols: usize) -> HeightmapData {
-    let mut hm = HeightmapData {
-        rows,
-        cols,
-        color: vec![80; rows * cols * 3],
-        depth: vec![0.0; rows * cols],
-    };
+    let mut hm = HeightmapData::uniform(rows, cols, 80, 0.0);
     // One block: 12 × 20 cells, 4 cm tall, red.
     for r in rows / 2 - 6..rows / 2 + 6 {
         for c in cols / 3 - 10..cols / 3 + 10 {

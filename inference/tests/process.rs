@@ -10,7 +10,7 @@ use ipc_types::messages::{
     HeightmapHeader, HeightmapLayout, ProposalHeader, Transition, TransitionAck, WorkspaceBounds,
 };
 use ipc_types::services;
-use ipc_types::transport::{bytes_as_f32, f32_as_bytes, Bus};
+use ipc_types::transport::{bytes_as_f32, f32_as_bytes, Bus, Inbox, SliceInbox};
 
 fn heightmap_message(config: &Config, frame_id: u64) -> (HeightmapHeader, Vec<u8>) {
     let ws = config.workspace.bounds;
@@ -89,12 +89,8 @@ fn server_answers_heightmaps_and_acknowledges_transitions_over_the_bus() {
             inference::serve(&bus, &config, &stop)
         });
         let bus = Bus::open(&prefix, "test-controller").unwrap();
-        let proposals = bus
-            .slice_inbox::<ProposalHeader>(&services::PROPOSAL)
-            .unwrap();
-        let acks = bus
-            .inbox::<TransitionAck>(&services::TRANSITION_ACK)
-            .unwrap();
+        let proposals: SliceInbox<ProposalHeader> = bus.slice_inbox(&services::PROPOSAL).unwrap();
+        let acks: Inbox<TransitionAck> = bus.inbox(&services::TRANSITION_ACK).unwrap();
         let (header, payload) = heightmap_message(&config, 1);
         let maps = bus
             .slice_outbox::<HeightmapHeader>(&services::HEIGHTMAP, payload.len())

@@ -1,8 +1,8 @@
 mod support;
 
 use ipc_types::conventions::pixel_to_world;
-use ipc_types::messages::{FrameLayout, WorkspaceBounds};
-use perception::{project, project_naive};
+use ipc_types::messages::{FrameHeader, FrameLayout, WorkspaceBounds};
+use perception::{project, project_naive, Heightmap};
 use support::render::{render, tilted_scene, BOX_RGB};
 
 const WS: WorkspaceBounds = WorkspaceBounds::DEFAULT;
@@ -11,6 +11,20 @@ const CELL: f64 = 0.002;
 fn set_depth(payload: &mut [u8], layout: &FrameLayout, i: usize, d: f32) {
     let at = layout.depth_offset + i * 4;
     payload[at..at + 4].copy_from_slice(&d.to_ne_bytes());
+}
+
+/// The fast projection of one frame, and how many of its cells differ from the reference
+/// projection's by more than 0.1 mm.
+fn fast_and_naive(h: &FrameHeader, payload: &[u8]) -> (Heightmap, usize) {
+    let fast = project(h, payload, &WS, CELL).unwrap();
+    let naive = project_naive(h, payload, &WS, CELL).unwrap();
+    let differ = fast
+        .depth
+        .iter()
+        .zip(&naive.depth)
+        .filter(|(a, b)| (**a - **b).abs() > 1e-4)
+        .count();
+    (fast, differ)
 }
 
 #[test]
@@ -63,14 +77,7 @@ fn occluded_table_behind_the_box_is_empty_and_visible_table_is_zero() {
 #[test]
 fn fast_and_naive_projection_agree() {
     let (h, payload, _) = tilted_scene();
-    let fast = project(&h, &payload, &WS, CELL).unwrap();
-    let naive = project_naive(&h, &payload, &WS, CELL).unwrap();
-    let differ = fast
-        .depth
-        .iter()
-        .zip(&naive.depth)
-        .filter(|(a, b)| (**a - **b).abs() > 1e-4)
-        .count();
+    let (_, differ) = fast_and_naive(&h, &payload);
     // Only points within float rounding of a cell border may bin differently.
     assert!(differ < 50, "{differ} cells differ");
 }
@@ -159,14 +166,7 @@ fn any_intrinsics_and_pose_fast_matches_naive_and_finds_the_box() {
     h.cx = 150.3;
     h.cy = 141.7;
     let payload = render(&h, &[b]);
-    let fast = project(&h, &payload, &WS, CELL).unwrap();
-    let naive = project_naive(&h, &payload, &WS, CELL).unwrap();
-    let differ = fast
-        .depth
-        .iter()
-        .zip(&naive.depth)
-        .filter(|(a, b)| (**a - **b).abs() > 1e-4)
-        .count();
+    let (fast, differ) = fast_and_naive(&h, &payload);
     assert!(differ < 30, "{differ} cells differ");
     let (row, col) = ipc_types::conventions::world_to_pixel(&WS, CELL, 0.45, -0.08).unwrap();
     assert!((fast.depth_at(row, col) as f64 - 0.03).abs() <= 0.002);

@@ -3,15 +3,17 @@
 //!
 //! `cargo bench -p sim-server --bench physics`
 
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-use std::time::{Duration, Instant};
+#[path = "../tests/support/mod.rs"]
+mod support;
+
+use std::time::Instant;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use ipc_types::services;
-use ipc_types::transport::Bus;
+use ipc_types::transport::{Bus, Inbox, Outbox};
 use ipc_types::{Config, RobotState, ServoCommand};
 use sim_server::world::SimWorld;
+use support::{next, state_of_tick, ServerThread};
 
 fn physics_step(c: &mut Criterion) {
     let config = Config::default();
@@ -47,23 +49,11 @@ fn lockstep(c: &mut Criterion) {
         config.deployment.prefix = prefix.clone();
         config.clock.servo_rate_hz = rate;
         config.sim.default_object_count = 30;
-        let stop = Arc::new(AtomicBool::new(false));
-        let server = {
-            let (config, stop) = (config.clone(), Arc::clone(&stop));
-            std::thread::spawn(move || {
-                let bus = Bus::open(&config.deployment.prefix, "sim-bench").unwrap();
-                sim_server::serve(&bus, &config, &stop).unwrap()
-            })
-        };
+        let server = ServerThread::start(&config, "sim-bench");
         let bus = Bus::open(&prefix, "bench-client").unwrap();
-        let states = bus.inbox::<RobotState>(&services::ROBOT_STATE).unwrap();
-        let commands = bus
-            .outbox::<ServoCommand>(&services::SERVO_COMMAND)
-            .unwrap();
-        let mut s = states
-            .receive_timeout(Duration::from_secs(30))
-            .unwrap()
-            .expect("state");
+        let states: Inbox<RobotState> = bus.inbox(&services::ROBOT_STATE).unwrap();
+        let commands: Outbox<ServoCommand> = bus.outbox(&services::SERVO_COMMAND).unwrap();
+        let mut s = next(&states, 30);
         let mut tick = |n: u64| {
             let t = Instant::now();
             for _ in 0..n {
@@ -76,16 +66,7 @@ fn lockstep(c: &mut Criterion) {
                         ..Default::default()
                     })
                     .unwrap();
-                loop {
-                    let next = states
-                        .receive_timeout(Duration::from_secs(5))
-                        .unwrap()
-                        .expect("state");
-                    if next.tick == s.tick + 1 {
-                        s = next;
-                        break;
-                    }
-                }
+                s = state_of_tick(&states, s.tick + 1);
             }
             t.elapsed()
         };
@@ -101,8 +82,7 @@ fn lockstep(c: &mut Criterion) {
             per_tick * 1e6,
             (1.0 / rate) / per_tick
         );
-        stop.store(true, Ordering::Relaxed);
-        server.join().unwrap();
+        server.stop();
     }
     g.finish();
 }

@@ -245,6 +245,16 @@ impl SimWorld {
         let mut statics = Vec::new();
         let ground = phys.insert_body(RigidBodyBuilder::fixed());
         let static_groups = groups(G_STATIC, G_ARM | G_PALM | G_FINGER | G_OBJECT);
+        // The table and the bin's walls: fixed, with the objects' friction, touched by all.
+        let mut insert_static = |phys: &mut PhysicsWorld, shape: ColliderBuilder, color| {
+            let collider = shape
+                .friction(config.sim.object_friction as f32)
+                .collision_groups(static_groups)
+                .active_collision_types(with_kf);
+            let h = phys.insert_collider(collider, Some(ground));
+            colors.insert(h, color);
+            statics.push(h);
+        };
         let table_hx = ((TABLE_X_M.1 - TABLE_X_M.0) / 2.0) as f32;
         let table_hy = ((TABLE_Y_M.1 - TABLE_Y_M.0) / 2.0) as f32;
         let table = ColliderBuilder::cuboid(table_hx, table_hy, TABLE_THICKNESS_M / 2.0)
@@ -252,13 +262,8 @@ impl SimWorld {
                 ((TABLE_X_M.0 + TABLE_X_M.1) / 2.0) as f32,
                 ((TABLE_Y_M.0 + TABLE_Y_M.1) / 2.0) as f32,
                 -TABLE_THICKNESS_M / 2.0,
-            ))
-            .friction(config.sim.object_friction as f32)
-            .collision_groups(static_groups)
-            .active_collision_types(with_kf);
-        let h = phys.insert_collider(table, Some(ground));
-        colors.insert(h, TABLE_COLOR);
-        statics.push(h);
+            ));
+        insert_static(&mut phys, table, TABLE_COLOR);
         let floor = ColliderBuilder::cuboid(5.0, 5.0, 0.05)
             .translation(Vector::new(0.0, 0.0, FLOOR_Z_M - 0.05))
             .collision_groups(groups(G_STATIC, G_OBJECT));
@@ -274,14 +279,9 @@ impl SimWorld {
             (t / 2.0, bsy / 2.0, bcx + bsx / 2.0 + t / 2.0, bcy),
             (t / 2.0, bsy / 2.0, bcx - bsx / 2.0 - t / 2.0, bcy),
         ] {
-            let wall = ColliderBuilder::cuboid(hx, hy, bh / 2.0)
-                .translation(Vector::new(x, y, bh / 2.0))
-                .friction(config.sim.object_friction as f32)
-                .collision_groups(static_groups)
-                .active_collision_types(with_kf);
-            let h = phys.insert_collider(wall, Some(ground));
-            colors.insert(h, BIN_COLOR);
-            statics.push(h);
+            let wall =
+                ColliderBuilder::cuboid(hx, hy, bh / 2.0).translation(Vector::new(x, y, bh / 2.0));
+            insert_static(&mut phys, wall, BIN_COLOR);
         }
 
         // Base (fixed on the table) and links 1..=6 (kinematic).

@@ -1,13 +1,14 @@
 //! The served message flow over iceoryx2, in-process: lockstep ticks, camera trigger,
 //! sim control and protective stop clearing.
 
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+mod support;
+
 use std::time::Duration;
 
 use ipc_types::services;
-use ipc_types::transport::Bus;
+use ipc_types::transport::{Bus, Inbox, Outbox};
 use ipc_types::*;
+use support::{next, state_of_tick, ServerThread};
 
 #[test]
 fn lockstep_camera_and_control_flow() {
@@ -15,43 +16,21 @@ fn lockstep_camera_and_control_flow() {
     let mut config = Config::default();
     config.deployment.prefix = prefix.clone();
     config.sim.default_object_count = 3;
-    let stop = Arc::new(AtomicBool::new(false));
-    let server = {
-        let (config, stop) = (config.clone(), Arc::clone(&stop));
-        std::thread::spawn(move || {
-            let bus = Bus::open(&config.deployment.prefix, "sim-server-test").unwrap();
-            sim_server::serve(&bus, &config, &stop).unwrap()
-        })
-    };
+    let server = ServerThread::start(&config, "sim-server-test");
     let bus = Bus::open(&prefix, "client").unwrap();
-    let states = bus.inbox::<RobotState>(&services::ROBOT_STATE).unwrap();
-    let commands = bus
-        .outbox::<ServoCommand>(&services::SERVO_COMMAND)
-        .unwrap();
-    let triggers = bus
-        .outbox::<CameraTrigger>(&services::CAMERA_TRIGGER)
-        .unwrap();
+    let states: Inbox<RobotState> = bus.inbox(&services::ROBOT_STATE).unwrap();
+    let commands: Outbox<ServoCommand> = bus.outbox(&services::SERVO_COMMAND).unwrap();
+    let triggers: Outbox<CameraTrigger> = bus.outbox(&services::CAMERA_TRIGGER).unwrap();
     let frames = bus
         .slice_inbox::<FrameHeader>(&services::CAMERA_FRAME)
         .unwrap();
-    let sim_req = bus
-        .outbox::<SimControlRequest>(&services::SIM_REQUEST)
-        .unwrap();
-    let sim_resp = bus
-        .inbox::<SimControlResponse>(&services::SIM_RESPONSE)
-        .unwrap();
-    let robot_req = bus
-        .outbox::<RobotRequest>(&services::ROBOT_REQUEST)
-        .unwrap();
-    let robot_resp = bus
-        .inbox::<RobotResponse>(&services::ROBOT_RESPONSE)
-        .unwrap();
+    let sim_req: Outbox<SimControlRequest> = bus.outbox(&services::SIM_REQUEST).unwrap();
+    let sim_resp: Inbox<SimControlResponse> = bus.inbox(&services::SIM_RESPONSE).unwrap();
+    let robot_req: Outbox<RobotRequest> = bus.outbox(&services::ROBOT_REQUEST).unwrap();
+    let robot_resp: Inbox<RobotResponse> = bus.inbox(&services::ROBOT_RESPONSE).unwrap();
 
     // A late joiner gets the re-published state.
-    let s = states
-        .receive_timeout(Duration::from_secs(20))
-        .unwrap()
-        .expect("state");
+    let s = next(&states, 20);
     let mut tick = s.tick;
     let q = s.joint_positions_rad;
     for k in 0..50 {
@@ -65,15 +44,7 @@ fn lockstep_camera_and_control_flow() {
                 ..Default::default()
             })
             .unwrap();
-        let s = loop {
-            let s = states
-                .receive_timeout(Duration::from_secs(5))
-                .unwrap()
-                .expect("state");
-            if s.tick == tick + 1 {
-                break s;
-            }
-        };
+        let s = state_of_tick(&states, tick + 1);
         assert_eq!(s.applied_command_tick, tick + 1);
         assert_eq!(s.applied_command_stamp_ns, 1000 + k);
         tick = s.tick;
@@ -101,19 +72,13 @@ fn lockstep_camera_and_control_flow() {
         ..Default::default()
     };
     sim_req.send(req).unwrap();
-    let r = sim_resp
-        .receive_timeout(Duration::from_secs(5))
-        .unwrap()
-        .expect("response");
+    let r = next(&sim_resp, 5);
     assert_eq!((r.request_id, r.ok, r.objects_total), (9, 1, 3));
     req.request_id = 10;
     req.kind = SimRequestKind::LoadScene as u32;
     req.path = FixedText::new("/nonexistent/scene.toml");
     sim_req.send(req).unwrap();
-    let r = sim_resp
-        .receive_timeout(Duration::from_secs(5))
-        .unwrap()
-        .expect("response");
+    let r = next(&sim_resp, 5);
     assert_eq!((r.request_id, r.ok), (10, 0));
     assert!(r.error.as_str().contains("nonexistent"), "{:?}", r.error);
     req.request_id = 11;
@@ -121,17 +86,11 @@ fn lockstep_camera_and_control_flow() {
     req.object_count = 5;
     req.seed = 4;
     sim_req.send(req).unwrap();
-    let r = sim_resp
-        .receive_timeout(Duration::from_secs(10))
-        .unwrap()
-        .expect("response");
+    let r = next(&sim_resp, 10);
     assert_eq!((r.request_id, r.ok, r.objects_total), (11, 1, 5));
 
     // Over-velocity → protective stop, cleared by the dashboard request.
-    let s = states
-        .receive_timeout(Duration::from_secs(5))
-        .unwrap()
-        .expect("state");
+    let s = next(&states, 5);
     let mut q = s.joint_positions_rad;
     q[0] += 0.5;
     commands
@@ -142,15 +101,7 @@ fn lockstep_camera_and_control_flow() {
             ..Default::default()
         })
         .unwrap();
-    let s = loop {
-        let st = states
-            .receive_timeout(Duration::from_secs(5))
-            .unwrap()
-            .expect("state");
-        if st.tick == s.tick + 1 {
-            break st;
-        }
-    };
+    let s = state_of_tick(&states, s.tick + 1);
     assert_eq!(s.protective_stop, 1);
     assert_eq!(
         s.protective_stop_reason,
@@ -163,14 +114,10 @@ fn lockstep_camera_and_control_flow() {
             _pad: 0,
         })
         .unwrap();
-    let r = robot_resp
-        .receive_timeout(Duration::from_secs(5))
-        .unwrap()
-        .expect("response");
+    let r = next(&robot_resp, 5);
     assert_eq!((r.request_id, r.ok), (3, 1));
     assert_eq!(r.error.as_str(), "");
 
-    stop.store(true, Ordering::Relaxed);
-    let stats = server.join().unwrap();
+    let stats = server.stop();
     assert!(stats.ticks >= 51 && stats.frames == 1, "{stats:?}");
 }

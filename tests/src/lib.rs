@@ -4,6 +4,7 @@
 //! The binaries come from `target/release` (build them with `cargo build --release
 //! --workspace`; `CARGO_BIN_EXE_*` only sees binaries of the same package) or `QPICK_BIN_DIR`.
 
+use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -55,6 +56,13 @@ pub fn scratch_dir(prefix: &str) -> Result<PathBuf> {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     Ok(dir)
+}
+
+/// Writes `text` to a file `name` in a fresh scratch directory for `test`; returns its path.
+pub fn scratch_file(test: &str, name: &str, text: &str) -> Result<PathBuf> {
+    let path = scratch_dir(&unique_prefix(test))?.join(name);
+    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(path)
 }
 
 fn merge(base: &mut toml::Value, extra: toml::Value) {
@@ -140,30 +148,14 @@ impl Deployment {
         let prefix = unique_prefix(test);
         let dir = scratch_dir(&prefix)?;
         let config_path = write_config(&dir, &prefix, overrides)?;
-        let mut child = Command::new(binary("qpick")?)
-            .arg("run")
+        let mut run = qpick_command()?;
+        run.arg("run")
             .arg("--config")
             .arg(&config_path)
             .arg("--log-dir")
             .arg(dir.join("logs"))
-            .args(extra_args)
-            .current_dir(workspace_root())
-            .env("QPICK_BIN_DIR", bin_dir())
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .context("cannot start qpick run")?;
-        let stderr = Arc::new(Mutex::new(Vec::new()));
-        let pipe = child.stderr.take().context("no stderr pipe")?;
-        let sink = Arc::clone(&stderr);
-        std::thread::spawn(move || {
-            for line in BufReader::new(pipe).lines().map_while(Result::ok) {
-                if let Ok(mut s) = sink.lock() {
-                    s.push(line);
-                }
-            }
-        });
+            .args(extra_args);
+        let (child, stderr) = spawn_collecting_stderr(run).context("cannot start qpick run")?;
         let mut d = Deployment {
             prefix,
             dir,
@@ -220,11 +212,7 @@ impl Deployment {
 
     /// Pid of a process as the supervisor's latest "ready:" line reports it.
     pub fn pid_of(&self, process: &str) -> Option<u32> {
-        let lines = self.supervisor_output();
-        let line = lines.iter().rev().find(|l| l.contains("ready:"))?;
-        let at = line.find(&format!("{process} (pid "))?;
-        let rest = &line[at + process.len() + 6..];
-        rest.split(')').next()?.trim().parse().ok()
+        ready_pid(&self.supervisor_output(), process)
     }
 
     /// Pids of all processes in the ready line.
@@ -298,12 +286,48 @@ impl Drop for Deployment {
     }
 }
 
+/// Pid of `process` in the latest supervisor "ready:" line among `lines`.
+pub fn ready_pid(lines: &[String], process: &str) -> Option<u32> {
+    let line = lines.iter().rev().find(|l| l.contains("ready:"))?;
+    let at = line.find(&format!("{process} (pid "))?;
+    let rest = &line[at + process.len() + 6..];
+    rest.split(')').next()?.trim().parse().ok()
+}
+
+/// The `qpick` binary as the tests run it: from the workspace root, finding the process
+/// binaries where the tests do. Arguments are the caller's.
+pub fn qpick_command() -> Result<Command> {
+    let mut cmd = Command::new(binary("qpick")?);
+    cmd.current_dir(workspace_root())
+        .env("QPICK_BIN_DIR", bin_dir());
+    Ok(cmd)
+}
+
+/// Starts `cmd` with no stdin or stdout and its stderr collected, line by line, as it comes.
+pub fn spawn_collecting_stderr(mut cmd: Command) -> Result<(Child, Arc<Mutex<Vec<String>>>)> {
+    let mut child = cmd
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("cannot start {cmd:?}"))?;
+    let stderr = Arc::new(Mutex::new(Vec::new()));
+    let pipe = child.stderr.take().context("no stderr pipe")?;
+    let sink = Arc::clone(&stderr);
+    std::thread::spawn(move || {
+        for line in BufReader::new(pipe).lines().map_while(Result::ok) {
+            if let Ok(mut s) = sink.lock() {
+                s.push(line);
+            }
+        }
+    });
+    Ok((child, stderr))
+}
+
 /// Runs `qpick` with arguments, returning (status, stdout, stderr).
 pub fn qpick(args: &[&str]) -> Result<(ExitStatus, String, String)> {
-    let out = Command::new(binary("qpick")?)
+    let out = qpick_command()?
         .args(args)
-        .current_dir(workspace_root())
-        .env("QPICK_BIN_DIR", bin_dir())
         .output()
         .context("cannot run qpick")?;
     Ok((
@@ -311,6 +335,41 @@ pub fn qpick(args: &[&str]) -> Result<(ExitStatus, String, String)> {
         String::from_utf8_lossy(&out.stdout).into_owned(),
         String::from_utf8_lossy(&out.stderr).into_owned(),
     ))
+}
+
+/// How often each iteration stands in a JSON-lines log of transitions (a missing file has
+/// none; a line that does not parse, such as the torn last line of a killed writer, is skipped).
+pub fn iterations_in(path: &Path) -> BTreeMap<u64, usize> {
+    let mut counts = BTreeMap::new();
+    for line in std::fs::read_to_string(path).unwrap_or_default().lines() {
+        if let Ok(v) = serde_json::from_str::<serde_json::Value>(line) {
+            *counts.entry(v["iteration"].as_u64().unwrap()).or_insert(0) += 1;
+        }
+    }
+    counts
+}
+
+/// Asserts that `counts` (of [`iterations_in`] the log named `what`) holds iterations
+/// `0..iterations`, each exactly once.
+pub fn assert_each_iteration_once(counts: &BTreeMap<u64, usize>, iterations: u64, what: &str) {
+    let expected: Vec<u64> = (0..iterations).collect();
+    assert_eq!(
+        counts.keys().copied().collect::<Vec<_>>(),
+        expected,
+        "iterations in {what}"
+    );
+    assert!(
+        counts.values().all(|&n| n == 1),
+        "an iteration stands twice in {what}: {counts:?}"
+    );
+}
+
+/// Asserts that a command failed and that its stderr names each of `needles`.
+pub fn assert_fails_naming(status: ExitStatus, stderr: &str, needles: &[&str]) {
+    assert!(!status.success(), "it succeeded: {stderr}");
+    for needle in needles {
+        assert!(stderr.contains(needle), "{needle:?} not in: {stderr}");
+    }
 }
 
 /// A scene file of two objects lying apart (a cube and a brick), for whole-system runs that

@@ -8,22 +8,24 @@ use ipc_types::messages::{FrameHeader, FrameLayout, HeightmapHeader, HeightmapLa
 use proptest::prelude::*;
 use qpick_system_tests::{qpick, workspace_root};
 
-/// Corpus files start with `# expect: <text the error must contain>`.
+/// Corpus files start with `# expect: <text the error must contain>` (a file that does not
+/// fails the test).
 fn corpus(dir: &str) -> Vec<(PathBuf, String)> {
     let dir = workspace_root().join("tests/corpus").join(dir);
     let mut out: Vec<_> = std::fs::read_dir(&dir)
         .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
         .flatten()
         .map(|e| e.path())
-        .filter_map(|p| {
-            let text = std::fs::read_to_string(&p).ok()?;
+        .map(|p| {
+            let text = std::fs::read_to_string(&p).unwrap();
             let expect = text
                 .lines()
-                .next()?
-                .strip_prefix("# expect: ")?
+                .next()
+                .and_then(|l| l.strip_prefix("# expect: "))
+                .unwrap_or_else(|| panic!("{} has no `# expect: ` line", p.display()))
                 .trim()
                 .to_string();
-            Some((p, expect))
+            (p, expect)
         })
         .collect();
     out.sort();
@@ -155,18 +157,8 @@ fn a_corrupted_session_is_refused_naming_the_file() {
 
 #[test]
 fn every_malformed_scene_file_is_refused_by_qpick_naming_file_index_and_field() {
-    let dir = workspace_root().join("tests/corpus/scenes/bad");
     let mut n = 0;
-    for entry in std::fs::read_dir(&dir).unwrap().flatten() {
-        let path = entry.path();
-        let text = std::fs::read_to_string(&path).unwrap();
-        let expect = text
-            .lines()
-            .next()
-            .unwrap()
-            .strip_prefix("# expect: ")
-            .unwrap()
-            .to_string();
+    for (path, expect) in corpus("scenes/bad") {
         let out = qpick_system_tests::scratch_dir(&qpick_system_tests::unique_prefix("badscene"))
             .unwrap();
         let (status, _, err) = qpick(&[

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use ipc_types::messages::{SimControlRequest, SimControlResponse, SimRequestKind};
 use ipc_types::services;
-use ipc_types::transport::Bus;
+use ipc_types::transport::{Bus, Inbox, Outbox};
 use qpick_system_tests::{unique_prefix, workspace_root, Deployment};
 
 fn scene(name: &str) -> PathBuf {
@@ -26,12 +26,8 @@ fn records(path: &Path) -> Vec<serde_json::Value> {
 
 fn ground_truth(prefix: &str) -> SimControlResponse {
     let bus = Bus::open(prefix, "test-ground-truth").unwrap();
-    let requests = bus
-        .outbox::<SimControlRequest>(&services::SIM_REQUEST)
-        .unwrap();
-    let responses = bus
-        .inbox::<SimControlResponse>(&services::SIM_RESPONSE)
-        .unwrap();
+    let requests: Outbox<SimControlRequest> = bus.outbox(&services::SIM_REQUEST).unwrap();
+    let responses: Inbox<SimControlResponse> = bus.inbox(&services::SIM_RESPONSE).unwrap();
     let deadline = Instant::now() + Duration::from_secs(20);
     let mut id = 1000;
     while Instant::now() < deadline {
@@ -125,6 +121,14 @@ idle_when_done = true
     }
 }
 
+/// A single grasp at `action`, whose logged reward must be `reward`.
+fn one_grasp(test: &str, scene_file: &str, action: [f64; 3], reward: f64) -> Outcome {
+    let o = run_grasps(test, scene_file, &[action]);
+    let r = &o.records[0];
+    assert_eq!(r["reward"].as_f64(), Some(reward), "{r}");
+    o
+}
+
 fn flags(r: &serde_json::Value) -> Vec<String> {
     r["flags"]
         .as_array()
@@ -134,6 +138,14 @@ fn flags(r: &serde_json::Value) -> Vec<String> {
                 .collect()
         })
         .unwrap_or_default()
+}
+
+/// Asserts where the simulator's ground truth has the objects after the grasps, and that no
+/// grasp hit a protective stop.
+fn assert_ends_with(o: &Outcome, in_bin: u32, in_workspace: u32) {
+    assert_eq!(o.truth.objects_in_bin, in_bin, "{:?}", o.truth);
+    assert_eq!(o.truth.objects_in_workspace, in_workspace, "{:?}", o.truth);
+    assert_no_protective_stop(o);
 }
 
 fn assert_no_protective_stop(o: &Outcome) {
@@ -150,9 +162,8 @@ fn assert_no_protective_stop(o: &Outcome) {
 
 #[test]
 fn a_cube_grasped_at_its_centre_ends_in_the_bin_with_reward_one() {
-    let o = run_grasps("ctlcube", "one-cube.toml", &[[0.5, -0.05, 0.0]]);
+    let o = one_grasp("ctlcube", "one-cube.toml", [0.5, -0.05, 0.0], 1.0);
     let r = &o.records[0];
-    assert_eq!(r["reward"].as_f64(), Some(1.0), "{r}");
     for f in ["contact", "held", "placed"] {
         assert!(flags(r).contains(&f.to_string()), "{f}: {r}");
     }
@@ -160,29 +171,23 @@ fn a_cube_grasped_at_its_centre_ends_in_the_bin_with_reward_one() {
     let z = r["target"][2].as_f64().unwrap();
     assert!((z - 0.05).abs() < 0.005, "{r}");
     assert_eq!(o.truth.objects_total, 1);
-    assert_eq!(o.truth.objects_in_bin, 1, "{:?}", o.truth);
-    assert_eq!(o.truth.objects_in_workspace, 0, "{:?}", o.truth);
-    assert_no_protective_stop(&o);
+    assert_ends_with(&o, 1, 0);
 }
 
 #[test]
 fn a_grasp_at_an_empty_spot_gives_reward_zero() {
-    let o = run_grasps("ctlempty", "one-cube.toml", &[[0.4, 0.15, 0.7]]);
+    let o = one_grasp("ctlempty", "one-cube.toml", [0.4, 0.15, 0.7], 0.0);
     let r = &o.records[0];
-    assert_eq!(r["reward"].as_f64(), Some(0.0), "{r}");
     assert!(flags(r).is_empty(), "{r}");
     assert_eq!(r["target"][2].as_f64(), Some(0.0), "bare table: {r}");
-    assert_eq!(o.truth.objects_in_bin, 0, "{:?}", o.truth);
-    assert_eq!(o.truth.objects_in_workspace, 1, "{:?}", o.truth);
-    assert_no_protective_stop(&o);
+    assert_ends_with(&o, 0, 1);
 }
 
 #[test]
 fn a_grasp_on_the_edge_of_a_prism_touches_but_cannot_hold_and_gives_one_half() {
     // At the prism's apex ridge, closing across its sloping faces.
-    let o = run_grasps("ctlprism", "one-prism.toml", &[[0.5, 0.05, 0.0]]);
+    let o = one_grasp("ctlprism", "one-prism.toml", [0.5, 0.05, 0.0], 0.5);
     let r = &o.records[0];
-    assert_eq!(r["reward"].as_f64(), Some(0.5), "{r}");
     let f = flags(r);
     assert!(
         f.contains(&"contact".to_string()),
@@ -192,7 +197,5 @@ fn a_grasp_on_the_edge_of_a_prism_touches_but_cannot_hold_and_gives_one_half() {
         !f.contains(&"held".to_string()) && !f.contains(&"placed".to_string()),
         "{r}"
     );
-    assert_eq!(o.truth.objects_in_bin, 0, "{:?}", o.truth);
-    assert_eq!(o.truth.objects_in_workspace, 1, "{:?}", o.truth);
-    assert_no_protective_stop(&o);
+    assert_ends_with(&o, 0, 1);
 }

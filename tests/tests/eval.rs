@@ -2,7 +2,9 @@
 //! and overall, fractions in [0, 1] (or null where nothing was there to rate), through the
 //! real processes.
 
-use qpick_system_tests::{qpick, scratch_dir, unique_prefix, workspace_root, TWO_OBJECTS_SCENE};
+use qpick_system_tests::{
+    assert_fails_naming, qpick, scratch_file, workspace_root, TWO_OBJECTS_SCENE,
+};
 
 fn check_rates(v: &serde_json::Value) {
     for key in ["grasp_success", "completion", "cleared"] {
@@ -19,9 +21,13 @@ fn check_rates(v: &serde_json::Value) {
 }
 
 fn eval_json(args: &[&str]) -> serde_json::Value {
-    let dir = scratch_dir(&unique_prefix(&format!("eval{}", args.join("")))).unwrap();
-    let scene = dir.join("two.toml");
-    std::fs::write(&scene, TWO_OBJECTS_SCENE).unwrap();
+    let scene = scratch_file(
+        &format!("eval{}", args.join("")),
+        "two.toml",
+        TWO_OBJECTS_SCENE,
+    )
+    .unwrap();
+    let dir = scene.parent().unwrap();
     let out = dir.join("out");
     let mut all = vec![
         "eval",
@@ -78,13 +84,8 @@ fn eval_with_the_shipped_model_loads_it_and_reports() {
 
 #[test]
 fn eval_refuses_a_bad_scene_file_naming_it() {
-    let dir = scratch_dir(&unique_prefix("evalbad")).unwrap();
-    let scene = dir.join("bad.toml");
-    std::fs::write(
-        &scene,
-        "[[object]]\nshape = \"dodecahedron\"\nposition = [0.5, 0.0, 0.05]\n",
-    )
-    .unwrap();
+    let text = "[[object]]\nshape = \"dodecahedron\"\nposition = [0.5, 0.0, 0.05]\n";
+    let scene = scratch_file("evalbad", "bad.toml", text).unwrap();
     let (status, _, stderr) = qpick(&[
         "eval",
         "--policy",
@@ -93,9 +94,5 @@ fn eval_refuses_a_bad_scene_file_naming_it() {
         scene.to_str().unwrap(),
     ])
     .unwrap();
-    assert!(!status.success());
-    assert!(
-        stderr.contains("bad.toml") && stderr.contains("shape"),
-        "{stderr}"
-    );
+    assert_fails_naming(status, &stderr, &["bad.toml", "shape"]);
 }

@@ -3,33 +3,21 @@
 //! logs before publishing and resends what the learner has not acknowledged; the learner
 //! ignores duplicates by iteration). A second deployment on a prefix in use is refused.
 
-use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader};
-use std::path::Path;
-use std::process::{Command, Stdio};
-use std::sync::{Arc, Mutex};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use qpick_system_tests::{
-    bin_dir, binary, pid_alive, scratch_dir, unique_prefix, workspace_root, Deployment,
+    assert_each_iteration_once, bin_dir, binary, iterations_in, pid_alive, qpick_command,
+    ready_pid, scratch_dir, spawn_collecting_stderr, unique_prefix, Deployment,
 };
 
 const ITERATIONS: u64 = 24;
 
-fn iterations_in(path: &Path) -> BTreeMap<u64, usize> {
-    let mut counts = BTreeMap::new();
-    for line in std::fs::read_to_string(path).unwrap_or_default().lines() {
-        if let Ok(v) = serde_json::from_str::<serde_json::Value>(line) {
-            *counts.entry(v["iteration"].as_u64().unwrap()).or_insert(0) += 1;
-        }
-    }
-    counts
-}
-
 fn kill_during_training(process: &str) {
     let dir = scratch_dir(&unique_prefix(&format!("kill{process}"))).unwrap();
     let session = dir.join("session");
-    let mut child = Command::new(binary("qpick").unwrap())
+    let mut train = qpick_command().unwrap();
+    train
         .args([
             "train",
             "--quiet",
@@ -37,22 +25,8 @@ fn kill_during_training(process: &str) {
             &ITERATIONS.to_string(),
             "--session",
         ])
-        .arg(&session)
-        .current_dir(workspace_root())
-        .env("QPICK_BIN_DIR", bin_dir())
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let lines = Arc::new(Mutex::new(Vec::<String>::new()));
-    let sink = Arc::clone(&lines);
-    let pipe = child.stderr.take().unwrap();
-    std::thread::spawn(move || {
-        for l in BufReader::new(pipe).lines().map_while(Result::ok) {
-            sink.lock().unwrap().push(l);
-        }
-    });
+        .arg(&session);
+    let (mut child, lines) = spawn_collecting_stderr(train).unwrap();
     let log = session.join("transitions.jsonl");
     let deadline = Instant::now() + Duration::from_secs(240);
     while iterations_in(&log).len() < 6 {
@@ -68,21 +42,7 @@ fn kill_during_training(process: &str) {
         );
         std::thread::sleep(Duration::from_millis(50));
     }
-    let ready = lines
-        .lock()
-        .unwrap()
-        .iter()
-        .find(|l| l.contains("ready:"))
-        .cloned()
-        .unwrap();
-    let at = ready.find(&format!("{process} (pid ")).unwrap() + process.len() + 6;
-    let pid: u32 = ready[at..]
-        .split(')')
-        .next()
-        .unwrap()
-        .trim()
-        .parse()
-        .unwrap();
+    let pid = ready_pid(&lines.lock().unwrap(), process).unwrap();
     // SAFETY: kill(2) on a pid the supervisor reported as its child.
     unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
     let status = loop {
@@ -105,26 +65,15 @@ fn kill_during_training(process: &str) {
         "the supervisor did not see {process} die:\n{out}"
     );
     assert!(!pid_alive(pid));
-    let expected: Vec<u64> = (0..ITERATIONS).collect();
-    let controller = iterations_in(&log);
-    assert_eq!(
-        controller.keys().copied().collect::<Vec<_>>(),
-        expected,
-        "controller log after killing {process}"
+    assert_each_iteration_once(
+        &iterations_in(&log),
+        ITERATIONS,
+        &format!("the controller log after killing {process}"),
     );
-    assert!(
-        controller.values().all(|&n| n == 1),
-        "duplicated: {controller:?}"
-    );
-    let learner = iterations_in(&session.join("learner/transitions.jsonl"));
-    assert_eq!(
-        learner.keys().copied().collect::<Vec<_>>(),
-        expected,
-        "learner log after killing {process}"
-    );
-    assert!(
-        learner.values().all(|&n| n == 1),
-        "duplicated in the learner: {learner:?}"
+    assert_each_iteration_once(
+        &iterations_in(&session.join("learner/transitions.jsonl")),
+        ITERATIONS,
+        &format!("the learner log after killing {process}"),
     );
 }
 

@@ -2,33 +2,19 @@
 //! group, SIGKILL) mid-run, resumed, and ends with every iteration exactly once in the
 //! controller's log and in the learner's replay memory.
 
-use std::collections::BTreeMap;
 use std::os::unix::process::CommandExt;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use qpick_system_tests::{bin_dir, binary, scratch_dir, unique_prefix, workspace_root};
-
-fn iterations_in(path: &Path) -> BTreeMap<u64, usize> {
-    let mut counts = BTreeMap::new();
-    let text = std::fs::read_to_string(path).unwrap_or_default();
-    for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        let v: serde_json::Value = match serde_json::from_str(line) {
-            Ok(v) => v,
-            Err(_) => continue, // a torn last line of a killed writer
-        };
-        *counts.entry(v["iteration"].as_u64().unwrap()).or_insert(0) += 1;
-    }
-    counts
-}
+use qpick_system_tests::{
+    assert_each_iteration_once, iterations_in, qpick_command, scratch_dir, unique_prefix,
+};
 
 fn train(session: &Path, resume: bool) -> Command {
-    let mut cmd = Command::new(binary("qpick").unwrap());
+    let mut cmd = qpick_command().unwrap();
     cmd.args(["train", "--quiet", "--iterations", "20", "--session"])
         .arg(session)
-        .current_dir(workspace_root())
-        .env("QPICK_BIN_DIR", bin_dir())
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped());
@@ -84,26 +70,11 @@ fn a_killed_training_session_resumes_with_nothing_lost_or_repeated() {
         String::from_utf8_lossy(&out.stderr)
     );
 
-    let controller = iterations_in(&log);
-    let expected: Vec<u64> = (0..20).collect();
-    assert_eq!(
-        controller.keys().copied().collect::<Vec<_>>(),
-        expected,
-        "controller log iterations"
-    );
-    assert!(
-        controller.values().all(|&n| n == 1),
-        "an iteration was logged twice: {controller:?}"
-    );
-    let learner = iterations_in(&session.join("learner/transitions.jsonl"));
-    assert_eq!(
-        learner.keys().copied().collect::<Vec<_>>(),
-        expected,
-        "replay memory iterations"
-    );
-    assert!(
-        learner.values().all(|&n| n == 1),
-        "the learner persisted a duplicate: {learner:?}"
+    assert_each_iteration_once(&iterations_in(&log), 20, "the controller log");
+    assert_each_iteration_once(
+        &iterations_in(&session.join("learner/transitions.jsonl")),
+        20,
+        "the replay memory",
     );
     let meta: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(session.join("checkpoints/latest.json")).unwrap(),

@@ -1,7 +1,8 @@
 //! The robot seam: the conformance suite passes against sim-server and against the replay
 //! driver, and the controller runs against the replay driver unchanged.
 
-use std::process::{Command, Stdio};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use ipc_types::messages::{ProposalHeader, ServoCommand};
@@ -10,6 +11,37 @@ use ipc_types::transport::Bus;
 use qpick_system_tests::{
     bin_dir, binary, ipc_residue, qpick, scratch_dir, unique_prefix, write_config, Deployment,
 };
+
+/// Records `count` camera frames of the deployment into `recording` in its scratch folder.
+fn record_frames(d: &Deployment, count: u32) -> PathBuf {
+    let rec = d.dir.join("recording");
+    let (status, out, err) = qpick(&[
+        "record-frames",
+        "--config",
+        d.config_path.to_str().unwrap(),
+        "--count",
+        &count.to_string(),
+        "--out",
+        rec.to_str().unwrap(),
+    ])
+    .unwrap();
+    assert!(status.success(), "{out}\n{err}");
+    rec
+}
+
+/// The replay driver serving `recording` on the prefix of `config`, its faults as options.
+fn replay_driver(config: &Path, recording: &Path, faults: &[&str]) -> Child {
+    Command::new(binary("qpick").unwrap())
+        .args(["driver", "replay", "--config"])
+        .arg(config)
+        .arg("--frames")
+        .arg(recording)
+        .args(faults)
+        .stdin(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
 
 #[test]
 fn conformance_passes_against_sim_server_and_replay_driver() {
@@ -25,18 +57,7 @@ fn conformance_passes_against_sim_server_and_replay_driver() {
     assert_eq!(out.matches("PASS").count(), 5, "{out}");
 
     // Record frames from it for the replay driver.
-    let rec = d.dir.join("recording");
-    let (status, out, err) = qpick(&[
-        "record-frames",
-        "--config",
-        &config,
-        "--count",
-        "3",
-        "--out",
-        rec.to_str().unwrap(),
-    ])
-    .unwrap();
-    assert!(status.success(), "{out}\n{err}");
+    let rec = record_frames(&d, 3);
     let prefix = d.prefix.clone();
     assert!(d.stop().unwrap().success());
     assert!(ipc_residue(&prefix).is_empty());
@@ -45,27 +66,15 @@ fn conformance_passes_against_sim_server_and_replay_driver() {
     let replay_prefix = unique_prefix("confreplay");
     let dir = scratch_dir(&replay_prefix).unwrap();
     let replay_config = write_config(&dir, &replay_prefix, "").unwrap();
-    let mut driver = Command::new(binary("qpick").unwrap())
-        .args([
-            "driver",
-            "replay",
-            "--config",
-            replay_config.to_str().unwrap(),
-            "--frames",
-            rec.to_str().unwrap(),
-        ])
-        .args([
-            "--latency-ticks",
-            "1",
-            "--jitter-ms",
-            "0.5",
-            "--drop-frames",
-            "0.0",
-        ])
-        .stdin(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let faults = [
+        "--latency-ticks",
+        "1",
+        "--jitter-ms",
+        "0.5",
+        "--drop-frames",
+        "0.0",
+    ];
+    let mut driver = replay_driver(&replay_config, &rec, &faults);
     std::thread::sleep(Duration::from_millis(500));
     let (status, out, err) =
         qpick(&["conformance", "--config", replay_config.to_str().unwrap()]).unwrap();
@@ -87,39 +96,13 @@ fn conformance_passes_against_sim_server_and_replay_driver() {
 fn controller_runs_unchanged_against_the_replay_driver() {
     // A recording to replay.
     let d = Deployment::start("ctlreplayrec", "", &["--only", "sim-server"]).unwrap();
-    let rec = d.dir.join("recording");
-    let config = d.config_path.to_str().unwrap().to_string();
-    let (status, out, err) = qpick(&[
-        "record-frames",
-        "--config",
-        &config,
-        "--count",
-        "2",
-        "--out",
-        rec.to_str().unwrap(),
-    ])
-    .unwrap();
-    assert!(status.success(), "{out}\n{err}");
+    let rec = record_frames(&d, 2);
     drop(d);
 
     let prefix = unique_prefix("ctlreplay");
     let dir = scratch_dir(&prefix).unwrap();
     let cfg = write_config(&dir, &prefix, "[learning]\nenabled = false\n").unwrap();
-    let mut driver = Command::new(binary("qpick").unwrap())
-        .args([
-            "driver",
-            "replay",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--frames",
-            rec.to_str().unwrap(),
-            "--drop-frames",
-            "0.2",
-        ])
-        .stdin(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut driver = replay_driver(&cfg, &rec, &["--drop-frames", "0.2"]);
     let mut run = Command::new(binary("qpick").unwrap())
         .args([
             "run",

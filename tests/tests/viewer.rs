@@ -6,7 +6,10 @@
 
 use std::collections::HashMap;
 
-use qpick_system_tests::{qpick, scratch_dir, unique_prefix, workspace_root, TWO_OBJECTS_SCENE};
+use qpick_system_tests::{
+    assert_fails_naming, qpick, scratch_dir, scratch_file, unique_prefix, workspace_root,
+    TWO_OBJECTS_SCENE,
+};
 
 /// Messages per topic and each topic's schema name.
 fn read_recording(path: &std::path::Path) -> (HashMap<String, usize>, HashMap<String, String>) {
@@ -26,9 +29,8 @@ fn read_recording(path: &std::path::Path) -> (HashMap<String, usize>, HashMap<St
 
 #[test]
 fn a_demo_recording_reads_back_with_every_stream_and_the_expected_counts() {
-    let dir = scratch_dir(&unique_prefix("viewerdemo")).unwrap();
-    let scene = dir.join("two.toml");
-    std::fs::write(&scene, TWO_OBJECTS_SCENE).unwrap();
+    let scene = scratch_file("viewerdemo", "two.toml", TWO_OBJECTS_SCENE).unwrap();
+    let dir = scene.parent().unwrap();
     let out = dir.join("out");
     let recording = dir.join("run.mcap");
     let model = workspace_root().join("models/qpick.safetensors");
@@ -111,24 +113,15 @@ fn a_recording_never_overwrites_a_file_and_view_needs_a_sink() {
         existing.to_str().unwrap(),
     ])
     .unwrap();
-    assert!(!status.success());
-    assert!(
-        stderr.contains("--record") && stderr.contains("old.mcap"),
-        "{stderr}"
-    );
+    assert_fails_naming(status, &stderr, &["--record", "old.mcap"]);
     assert_eq!(std::fs::read(&existing).unwrap(), b"an earlier recording");
 
     let (status, _, stderr) = qpick(&["view", "--prefix", "nobody-here"]).unwrap();
-    assert!(!status.success());
-    assert!(
-        stderr.contains("--viewer") && stderr.contains("--record"),
-        "{stderr}"
-    );
+    assert_fails_naming(status, &stderr, &["--viewer", "--record"]);
 
     let missing_dir = dir.join("no/such/dir/run.mcap");
     let (status, _, stderr) = qpick(&["demo", "--record", missing_dir.to_str().unwrap()]).unwrap();
-    assert!(!status.success());
-    assert!(stderr.contains("does not exist"), "{stderr}");
+    assert_fails_naming(status, &stderr, &["does not exist"]);
 }
 
 #[test]

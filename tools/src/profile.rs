@@ -9,12 +9,12 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use hdrhistogram::Histogram;
-use iceoryx2::prelude::CallbackProgression;
+use iceoryx2::prelude::{CallbackProgression, ZeroCopySend};
 use ipc_types::messages::{
     FrameHeader, HeightmapHeader, ProposalHeader, RobotState, ServoCommand, StageStamps,
 };
 use ipc_types::services;
-use ipc_types::transport::Bus;
+use ipc_types::transport::{Bus, SliceInbox};
 use serde::Serialize;
 
 /// Latency histogram in nanoseconds, 1 µs to 1 h at 3 significant digits.
@@ -120,6 +120,25 @@ pub const STAGES: [(&str, StampOf, StampOf); 6] = [
 /// Recent frames' stamps, for the Chrome-trace export.
 const TRACE_FRAMES: usize = 64;
 
+/// Records the latency of stage `stage` (an index into [`STAGES`]) of every message waiting in
+/// `inbox`, and when its frame (`stamps_and_frame` gives both) passed the stage.
+fn drain_stage<H: std::fmt::Debug + Copy + Default + ZeroCopySend + 'static>(
+    inbox: &SliceInbox<H>,
+    stage: usize,
+    stamps_and_frame: impl Fn(&H) -> (StageStamps, u64),
+    hists: &mut [Hist],
+    seen: &mut [HashMap<u64, Instant>],
+) -> Result<()> {
+    let (_, from, to) = STAGES[stage];
+    inbox.drain_events();
+    while let Some(s) = inbox.receive()? {
+        let (stamps, frame) = stamps_and_frame(s.user_header());
+        hists[stage].record(to(&stamps).saturating_sub(from(&stamps)));
+        seen[stage].insert(frame, Instant::now());
+    }
+    Ok(())
+}
+
 /// Attaches to `prefix` for `duration` and reports. `trace` receives a Chrome trace
 /// (chrome://tracing, Perfetto) of the most recent frames.
 pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result<ProfileReport> {
@@ -169,36 +188,22 @@ pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result
         );
         let _ = &guards;
         let mut step = || -> Result<()> {
-            frames.drain_events();
-            while let Some(s) = frames.receive()? {
-                let h = s.user_header();
-                stage_hists[0].record(
-                    h.stamps
-                        .frame_published_ns
-                        .saturating_sub(h.stamps.capture_ns),
-                );
-                seen[0].insert(h.frame_id, Instant::now());
-            }
-            heightmaps.drain_events();
-            while let Some(s) = heightmaps.receive()? {
-                let h = s.user_header();
-                stage_hists[1].record(
-                    h.stamps
-                        .heightmap_published_ns
-                        .saturating_sub(h.stamps.frame_published_ns),
-                );
-                seen[1].insert(h.source_frame_id, Instant::now());
-            }
-            proposals.drain_events();
-            while let Some(s) = proposals.receive()? {
-                let h = s.user_header();
-                stage_hists[2].record(
-                    h.stamps
-                        .qmaps_published_ns
-                        .saturating_sub(h.stamps.heightmap_published_ns),
-                );
-                seen[2].insert(h.source_frame_id, Instant::now());
-            }
+            let (hists, seen) = (&mut stage_hists, &mut seen);
+            drain_stage(&frames, 0, |h| (h.stamps, h.frame_id), hists, seen)?;
+            drain_stage(
+                &heightmaps,
+                1,
+                |h| (h.stamps, h.source_frame_id),
+                hists,
+                seen,
+            )?;
+            drain_stage(
+                &proposals,
+                2,
+                |h| (h.stamps, h.source_frame_id),
+                hists,
+                seen,
+            )?;
             commands.drain_events();
             while let Some(c) = commands.receive()? {
                 if c.source_frame_id != 0
