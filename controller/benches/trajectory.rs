@@ -32,12 +32,7 @@ fn bench(c: &mut Criterion) {
     });
     // One grasp-and-place cycle against the in-process robot: simulated duration and wall time.
     let cycle = || {
-        let robot = FakeRobot::new(
-            config.robot.home_joint_positions_rad,
-            config.clock.servo_period_s(),
-            config.robot.joint_velocity_limit_rad_s,
-            config.robot.joint_acceleration_limit_rad_s2,
-        );
+        let robot = FakeRobot::for_config(&config);
         let mut arm = Arm::new(robot, &config);
         arm.servo.link_mut().object_width_m = Some(0.04);
         arm.grasp(0.5, 0.05, 0.04, 0.3).unwrap();

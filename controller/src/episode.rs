@@ -16,7 +16,10 @@ use crate::servo::{MotionTag, RobotLink, ServoError};
 
 pub use crate::observation::{Heightmap, Observation};
 pub use crate::reward::{heightmap_changed, reward, workspace_empty};
-pub use crate::transition_log::{append_record, read_records, TransitionRecord, OUTCOME_NAMES};
+use crate::transition_log::append_record;
+use ipc_types::records::transition::read_transitions;
+/// The record the episode logs and publishes (the [`Environment`] speaks it).
+pub use ipc_types::records::transition::TransitionRecord;
 
 /// ε of an iteration: linear from start to end over the decay iterations, then constant.
 /// Zero outside training and for every policy but the model's.
@@ -159,7 +162,7 @@ impl Episode {
         let mut iteration = c.start_iteration;
         let mut tail = Vec::new();
         if let Some(p) = &log_path {
-            let recs = read_records(p)?;
+            let recs = read_transitions(p)?;
             if let Some(last) = recs.last() {
                 iteration = iteration.max(last.iteration + 1);
             }
@@ -527,23 +530,9 @@ impl Episode {
 mod tests {
     use super::*;
     use crate::servo::fake::FakeRobot;
-    use ipc_types::messages::{ProposalHeader, StageStamps};
-    use ipc_types::WorkspaceBounds;
 
     fn hm_with_block(row: usize, col: usize, half: usize, h: f32) -> Heightmap {
-        let mut depth = vec![0.0f32; 224 * 224];
-        for r in row - half..=row + half {
-            for c in col - half..=col + half {
-                depth[r * 224 + c] = h;
-            }
-        }
-        Heightmap {
-            rows: 224,
-            cols: 224,
-            cell_m: 0.002,
-            workspace: WorkspaceBounds::DEFAULT,
-            depth,
-        }
+        Heightmap::with_blocks(&[(row, col)], half, h)
     }
 
     #[test]
@@ -583,6 +572,27 @@ mod tests {
         grasp_holds: bool,
     }
 
+    impl FakeEnv {
+        fn new(grasp_holds: bool) -> FakeEnv {
+            FakeEnv {
+                block: Some((112, 112)),
+                frame: 0,
+                published: vec![],
+                resets: 0,
+                grasp_holds,
+            }
+        }
+    }
+
+    /// No exploration, `iterations` transitions.
+    pub(super) fn greedy_config(iterations: u64) -> Config {
+        let mut config = Config::default();
+        config.controller.epsilon_start = 0.0;
+        config.controller.epsilon_end = 0.0;
+        config.controller.iterations = iterations;
+        config
+    }
+
     impl Environment for FakeEnv {
         fn observe(&mut self) -> Result<Observation, ServoError> {
             self.frame += 1;
@@ -591,25 +601,9 @@ mod tests {
                 None => hm_with_block(10, 10, 1, 0.0),
             };
             let (r, c) = self.block.unwrap_or((112, 112));
-            Ok(Observation {
-                trigger_id: self.frame,
-                frame_id: self.frame,
-                heightmap: hm,
-                proposal: ProposalHeader {
-                    row: r as u32,
-                    col: c as u32,
-                    num_rotations: 16,
-                    rotation_span_deg: 180.0,
-                    q: 0.7,
-                    max_q: 0.7,
-                    ..Default::default()
-                },
-                qmaps: vec![],
-                stamps: StageStamps {
-                    proposal_received_ns: 1,
-                    ..Default::default()
-                },
-            })
+            let mut o = Observation::fake(self.frame, hm, r, c, 0.7);
+            o.stamps.proposal_received_ns = 1;
+            Ok(o)
         }
         fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
             self.published.push(rec.clone());
@@ -627,41 +621,22 @@ mod tests {
 
     #[test]
     fn with_a_log_the_iteration_target_is_the_logs_total_across_restarts() {
-        let dir = std::env::temp_dir().join(format!("ctl-target-{}", std::process::id()));
-        let _ = std::fs::create_dir_all(&dir);
+        let dir = crate::test_dir("ctl-target");
         let log = dir.join("t.jsonl");
-        let _ = std::fs::remove_file(&log);
-        let mut config = Config::default();
-        config.controller.epsilon_start = 0.0;
-        config.controller.epsilon_end = 0.0;
-        config.controller.iterations = 5;
+        let mut config = greedy_config(5);
         config.controller.transitions_log = log.display().to_string();
-        let fresh_arm = |config: &Config| {
-            let robot = FakeRobot::new(
-                config.robot.home_joint_positions_rad,
-                config.clock.servo_period_s(),
-                config.robot.joint_velocity_limit_rad_s,
-                config.robot.joint_acceleration_limit_rad_s2,
-            );
-            Arm::new(robot, config)
-        };
-        let mut env = FakeEnv {
-            block: Some((112, 112)),
-            frame: 0,
-            published: vec![],
-            resets: 0,
-            grasp_holds: false,
-        };
+        let fresh_arm = |config: &Config| Arm::new(FakeRobot::for_config(config), config);
+        let mut env = FakeEnv::new(false);
         // A first controller logs 3 transitions, then "dies".
         let (mut ep, _) = Episode::new(&config).unwrap();
         ep.run_until(&mut fresh_arm(&config), &mut env, 3).unwrap();
-        assert_eq!(read_records(&log).unwrap().len(), 3);
+        assert_eq!(read_transitions(&log).unwrap().len(), 3);
         // Its restart continues from the log and stops at the same total.
         let (mut ep, _) = Episode::new(&config).unwrap();
         assert_eq!(ep.iteration, 3);
         let stats = ep.run(&mut fresh_arm(&config), &mut env).unwrap();
         assert_eq!(stats.transitions, 2);
-        let its: Vec<u64> = read_records(&log)
+        let its: Vec<u64> = read_transitions(&log)
             .unwrap()
             .iter()
             .map(|r| r.iteration)
@@ -680,24 +655,9 @@ mod tests {
 
     #[test]
     fn greedy_episode_places_then_resets_when_the_table_is_clear() {
-        let mut config = Config::default();
-        config.controller.epsilon_start = 0.0;
-        config.controller.epsilon_end = 0.0;
-        config.controller.iterations = 3;
-        let robot = FakeRobot::new(
-            config.robot.home_joint_positions_rad,
-            config.clock.servo_period_s(),
-            config.robot.joint_velocity_limit_rad_s,
-            config.robot.joint_acceleration_limit_rad_s2,
-        );
-        let mut arm = Arm::new(robot, &config);
-        let mut env = FakeEnv {
-            block: Some((112, 112)),
-            frame: 0,
-            published: vec![],
-            resets: 0,
-            grasp_holds: true,
-        };
+        let config = greedy_config(3);
+        let mut arm = Arm::new(FakeRobot::for_config(&config), &config);
+        let mut env = FakeEnv::new(true);
         let (mut ep, tail) = Episode::new(&config).unwrap();
         assert!(tail.is_empty());
         // The fake robot holds whatever it closes on; the fake scene loses its block when the
@@ -763,65 +723,71 @@ mod tests {
 mod policy_tests {
     use super::*;
     use crate::servo::fake::FakeRobot;
-    use ipc_types::messages::{ProposalHeader, StageStamps};
     use ipc_types::{yaw_to_rotation, WorkspaceBounds};
 
     /// One 5 cm block at cells (100..=124, 100..=124), 4 cm high; it never moves.
+    #[derive(Default)]
     struct OneBlock {
         frame: u64,
         published: Vec<TransitionRecord>,
+        /// The proposal is an empty corner, with Q-maps that rank the block's centre second.
+        mapped: bool,
+        /// With `mapped`: the block shifts after every action (a change without contact).
+        shift_each_frame: bool,
+        /// A robot without the sim-only reset service: what the operator was asked.
+        no_reset: bool,
+        asked: Vec<String>,
     }
 
     impl Environment for OneBlock {
         fn observe(&mut self) -> Result<Observation, ServoError> {
             self.frame += 1;
-            let mut depth = vec![0.0f32; 224 * 224];
-            for r in 100..=124 {
-                for c in 100..=124 {
-                    depth[r * 224 + c] = 0.04;
+            let hm = Heightmap::with_blocks(&[(112, 112)], 12, 0.04);
+            let mut o = Observation::fake(self.frame, hm, 3, 3, 0.0);
+            if !self.mapped {
+                return Ok(o);
+            }
+            if self.shift_each_frame {
+                let k = (o.frame_id as usize % 2) * 40;
+                o.heightmap.depth.iter_mut().for_each(|d| *d = 0.0);
+                for r in (40 + k)..(70 + k) {
+                    for c in 20..50 {
+                        o.heightmap.depth[r * 224 + c] = 0.04;
+                    }
                 }
             }
-            Ok(Observation {
-                trigger_id: self.frame,
-                frame_id: self.frame,
-                heightmap: Heightmap {
-                    rows: 224,
-                    cols: 224,
-                    cell_m: 0.002,
-                    workspace: WorkspaceBounds::DEFAULT,
-                    depth,
-                },
-                proposal: ProposalHeader {
-                    row: 3,
-                    col: 3,
-                    num_rotations: 16,
-                    rotation_span_deg: 180.0,
-                    ..Default::default()
-                },
-                qmaps: vec![],
-                stamps: StageStamps::default(),
-            })
+            let n = 224 * 224;
+            let mut q = vec![0.0f32; 16 * n];
+            q[3 * 224 + 3] = 0.9; // rotation 0, (3, 3): the proposal, empty table
+            q[112 * 224 + 112] = 0.8; // rotation 0, the block's centre
+            o.qmaps = q;
+            o.proposal.q = 0.9;
+            Ok(o)
         }
         fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
             self.published.push(rec.clone());
             Ok(())
         }
         fn reset(&mut self, _seed: u64) -> Result<bool, ServoError> {
-            Ok(true)
+            Ok(!self.no_reset)
         }
         fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
             Ok(true)
         }
+        fn ask_operator(&mut self, message: &str) -> Result<(), ServoError> {
+            self.asked.push(message.to_string());
+            Ok(())
+        }
+    }
+
+    /// Runs an episode of `config` on `env` with a fresh fake arm.
+    fn run_on(config: &Config, env: &mut OneBlock) -> EpisodeStats {
+        let (mut ep, _) = Episode::new(config).unwrap();
+        ep.run(&mut arm(config), env).unwrap()
     }
 
     fn arm(config: &Config) -> Arm<FakeRobot> {
-        let robot = FakeRobot::new(
-            config.robot.home_joint_positions_rad,
-            config.clock.servo_period_s(),
-            config.robot.joint_velocity_limit_rad_s,
-            config.robot.joint_acceleration_limit_rad_s2,
-        );
-        Arm::new(robot, config)
+        Arm::new(FakeRobot::for_config(config), config)
     }
 
     #[test]
@@ -832,10 +798,7 @@ mod policy_tests {
         config.controller.scripted_actions = vec![[bx, by, 0.3], [0.8, 0.0, 0.0], [0.4, 0.15, 1.0]];
         let mut arm = arm(&config);
         arm.servo.link_mut().object_width_m = Some(0.05);
-        let mut env = OneBlock {
-            frame: 0,
-            published: vec![],
-        };
+        let mut env = OneBlock::default();
         let (mut ep, _) = Episode::new(&config).unwrap();
         let stats = ep.run(&mut arm, &mut env).unwrap();
         assert_eq!(
@@ -874,46 +837,16 @@ mod policy_tests {
         assert_eq!(arm.servo.stats().protective_stops, 0);
     }
 
-    /// A robot without the sim-only reset service.
-    struct NoSim {
-        inner: OneBlock,
-        asked: Vec<String>,
-    }
-
-    impl Environment for NoSim {
-        fn observe(&mut self) -> Result<Observation, ServoError> {
-            self.inner.observe()
-        }
-        fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
-            self.inner.publish(rec)
-        }
-        fn reset(&mut self, _seed: u64) -> Result<bool, ServoError> {
-            Ok(false)
-        }
-        fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
-            Ok(true)
-        }
-        fn ask_operator(&mut self, message: &str) -> Result<(), ServoError> {
-            self.asked.push(message.to_string());
-            Ok(())
-        }
-    }
-
     #[test]
     fn without_a_reset_service_the_operator_is_asked_and_the_episode_carries_on() {
         let mut config = Config::default();
         config.controller.max_consecutive_failures = 2;
         config.controller.iterations = 5;
-        let mut arm = arm(&config);
-        let mut env = NoSim {
-            inner: OneBlock {
-                frame: 0,
-                published: vec![],
-            },
-            asked: vec![],
+        let mut env = OneBlock {
+            no_reset: true,
+            ..Default::default()
         };
-        let (mut ep, _) = Episode::new(&config).unwrap();
-        let stats = ep.run(&mut arm, &mut env).unwrap();
+        let stats = run_on(&config, &mut env);
         assert_eq!(stats.transitions, 5);
         assert_eq!(
             env.asked.len(),
@@ -932,10 +865,7 @@ mod policy_tests {
         let home = config.robot.home_joint_positions_rad;
         // Well inside the first grasp (the retreat at start takes a few ticks).
         arm.servo.link_mut().restart_at(200, home);
-        let mut env = OneBlock {
-            frame: 0,
-            published: vec![],
-        };
+        let mut env = OneBlock::default();
         let (mut ep, _) = Episode::new(&config).unwrap();
         let stats = ep.run(&mut arm, &mut env).unwrap();
         assert_eq!(arm.servo.stats().resyncs, 1);
@@ -951,62 +881,16 @@ mod policy_tests {
         assert_eq!(arm.servo.link_mut().state.protective_stop, 0);
     }
 
-    /// [`OneBlock`] whose proposal is an empty corner, with Q-maps that rank the block's
-    /// centre second; optionally the block shifts after every action (a change without
-    /// contact).
-    struct MappedBlock {
-        inner: OneBlock,
-        shift_each_frame: bool,
-    }
-
-    impl Environment for MappedBlock {
-        fn observe(&mut self) -> Result<Observation, ServoError> {
-            let mut o = self.inner.observe()?;
-            if self.shift_each_frame {
-                let k = (o.frame_id as usize % 2) * 40;
-                o.heightmap.depth.iter_mut().for_each(|d| *d = 0.0);
-                for r in (40 + k)..(70 + k) {
-                    for c in 20..50 {
-                        o.heightmap.depth[r * 224 + c] = 0.04;
-                    }
-                }
-            }
-            let n = 224 * 224;
-            let mut q = vec![0.0f32; 16 * n];
-            q[3 * 224 + 3] = 0.9; // rotation 0, (3, 3): the proposal, empty table
-            q[112 * 224 + 112] = 0.8; // rotation 0, the block's centre
-            o.qmaps = q;
-            o.proposal.q = 0.9;
-            Ok(o)
-        }
-        fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
-            self.inner.publish(rec)
-        }
-        fn reset(&mut self, s: u64) -> Result<bool, ServoError> {
-            self.inner.reset(s)
-        }
-        fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
-            Ok(true)
-        }
-    }
-
     #[test]
     fn a_greedy_action_that_failed_on_an_unchanged_scene_is_not_repeated() {
-        let mut config = Config::default();
-        config.controller.iterations = 3;
-        config.controller.epsilon_start = 0.0;
-        config.controller.epsilon_end = 0.0;
-        let mut arm = arm(&config);
-        let mut env = MappedBlock {
-            inner: OneBlock {
-                frame: 0,
-                published: vec![],
-            },
+        let config = super::tests::greedy_config(3);
+        let mut env = OneBlock {
+            mapped: true,
             shift_each_frame: false,
+            ..Default::default()
         };
-        let (mut ep, _) = Episode::new(&config).unwrap();
-        ep.run(&mut arm, &mut env).unwrap();
-        let p = &env.inner.published;
+        run_on(&config, &mut env);
+        let p = &env.published;
         assert_eq!((p[0].row, p[0].col), (3, 3), "the proposal first");
         assert_eq!(p[0].reward, 0.0);
         assert!(p[0].outcome & outcome::SCENE_CHANGED == 0);
@@ -1023,17 +907,13 @@ mod policy_tests {
     fn a_scene_change_without_contact_earns_no_reward_but_is_flagged() {
         let mut config = Config::default();
         config.controller.iterations = 2;
-        let mut arm = arm(&config);
-        let mut env = MappedBlock {
-            inner: OneBlock {
-                frame: 0,
-                published: vec![],
-            },
+        let mut env = OneBlock {
+            mapped: true,
             shift_each_frame: true,
+            ..Default::default()
         };
-        let (mut ep, _) = Episode::new(&config).unwrap();
-        ep.run(&mut arm, &mut env).unwrap();
-        let p = &env.inner.published;
+        run_on(&config, &mut env);
+        let p = &env.published;
         assert!(p[0].outcome & outcome::SCENE_CHANGED != 0, "{:?}", p[0]);
         assert!(p[0].outcome & outcome::CONTACT == 0);
         // The paper: 0.5 only for a failed grasp that touched an object (was 0.5 here).

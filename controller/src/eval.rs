@@ -9,56 +9,20 @@
 //! afterwards (`places_in_bin_sim_truth`), not when the gripper merely opened over it; every
 //! action is an attempt, an unexecutable one included.
 //!
-//! Results file: JSON lines, one [`RunResult`] per run, appended and flushed as each run ends.
-//! Runs already in the file (same scene path and run index) are skipped, so a restarted
-//! controller continues an evaluation instead of repeating it.
+//! Results file: JSON lines, one [`RunResult`] per run ([`ipc_types::records::eval_result`]),
+//! appended and synced as each run ends. Runs already in the file (same scene path and run
+//! index) are skipped, so a restarted controller continues an evaluation instead of
+//! repeating it.
 
 use std::path::Path;
 use std::time::Instant;
 
-use serde::{Deserialize, Serialize};
+use ipc_types::records::eval_result::{RunResult, RESULTS_WHAT};
+use ipc_types::records::{read_json_lines_or_empty, BadLine, RecordError};
 
 use crate::episode::{Environment, Episode, GroundTruth};
 use crate::primitives::Arm;
 use crate::servo::{RobotLink, ServoError};
-
-/// One line of the results file.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunResult {
-    /// Scene file as configured.
-    pub scene: String,
-    /// The file's `name`, else its file stem.
-    pub scene_name: String,
-    /// Run index within the scene, from 0.
-    pub run: u32,
-    pub policy: String,
-    /// Ground truth after loading (evaluation only): every object of the scene ...
-    pub objects_total: u32,
-    /// ... and those inside the workspace when the run began (completion's denominator).
-    #[serde(default)]
-    pub objects_at_start_in_workspace: u32,
-    /// Ground truth at the end of the run.
-    pub objects_in_bin: u32,
-    pub objects_in_workspace: u32,
-    pub objects_elsewhere: u32,
-    /// Grasp attempts: every action, an unexecutable (invalid) one counted as a failure.
-    pub attempts: u64,
-    /// Attempts judged held after the lift.
-    pub grasps_held: u64,
-    /// Held objects released above the bin while still held (the robot's own judgement).
-    pub places_ok: u64,
-    /// Sim-only: places after which ground truth shows one more object resting in the bin.
-    #[serde(default)]
-    pub places_in_bin_sim_truth: u64,
-    pub transitions: u64,
-    pub invalid: u64,
-    pub protective_stops: u64,
-    /// Robot (simulated) time of the run, s.
-    pub sim_time_s: f64,
-    pub wall_time_s: f64,
-    /// Why the run could not be done (scene refused, no answer); the counts are then zero.
-    pub error: Option<String>,
-}
 
 /// The `name` of a scene file, or its file stem when it has none or cannot be read.
 pub fn scene_name(path: &str) -> String {
@@ -81,20 +45,15 @@ pub fn resolve_scene(path: &str) -> String {
         .unwrap_or_else(|_| path.to_string())
 }
 
-/// Results already in a results file (a torn last line is ignored).
-pub fn read_results(path: &Path) -> Vec<RunResult> {
-    std::fs::read_to_string(path)
-        .map(|t| {
-            t.lines()
-                .filter_map(|l| serde_json::from_str(l).ok())
-                .collect()
-        })
-        .unwrap_or_default()
+/// Results already in a results file: none when there is no file yet; an unreadable line
+/// (a write torn by a kill) is skipped with a warning.
+pub fn read_results(path: &Path) -> Result<Vec<RunResult>, RecordError> {
+    read_json_lines_or_empty(path, RESULTS_WHAT, BadLine::Skip)
 }
 
-/// Appends one result as a JSON line and flushes it.
+/// Appends one result as a JSON line and syncs it.
 pub fn append_result(path: &Path, r: &RunResult) -> anyhow::Result<()> {
-    crate::transition_log::append_json_line(path, r, "results file")
+    crate::transition_log::append_json_line(path, r, RESULTS_WHAT)
 }
 
 fn sim_time_s<L: RobotLink>(arm: &mut Arm<L>) -> Result<f64, ServoError> {
@@ -110,10 +69,10 @@ pub fn run_eval<L: RobotLink, E: Environment>(
     let c = episode.config.controller.clone();
     let results_path =
         (!c.eval_results.is_empty()).then(|| std::path::PathBuf::from(&c.eval_results));
-    let done = results_path
-        .as_deref()
-        .map(read_results)
-        .unwrap_or_default();
+    let done = match results_path.as_deref() {
+        Some(p) => read_results(p).map_err(|e| ServoError::Link(e.to_string()))?,
+        None => Vec::new(),
+    };
     let mut out = Vec::new();
     for scene in &c.eval_scenes {
         let name = scene_name(scene);
@@ -124,27 +83,7 @@ pub fn run_eval<L: RobotLink, E: Environment>(
                 continue;
             }
             let wall = Instant::now();
-            let mut result = RunResult {
-                scene: scene.clone(),
-                scene_name: name.clone(),
-                run,
-                policy: c.policy.name().to_string(),
-                objects_total: 0,
-                objects_at_start_in_workspace: 0,
-                objects_in_bin: 0,
-                objects_in_workspace: 0,
-                objects_elsewhere: 0,
-                attempts: 0,
-                grasps_held: 0,
-                places_ok: 0,
-                places_in_bin_sim_truth: 0,
-                transitions: 0,
-                invalid: 0,
-                protective_stops: 0,
-                sim_time_s: 0.0,
-                wall_time_s: 0.0,
-                error: None,
-            };
+            let mut result = RunResult::empty(scene, &name, run, c.policy.name());
             let before = match env.load_scene(&sim_path)? {
                 Err(e) => Err(format!("load scene: {e}")),
                 Ok(_) => env
@@ -211,8 +150,7 @@ mod tests {
     use crate::episode::{Heightmap, Observation, TransitionRecord};
     use crate::servo::fake::{FakeRobot, SharedRobot};
     use ipc_types::config::{Config, ControllerMode, ControllerPolicy};
-    use ipc_types::messages::{outcome, ProposalHeader, StageStamps};
-    use ipc_types::WorkspaceBounds;
+    use ipc_types::messages::outcome;
     use std::cell::RefCell;
     use std::rc::Rc;
 
@@ -237,25 +175,9 @@ mod tests {
 
     impl Table {
         fn heightmap(&self) -> Heightmap {
-            let mut depth = vec![0.0f32; 224 * 224];
-            for (r, c) in &self.blocks {
-                for rr in r - 12..=r + 12 {
-                    for cc in c - 12..=c + 12 {
-                        depth[rr * 224 + cc] = 0.05;
-                    }
-                }
-            }
-            Heightmap {
-                rows: 224,
-                cols: 224,
-                cell_m: 0.002,
-                workspace: WorkspaceBounds::DEFAULT,
-                depth,
-            }
+            Heightmap::with_blocks(&self.blocks, 12, 0.05)
         }
-    }
 
-    impl Table {
         /// A block the robot closed on and released leaves the table (into the bin unless
         /// `lose_in_transit`).
         fn settle(&mut self) {
@@ -287,22 +209,13 @@ mod tests {
                 (false, Some(b)) => *b,
                 _ => (5, 5),
             };
-            Ok(Observation {
-                trigger_id: self.frame,
-                frame_id: self.frame,
-                heightmap: self.heightmap(),
-                proposal: ProposalHeader {
-                    row: row as u32,
-                    col: col as u32,
-                    num_rotations: 16,
-                    rotation_span_deg: 180.0,
-                    q: 0.6,
-                    max_q: 0.6,
-                    ..Default::default()
-                },
-                qmaps: vec![],
-                stamps: StageStamps::default(),
-            })
+            Ok(Observation::fake(
+                self.frame,
+                self.heightmap(),
+                row,
+                col,
+                0.6,
+            ))
         }
         fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
             self.published.push(rec.clone());
@@ -337,12 +250,7 @@ mod tests {
     }
 
     fn setup(config: &Config, miss: bool, holds: bool) -> (Arm<SharedRobot>, Table) {
-        let robot = Rc::new(RefCell::new(FakeRobot::new(
-            config.robot.home_joint_positions_rad,
-            config.clock.servo_period_s(),
-            config.robot.joint_velocity_limit_rad_s,
-            config.robot.joint_acceleration_limit_rad_s2,
-        )));
+        let robot = Rc::new(RefCell::new(FakeRobot::for_config(config)));
         let arm = Arm::new(SharedRobot(robot.clone()), config);
         let table = Table {
             robot,
@@ -361,9 +269,7 @@ mod tests {
     }
 
     fn eval_config(tag: &str) -> (Config, std::path::PathBuf) {
-        let dir = std::env::temp_dir().join(format!("ctl-eval-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = crate::test_dir(&format!("ctl-eval-{tag}"));
         let scene = dir.join("two.toml");
         std::fs::write(
             &scene,
@@ -417,7 +323,7 @@ mod tests {
             .all(|t| t.outcome & outcome::EXPLORED == 0));
         assert_eq!(table.published.len(), 4);
         // The results file holds the same lines; a second call skips runs already there.
-        let file = read_results(Path::new(&config.controller.eval_results));
+        let file = read_results(Path::new(&config.controller.eval_results)).unwrap();
         assert_eq!(file, results);
         let again = run_eval(&mut episode, &mut arm, &mut table).unwrap();
         assert!(again.is_empty());
@@ -425,51 +331,51 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
-    #[test]
-    fn a_place_counts_only_when_ground_truth_finds_the_object_in_the_bin() {
-        let (mut config, dir) = eval_config("transit");
+    /// One run of the two-block scene; `adjust` changes the config and the table first.
+    fn single_run(
+        tag: &str,
+        miss: bool,
+        holds: bool,
+        adjust: impl FnOnce(&mut Config, &mut Table),
+    ) -> (RunResult, Table) {
+        let (mut config, dir) = eval_config(tag);
         config.controller.eval_scenes.truncate(1);
         config.controller.eval_runs = 1;
-        let (mut arm, mut table) = setup(&config, false, true);
-        table.lose_in_transit = true;
+        let (mut arm, mut table) = setup(&config, miss, holds);
+        adjust(&mut config, &mut table);
         let (mut episode, _) = Episode::new(&config).unwrap();
         let r = run_eval(&mut episode, &mut arm, &mut table)
             .unwrap()
             .remove(0);
+        let _ = std::fs::remove_dir_all(&dir);
+        (r, table)
+    }
+
+    #[test]
+    fn a_place_counts_only_when_ground_truth_finds_the_object_in_the_bin() {
+        let (r, _) = single_run("transit", false, true, |_, table| {
+            table.lose_in_transit = true;
+        });
         // The robot judged both places done (still held over the bin), but nothing is there.
         assert_eq!(r.places_ok, 2, "{r:?}");
         assert_eq!(r.places_in_bin_sim_truth, 0, "{r:?}");
         assert_eq!(r.objects_in_bin, 0);
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn a_run_ends_after_more_than_five_consecutive_failures() {
-        let (mut config, dir) = eval_config("fail");
-        config.controller.eval_scenes.truncate(1);
-        config.controller.eval_runs = 1;
-        let (mut arm, mut table) = setup(&config, true, false);
-        let (mut episode, _) = Episode::new(&config).unwrap();
-        let results = run_eval(&mut episode, &mut arm, &mut table).unwrap();
-        let r = &results[0];
+        let (r, _) = single_run("fail", true, false, |_, _| {});
         assert_eq!(r.attempts, 6, "more than 5: the 6th failure ends it: {r:?}");
         assert_eq!((r.grasps_held, r.places_ok, r.objects_in_bin), (0, 0, 0));
         assert_eq!(r.objects_total, 2);
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn heuristic_and_random_policies_drive_the_same_pipeline() {
         for policy in [ControllerPolicy::Heuristic, ControllerPolicy::Random] {
-            let (mut config, dir) = eval_config(policy.name());
-            config.controller.eval_scenes.truncate(1);
-            config.controller.eval_runs = 1;
-            config.controller.policy = policy;
-            let (mut arm, mut table) = setup(&config, true, true);
-            let (mut episode, _) = Episode::new(&config).unwrap();
-            let r = run_eval(&mut episode, &mut arm, &mut table)
-                .unwrap()
-                .remove(0);
+            let (r, table) = single_run(policy.name(), true, true, |config, _| {
+                config.controller.policy = policy;
+            });
             assert_eq!(r.policy, policy.name());
             assert!(r.transitions >= 1);
             let first = &table.published[0];
@@ -480,7 +386,6 @@ mod tests {
             } else {
                 assert_ne!((first.row, first.col), (5, 5));
             }
-            let _ = std::fs::remove_dir_all(&dir);
         }
     }
 }

@@ -17,3 +17,12 @@ pub mod trajectory;
 pub mod transition_log;
 
 pub use ipc::run;
+
+/// A fresh scratch directory for a test (what a previous run left there removed).
+#[cfg(test)]
+pub(crate) fn test_dir(tag: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    dir
+}

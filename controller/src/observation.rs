@@ -55,3 +55,44 @@ impl Observation {
         self.qmaps.get(idx).copied().unwrap_or(f32::NAN)
     }
 }
+
+#[cfg(test)]
+impl Heightmap {
+    /// The default workspace with square blocks `h` high and `2·half + 1` cells wide, one
+    /// centred on each (row, col).
+    pub(crate) fn with_blocks(blocks: &[(usize, usize)], half: usize, h: f32) -> Self {
+        let mut hm = Self::empty_default();
+        for &(row, col) in blocks {
+            for r in row - half..=row + half {
+                for c in col - half..=col + half {
+                    hm.depth[r * hm.cols + c] = h;
+                }
+            }
+        }
+        hm
+    }
+}
+
+#[cfg(test)]
+impl Observation {
+    /// Frame `frame` of a fake camera: the heightmap and a proposal at (row, col) over 16
+    /// rotations of 180° with Q and max Q `q`, without Q-maps.
+    pub(crate) fn fake(frame: u64, heightmap: Heightmap, row: usize, col: usize, q: f32) -> Self {
+        Self {
+            trigger_id: frame,
+            frame_id: frame,
+            heightmap,
+            proposal: ProposalHeader {
+                row: row as u32,
+                col: col as u32,
+                num_rotations: 16,
+                rotation_span_deg: 180.0,
+                q,
+                max_q: q,
+                ..Default::default()
+            },
+            qmaps: vec![],
+            stamps: StageStamps::default(),
+        }
+    }
+}

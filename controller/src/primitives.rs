@@ -452,13 +452,7 @@ mod tests {
 
     fn arm() -> Arm<FakeRobot> {
         let config = Config::default();
-        let robot = FakeRobot::new(
-            config.robot.home_joint_positions_rad,
-            config.clock.servo_period_s(),
-            config.robot.joint_velocity_limit_rad_s,
-            config.robot.joint_acceleration_limit_rad_s2,
-        );
-        Arm::new(robot, &config)
+        Arm::new(FakeRobot::for_config(&config), &config)
     }
 
     #[test]

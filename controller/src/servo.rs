@@ -363,6 +363,16 @@ pub mod fake {
     }
 
     impl FakeRobot {
+        /// A fake robot at the config's home pose, with its servo period and joint limits.
+        pub fn for_config(config: &ipc_types::config::Config) -> Self {
+            Self::new(
+                config.robot.home_joint_positions_rad,
+                config.clock.servo_period_s(),
+                config.robot.joint_velocity_limit_rad_s,
+                config.robot.joint_acceleration_limit_rad_s2,
+            )
+        }
+
         pub fn new(q: Joints, dt_s: f64, max_velocity: f64, max_acceleration: f64) -> Self {
             let state = RobotState {
                 tick: 1,

@@ -3,10 +3,11 @@
 //! `cargo run --release -p inference --example offline_lr -- runs/default 1e-4,1e-3,3e-3`
 use std::path::Path;
 
-use inference::learner::{load_heightmap_png, ReplayEntry};
+use inference::learner::load_heightmap_png;
 use inference::optim::SgdParams;
 use inference::QModel;
 use ipc_types::config::ModelConfig;
+use ipc_types::records::session::{read_replay_log, ReplayEntry, HEIGHTMAPS_DIR, REPLAY_LOG};
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
@@ -18,12 +19,8 @@ fn main() -> anyhow::Result<()> {
         .split(',')
         .map(|s| s.parse())
         .collect::<Result<_, _>>()?;
-    let text = std::fs::read_to_string(session.join("learner/transitions.jsonl"))?;
-    let entries: Vec<ReplayEntry> = text
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect();
-    let hms = session.join("heightmaps");
+    let entries = read_replay_log(&session.join(REPLAY_LOG))?;
+    let hms = session.join(HEIGHTMAPS_DIR);
     let usable: Vec<(ReplayEntry, inference::HeightmapData)> = entries
         .into_iter()
         .filter(|e| e.outcome & ipc_types::outcome::INVALID == 0)

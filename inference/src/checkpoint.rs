@@ -1,59 +1,22 @@
 //! Checkpoints: `<stem>.safetensors` holds every variable of the model (weights and BatchNorm
 //! running statistics, under their VarMap names) and the optimiser's momentum buffers (under
-//! `optimizer.momentum.<name>`); `<stem>.json` is the sidecar: backbone, rotations, iteration,
-//! optimiser hyper-parameters and step count, free-form config and metrics, and the learner's
-//! own state. f32 values are stored raw, so a round trip is bit-exact and training resumes
-//! exactly.
+//! `optimizer.momentum.<name>`); `<stem>.json` is the sidecar
+//! ([`ipc_types::records::checkpoint::CheckpointMeta`], shared with the tools that read it):
+//! backbone, rotations, iteration, optimiser hyper-parameters and step count, free-form config
+//! and metrics, and the learner's own state. f32 values are stored raw, so a round trip is
+//! bit-exact and training resumes exactly.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::Context;
 use candle_core::{Device, Tensor};
-use ipc_types::config::Backbone;
-use serde::{Deserialize, Serialize};
+use ipc_types::records::checkpoint::{checkpoint_paths, meta_to_json, read_meta, CheckpointMeta};
 
 use crate::model::QModel;
 use crate::optim::SgdMomentum;
 
 const MOMENTUM_PREFIX: &str = "optimizer.momentum.";
-
-/// The JSON sidecar of a checkpoint.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct CheckpointMeta {
-    pub backbone: Backbone,
-    pub num_rotations: usize,
-    pub rotation_span_deg: f64,
-    pub use_depth: bool,
-    pub rows: usize,
-    pub cols: usize,
-    /// Rotated views padded to the diagonal (absent in sidecars written before padding).
-    #[serde(default)]
-    pub pad_rotations: bool,
-    /// Training iterations the weights have learned from.
-    pub iteration: u64,
-    pub optimizer_steps: u64,
-    pub learning_rate: f64,
-    pub momentum: f64,
-    pub weight_decay: f64,
-    /// Anything the caller wants to keep (config, command, metrics, learner state).
-    #[serde(default)]
-    pub config: serde_json::Value,
-    #[serde(default)]
-    pub metrics: serde_json::Value,
-    #[serde(default)]
-    pub learner: serde_json::Value,
-}
-
-/// The two file paths of a checkpoint stem (`dir/name` → `dir/name.safetensors`, `dir/name.json`).
-pub fn paths(stem: &Path) -> (PathBuf, PathBuf) {
-    let s = stem.as_os_str().to_string_lossy();
-    let s = s.strip_suffix(".safetensors").unwrap_or(&s).to_string();
-    (
-        PathBuf::from(format!("{s}.safetensors")),
-        PathBuf::from(format!("{s}.json")),
-    )
-}
 
 /// Writes a checkpoint atomically (temporary files renamed into place, sidecar last).
 pub fn save(
@@ -62,7 +25,7 @@ pub fn save(
     opt: &SgdMomentum,
     mut meta: CheckpointMeta,
 ) -> anyhow::Result<()> {
-    let (st, js) = paths(stem);
+    let (st, js) = checkpoint_paths(stem);
     if let Some(dir) = st.parent() {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
@@ -79,17 +42,10 @@ pub fn save(
         .with_context(|| format!("writing {}", tmp_st.display()))?;
     std::fs::rename(&tmp_st, &st)?;
     let tmp_js = js.with_extension("json.tmp");
-    std::fs::write(&tmp_js, serde_json::to_vec_pretty(&meta)?)
+    std::fs::write(&tmp_js, meta_to_json(&meta)?)
         .with_context(|| format!("writing {}", tmp_js.display()))?;
     std::fs::rename(&tmp_js, &js)?;
     Ok(())
-}
-
-/// Reads the sidecar only.
-pub fn read_meta(stem: &Path) -> anyhow::Result<CheckpointMeta> {
-    let (_, js) = paths(stem);
-    let text = std::fs::read(&js).with_context(|| format!("reading {}", js.display()))?;
-    serde_json::from_slice(&text).with_context(|| format!("parsing {}", js.display()))
 }
 
 /// Loads weights, BatchNorm statistics and momentum buffers into `model` and `opt`; checks
@@ -112,7 +68,7 @@ pub fn load(stem: &Path, model: &QModel, opt: &mut SgdMomentum) -> anyhow::Resul
         model.use_depth,
         model.rotations.is_padded()
     );
-    let (st, _) = paths(stem);
+    let (st, _) = checkpoint_paths(stem);
     let tensors = candle_core::safetensors::load(&st, &Device::Cpu)
         .with_context(|| format!("reading {}", st.display()))?;
     for (name, var) in model.named_vars() {

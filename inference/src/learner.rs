@@ -1,14 +1,15 @@
 //! The learner: persists transitions and heightmaps into the session, acknowledges what is
 //! durable, and trains the Q-network (the new transition, then surprise-biased replay).
 //!
-//! # Session layout (under `learning.session_dir`)
+//! # Session layout (under `learning.session_dir`; see [`ipc_types::records::session`])
 //! * `heightmaps/<frame_id:010>.color.png` (RGB8) and `.depth.png` (16-bit, 10 µm units, as VPG);
 //! * `learner/transitions.jsonl`: one [`ReplayEntry`] per line, appended and synced before
 //!   the acknowledgement that covers it;
 //! * `checkpoints/latest.{safetensors,json}` after every trained iteration and
 //!   `checkpoints/iter_<n:06>.*` every `learning.checkpoint_every` iterations. The sidecar's
-//!   `learner` field holds the replay surprises, the RNG state and `trained_through`, so a
-//!   restart continues exactly; transitions persisted but not yet trained are trained then.
+//!   `learner` field ([`LearnerState`]) holds the replay surprises, the RNG state and
+//!   `trained_through`, so a restart continues exactly; transitions persisted but not yet
+//!   trained are trained then.
 //!
 //! # Target
 //! `y = r + γ · max Q(s′)` where `max Q(s′)` is the transition's `next_max_q` (the max of the
@@ -28,44 +29,17 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use ipc_types::config::LearningConfig;
 use ipc_types::messages::{Transition, TransitionAck};
+use ipc_types::records::checkpoint::checkpoint_paths;
+use ipc_types::records::png::{read_color_depth, write_color_depth, ColorDepth};
+use ipc_types::records::session::{
+    heightmap_paths, iteration_checkpoint, read_replay_log, LearnerState, ReplayEntry,
+    DEPTH_PNG_UNIT_M, HEIGHTMAPS_DIR, LATEST_CHECKPOINT, REPLAY_LOG,
+};
 use ipc_types::time::monotonic_ns;
-use serde::{Deserialize, Serialize};
 
 use crate::checkpoint;
 use crate::model::{HeightmapData, QModel, SplitMix64};
 use crate::optim::{SgdMomentum, SgdParams};
-
-/// One remembered transition (a line of `transitions.jsonl`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ReplayEntry {
-    pub iteration: u64,
-    pub frame_id_s: u64,
-    pub frame_id_s_next: u64,
-    pub rotation: u32,
-    pub row: u32,
-    pub col: u32,
-    pub reward: f32,
-    /// NaN (JSON `null`) where the network could not see the pixel.
-    #[serde(deserialize_with = "f32_or_nan")]
-    pub next_max_q: f32,
-    #[serde(deserialize_with = "f32_or_nan")]
-    pub predicted_q: f32,
-    pub label: f32,
-    pub outcome: u32,
-    pub epsilon: f32,
-    /// |Q predicted at the last update − label|; the replay's priority.
-    #[serde(default, deserialize_with = "f32_or_nan")]
-    pub surprise: f32,
-}
-
-/// Replay priorities as saved; a `null` (NaN written by an older version) becomes 0.
-fn surprises_or_zero<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<(u64, f32)>, D::Error> {
-    let raw = Vec::<(u64, Option<f32>)>::deserialize(d)?;
-    Ok(raw
-        .into_iter()
-        .map(|(i, s)| (i, s.unwrap_or(0.0)))
-        .collect())
-}
 
 /// |error| as a replay priority; a Q the network cannot see (NaN, ±∞) gets the lowest
 /// priority, not the highest (`total_cmp` sorts NaN above every number).
@@ -75,12 +49,6 @@ pub fn finite_surprise(error: f32) -> f32 {
     } else {
         0.0
     }
-}
-
-/// JSON has no NaN or ∞: serde_json writes them as `null`, which reads back as NaN (not as a
-/// lost line: the replay memory must survive a restart whole).
-fn f32_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
-    Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::NAN))
 }
 
 /// Whether a transition's outcome flags say the action changed the scene.
@@ -188,87 +156,42 @@ impl ReplayMemory {
     }
 }
 
-/// Learner state kept in the checkpoint sidecar.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct LearnerState {
-    pub rng: u64,
-    /// The highest trained iteration + 1 (informational).
-    pub trained_through: u64,
-    /// Persisted but not yet trained when the checkpoint was written.
-    #[serde(default)]
-    pub untrained: Vec<u64>,
-    pub trained_updates: u64,
-    pub last_loss: f32,
-    /// (iteration, surprise) of the replay memory.
-    #[serde(deserialize_with = "surprises_or_zero")]
-    pub surprise: Vec<(u64, f32)>,
-}
-
-/// Depth heightmap PNG unit (m per level), as VPG (`depth × 100000` in 16 bits).
-pub const DEPTH_PNG_UNIT_M: f32 = 1e-5;
-
 /// Rounds depths to what the 16-bit PNG stores, so live and reloaded heightmaps agree.
 pub fn quantise_depth(hm: &mut HeightmapData) {
     for d in &mut hm.depth {
         let v = if d.is_finite() { *d } else { 0.0 };
-        *d = (v / DEPTH_PNG_UNIT_M).round().clamp(0.0, u16::MAX as f32) * DEPTH_PNG_UNIT_M;
+        *d = depth_level(v) as f32 * DEPTH_PNG_UNIT_M;
     }
 }
 
-fn heightmap_paths(dir: &Path, frame_id: u64) -> (PathBuf, PathBuf) {
-    (
-        dir.join(format!("{frame_id:010}.color.png")),
-        dir.join(format!("{frame_id:010}.depth.png")),
-    )
+/// The 16-bit PNG level of a depth (m); NaN stores as 0.
+fn depth_level(d: f32) -> u16 {
+    (d / DEPTH_PNG_UNIT_M).round().clamp(0.0, u16::MAX as f32) as u16
 }
 
 /// Writes colour and depth PNGs of a (quantised) heightmap.
 pub fn save_heightmap_png(dir: &Path, frame_id: u64, hm: &HeightmapData) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir)?;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let (cp, dp) = heightmap_paths(dir, frame_id);
-    let color = image::RgbImage::from_raw(hm.cols as u32, hm.rows as u32, hm.color.clone())
-        .context("colour heightmap size")?;
-    color
-        .save(&cp)
-        .with_context(|| format!("writing {}", cp.display()))?;
-    let levels: Vec<u16> = hm
-        .depth
-        .iter()
-        .map(|d| (d / DEPTH_PNG_UNIT_M).round().clamp(0.0, u16::MAX as f32) as u16)
-        .collect();
-    let depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(
-        hm.cols as u32,
-        hm.rows as u32,
-        levels,
-    )
-    .context("depth heightmap size")?;
-    depth
-        .save(&dp)
-        .with_context(|| format!("writing {}", dp.display()))?;
-    Ok(())
+    let pair = ColorDepth {
+        width: hm.cols as u32,
+        height: hm.rows as u32,
+        color: hm.color.clone(),
+        depth: hm.depth.iter().map(|&d| depth_level(d)).collect(),
+    };
+    Ok(write_color_depth(&cp, &dp, &pair)?)
 }
 
 /// Reads a heightmap written by [`save_heightmap_png`].
 pub fn load_heightmap_png(dir: &Path, frame_id: u64) -> anyhow::Result<HeightmapData> {
     let (cp, dp) = heightmap_paths(dir, frame_id);
-    let color = image::open(&cp)
-        .with_context(|| format!("reading {}", cp.display()))?
-        .to_rgb8();
-    let depth = image::open(&dp)
-        .with_context(|| format!("reading {}", dp.display()))?
-        .to_luma16();
-    anyhow::ensure!(
-        color.dimensions() == depth.dimensions(),
-        "{}: colour and depth sizes differ",
-        cp.display()
-    );
-    let (cols, rows) = (color.width() as usize, color.height() as usize);
+    let pair = read_color_depth(&cp, &dp)?;
     Ok(HeightmapData {
-        rows,
-        cols,
-        color: color.into_raw(),
-        depth: depth
-            .into_raw()
+        rows: pair.height as usize,
+        cols: pair.width as usize,
+        color: pair.color,
+        depth: pair
+            .depth
             .into_iter()
             .map(|l| l as f32 * DEPTH_PNG_UNIT_M)
             .collect(),
@@ -336,9 +259,13 @@ impl Learner {
         };
         learner.state.rng = learner.rng.0;
         if let Some(dir) = learner.session.clone() {
-            std::fs::create_dir_all(dir.join("learner"))?;
-            let latest = dir.join("checkpoints").join("latest");
-            if checkpoint::paths(&latest).1.exists() {
+            let log_path = dir.join(REPLAY_LOG);
+            if let Some(parent) = log_path.parent() {
+                std::fs::create_dir_all(parent)
+                    .with_context(|| format!("creating {}", parent.display()))?;
+            }
+            let latest = dir.join(LATEST_CHECKPOINT);
+            if checkpoint_paths(&latest).1.exists() {
                 let meta = checkpoint::load(&latest, model, &mut learner.optimizer)?;
                 learner.state = serde_json::from_value(meta.learner)
                     .context("learner state in the latest checkpoint")?;
@@ -349,19 +276,10 @@ impl Learner {
                     latest.display()
                 );
             }
-            let log_path = dir.join("learner").join("transitions.jsonl");
-            if log_path.exists() {
-                let text = std::fs::read_to_string(&log_path)?;
-                for (n, line) in text.lines().enumerate() {
-                    if line.trim().is_empty() {
-                        continue;
-                    }
-                    match serde_json::from_str::<ReplayEntry>(line) {
-                        Ok(e) if !learner.memory.contains(e.iteration) => learner.remember(e),
-                        Ok(_) => {}
-                        // A torn last line after a crash: that transition was never acknowledged.
-                        Err(e) => tracing::warn!("{}:{}: skipped: {e}", log_path.display(), n + 1),
-                    }
+            // A torn last line after a crash is skipped: that transition was never acknowledged.
+            for e in read_replay_log(&log_path)? {
+                if !learner.memory.contains(e.iteration) {
+                    learner.remember(e);
                 }
             }
             // Pending after a restart: what the checkpoint had not trained yet, and whatever
@@ -409,7 +327,7 @@ impl Learner {
     ) -> anyhow::Result<()> {
         quantise_depth(&mut hm);
         if let Some(dir) = &self.session {
-            save_heightmap_png(&dir.join("heightmaps"), frame_id, &hm)?;
+            save_heightmap_png(&dir.join(HEIGHTMAPS_DIR), frame_id, &hm)?;
         }
         if self.cache.insert(frame_id, hm).is_none() {
             self.cache_order.push_back(frame_id);
@@ -426,7 +344,7 @@ impl Learner {
         if let Some(h) = self.cache.get(&frame_id) {
             return Some(h.clone());
         }
-        let dir = self.session.as_ref()?.join("heightmaps");
+        let dir = self.session.as_ref()?.join(HEIGHTMAPS_DIR);
         load_heightmap_png(&dir, frame_id).ok()
     }
 
@@ -457,9 +375,7 @@ impl Learner {
             surprise: finite_surprise(t.predicted_q - label),
         };
         if let Some(log) = &mut self.log {
-            let mut line = serde_json::to_vec(&e)?;
-            line.push(b'\n');
-            log.write_all(&line)?;
+            log.write_all(ipc_types::records::to_json_line(&e)?.as_bytes())?;
             log.sync_data()?;
         }
         self.remember(e);
@@ -554,12 +470,7 @@ impl Learner {
             return Ok(None);
         };
         let q = model.infer(next.view())?;
-        let max_q = q
-            .values
-            .iter()
-            .copied()
-            .filter(|v| v.is_finite())
-            .fold(f32::NEG_INFINITY, f32::max);
+        let max_q = q.best().map_or(f32::NEG_INFINITY, |(.., v)| v);
         Ok(Some(target_value(e.reward, max_q, true, self.config.gamma)))
     }
 
@@ -606,16 +517,89 @@ impl Learner {
             "last_loss": self.state.last_loss,
             "replay_size": self.memory.len(),
         });
-        let ck = dir.join("checkpoints");
-        checkpoint::save(&ck.join("latest"), model, &self.optimizer, meta.clone())?;
+        checkpoint::save(
+            &dir.join(LATEST_CHECKPOINT),
+            model,
+            &self.optimizer,
+            meta.clone(),
+        )?;
         if (iteration + 1).is_multiple_of(self.config.checkpoint_every.max(1) as u64) {
             checkpoint::save(
-                &ck.join(format!("iter_{:06}", iteration + 1)),
+                &dir.join(iteration_checkpoint(iteration + 1)),
                 model,
                 &self.optimizer,
                 meta,
             )?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_types::config::ModelConfig;
+    use ipc_types::messages::{outcome, Action};
+
+    /// The session files the learner writes ([`ipc_types::records::session`]) read back on a
+    /// restart: the replay log whole (a torn last line skipped) and the heightmap PNGs.
+    #[test]
+    fn session_files_written_by_the_learner_read_back_after_a_restart() {
+        let model = QModel::new(&ModelConfig::default(), 40, 40).unwrap();
+        let dir = std::env::temp_dir().join(format!("learner-session-{}", std::process::id()));
+        // A session left by an earlier run would be resumed.
+        let _ = std::fs::remove_dir_all(&dir);
+        let cfg = LearningConfig {
+            session_dir: dir.display().to_string(),
+            ..Default::default()
+        };
+        let mut l = Learner::open(&cfg, &model, serde_json::Value::Null).unwrap();
+        let hm = HeightmapData {
+            rows: 40,
+            cols: 40,
+            color: (0..4800).map(|v| (v % 251) as u8).collect(),
+            depth: (0..1600).map(|k| k as f32 * 0.0000321).collect(),
+        };
+        l.observe_heightmap(7, hm.clone()).unwrap();
+        for iteration in [0, 1] {
+            let t = Transition {
+                iteration,
+                frame_id_s: 7,
+                frame_id_s_next: 8,
+                action: Action {
+                    rotation_index: 0,
+                    row: 2,
+                    col: 3,
+                    _pad: 0,
+                },
+                reward: 0.5,
+                predicted_q: f32::NAN,
+                next_max_q: 0.25,
+                outcome: outcome::CONTACT | outcome::SCENE_CHANGED,
+                ..Default::default()
+            };
+            assert_eq!(l.receive(&t).unwrap(), Received::Persisted);
+        }
+        drop(l);
+        let log = dir.join(REPLAY_LOG);
+        std::fs::OpenOptions::new()
+            .append(true)
+            .open(&log)
+            .unwrap()
+            .write_all(b"{\"iteration\":2,\"fr")
+            .unwrap();
+        let r = Learner::open(&cfg, &model, serde_json::Value::Null).unwrap();
+        assert_eq!(r.memory.len(), 2);
+        assert_eq!(r.ack().persisted_through, 2);
+        assert!(r.has_pending(), "persisted, never trained");
+        let e = &r.memory.entries[1];
+        assert_eq!((e.iteration, e.col), (1, 3));
+        assert!(e.predicted_q.is_nan());
+        assert_eq!(e.label, 0.5 + 0.5 * 0.25);
+        let back = load_heightmap_png(&dir.join(HEIGHTMAPS_DIR), 7).unwrap();
+        let mut quantised = hm;
+        quantise_depth(&mut quantised);
+        assert_eq!(back, quantised);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -1,11 +1,12 @@
 use inference::learner::{
     load_heightmap_png, power_law_rank, quantise_depth, save_heightmap_png, target_value, Learner,
-    ReplayEntry, ReplayMemory,
+    ReplayMemory,
 };
 use inference::model::SplitMix64;
 use inference::{HeightmapData, QModel};
 use ipc_types::config::{LearningConfig, ModelConfig};
 use ipc_types::messages::{outcome, Action, Transition};
+use ipc_types::records::session::ReplayEntry;
 
 fn entry(iteration: u64, reward: f32, surprise: f32) -> ReplayEntry {
     ReplayEntry {
@@ -149,12 +150,7 @@ fn replayed_targets_are_recomputed_with_the_current_network() {
     // What the current network says max Q(s′) is (BatchNorm statistics move with every
     // training step, so this is read right before the replay that uses it).
     let now = model.infer(heightmap(1).view()).unwrap();
-    let max_q = now
-        .values
-        .iter()
-        .copied()
-        .filter(|v| v.is_finite())
-        .fold(f32::NEG_INFINITY, f32::max);
+    let max_q = now.best().map_or(f32::NEG_INFINITY, |(.., v)| v);
     // Iteration 1 cannot be trained (its action is out of range: nothing moves), then it
     // replays iteration 0, the only other entry.
     let mut wild = transition(1, 101, 0.0);

@@ -215,7 +215,7 @@ fn wrong_heightmap_size_is_an_error_not_a_panic() {
 fn the_shipped_models_q_maps_are_unchanged_by_the_fast_convolutions() {
     use inference::optim::SgdParams;
     let stem = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/qpick-light");
-    let meta = checkpoint::read_meta(&stem).unwrap();
+    let meta = ipc_types::records::checkpoint::read_meta(&stem).unwrap();
     let config = ModelConfig {
         pad_rotations: meta.pad_rotations,
         ..ModelConfig::default()

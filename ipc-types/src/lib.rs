@@ -1,5 +1,6 @@
 //! The qpick message contract: every type, service name, unit and frame convention that
-//! crosses a process boundary, plus the thin transport layer that speaks it over iceoryx2.
+//! crosses a process boundary, plus the thin transport layer that speaks it over iceoryx2,
+//! and the files one process writes and another reads back ([`records`]).
 //!
 //! Units are SI (m, rad, s, N) unless a field's name says otherwise; frames are right-handed
 //! with z up (REP-103); the robot base frame is the world frame; the camera optical frame has
@@ -9,6 +10,7 @@ pub mod config;
 pub mod conventions;
 pub mod messages;
 pub mod process;
+pub mod records;
 pub mod robot_model;
 pub mod services;
 pub mod time;

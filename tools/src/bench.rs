@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use ipc_types::messages::{CameraTrigger, FrameHeader, FrameLayout};
+use ipc_types::records::transition::{read_transitions, TRANSITIONS_FILE};
 use ipc_types::services;
 use ipc_types::time::monotonic_ns;
 use ipc_types::transport::{self, write_bytes, Bus};
@@ -619,7 +620,7 @@ fn train_run(iterations: u64, tag: &str, extra: &[&str]) -> Result<(Vec<f64>, Ve
             session.join("logs").display()
         );
     }
-    let records = controller::episode::read_records(&session.join("transitions.jsonl"))?;
+    let records = read_transitions(&session.join(TRANSITIONS_FILE))?;
     let gaps: Vec<f64> = records
         .windows(2)
         .map(|w| (w[1].stamp_ns.saturating_sub(w[0].stamp_ns)) as f64 / 1e9)

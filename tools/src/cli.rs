@@ -569,7 +569,7 @@ pub fn run(cli: Cli) -> Result<()> {
             if training_log.len() > 1 {
                 let mut logs = Vec::new();
                 for log in &training_log {
-                    let rows = controller::transition_log::read_training_csv(log)?;
+                    let rows = ipc_types::records::training_log::read_training_csv(log)?;
                     anyhow::ensure!(
                         !rows.is_empty(),
                         "{}: the training log holds no rows",

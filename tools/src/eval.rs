@@ -9,8 +9,12 @@ use crate::supervisor::{self, SupervisorOptions};
 use anyhow::{bail, Context, Result};
 use ipc_types::config::{Config, ControllerMode};
 use ipc_types::messages::ProcessKind;
+use ipc_types::records::checkpoint::{checkpoint_paths, read_meta};
+use ipc_types::records::eval_result::{read_results, RESULTS_FILE};
+use ipc_types::records::transition::TRANSITIONS_FILE;
+use ipc_types::records::BadLine;
 
-pub use crate::eval_summary::{format_table, summarise_all, EvalSummary, RunResult};
+pub use crate::eval_summary::{format_table, summarise_all, EvalSummary};
 
 /// The scene files of a suite: `paper` (scenes/paper), a directory of `.toml`, or one file.
 pub fn resolve_suite(suite: &str) -> Result<Vec<PathBuf>> {
@@ -88,7 +92,7 @@ pub fn eval_viewed(
         let model = opts.model.as_ref().context(
             "--policy model needs --model <checkpoint.safetensors> (e.g. models/qpick.safetensors)",
         )?;
-        let (weights, sidecar) = inference::checkpoint::paths(model);
+        let (weights, sidecar) = checkpoint_paths(model);
         if !weights.exists() || !sidecar.exists() {
             bail!(
                 "--model {}: no checkpoint there (expected {} and its sidecar {})",
@@ -97,7 +101,7 @@ pub fn eval_viewed(
                 sidecar.display()
             );
         }
-        let meta = inference::checkpoint::read_meta(model)?;
+        let meta = read_meta(model)?;
         config.model.backbone = meta.backbone;
         config.model.num_rotations = meta.num_rotations as u32;
         config.model.rotation_span_deg = meta.rotation_span_deg;
@@ -108,14 +112,14 @@ pub fn eval_viewed(
     std::fs::create_dir_all(&opts.out_dir)
         .with_context(|| format!("cannot create {}", opts.out_dir.display()))?;
     let out_dir = opts.out_dir.canonicalize()?;
-    let results_path = out_dir.join("results.jsonl");
+    let results_path = out_dir.join(RESULTS_FILE);
     let _ = std::fs::remove_file(&results_path);
     config.deployment.prefix = format!("ev{}", std::process::id());
     config.learning.enabled = false;
     config.learning.session_dir.clear();
     config.controller.mode = ControllerMode::Eval;
     config.controller.autorun = true;
-    config.controller.transitions_log = out_dir.join("transitions.jsonl").display().to_string();
+    config.controller.transitions_log = out_dir.join(TRANSITIONS_FILE).display().to_string();
     let _ = std::fs::remove_file(&config.controller.transitions_log);
     config.controller.eval_scenes = scenes.iter().map(|p| p.display().to_string()).collect();
     config.controller.eval_runs = opts.runs;
@@ -136,21 +140,12 @@ pub fn eval_viewed(
         primary: Some(ProcessKind::Controller),
     };
     let viewer = crate::viewer::supervise(&sup, &opts.viewer)?;
-    let text = std::fs::read_to_string(&results_path).with_context(|| {
+    let results = read_results(&results_path, BadLine::Fail).with_context(|| {
         format!(
-            "the controller wrote no results at {}",
+            "the controller wrote no readable results at {}",
             results_path.display()
         )
     })?;
-    let results: Vec<RunResult> = text
-        .lines()
-        .filter(|l| !l.trim().is_empty())
-        .enumerate()
-        .map(|(i, l)| {
-            serde_json::from_str(l)
-                .with_context(|| format!("{}:{}: unreadable result", results_path.display(), i + 1))
-        })
-        .collect::<Result<_>>()?;
     let summary = summarise_all(
         &opts.policy,
         opts.model.as_ref().map(|m| m.display().to_string()),

@@ -13,7 +13,7 @@
 
 use serde::{Deserialize, Serialize};
 
-pub use controller::eval::RunResult;
+use ipc_types::records::eval_result::RunResult;
 
 /// A rate with its 95 % interval half-width; `None` where nothing was there to rate.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]

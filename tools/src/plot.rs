@@ -5,8 +5,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use controller::episode::read_records;
-use controller::transition_log::{read_training_csv, TrainingRow};
+use ipc_types::records::checkpoint::{checkpoint_paths, read_meta};
+use ipc_types::records::session::{heightmap_frame_id, HEIGHTMAPS_DIR, LATEST_CHECKPOINT};
+use ipc_types::records::training_log::{read_training_csv, training_rows, TrainingRow};
+use ipc_types::records::transition::{read_transitions, TRANSITIONS_FILE};
 use plotters::prelude::*;
 
 use crate::training_log::{figures, success_curve, CurvePoint, TrainingFigures};
@@ -14,11 +16,7 @@ use crate::viewer::qmap_image::{self, DrawnGrasp};
 
 /// The training rows of a session (from its transitions log, as `training.csv` holds them).
 fn session_rows(transitions: &Path) -> Result<Vec<TrainingRow>> {
-    let records = read_records(transitions)?;
-    let mut rows: Vec<TrainingRow> = records.iter().map(TrainingRow::from_record).collect();
-    rows.sort_by_key(|r| r.iteration);
-    rows.dedup_by_key(|r| r.iteration);
-    Ok(rows)
+    Ok(training_rows(&read_transitions(transitions)?))
 }
 
 /// `--training-log F`: the figures of a training log and its curve, written beside it as
@@ -55,10 +53,10 @@ fn register_font() -> bool {
 
 /// Writes `success.png` into the session's `plots/` and returns its path.
 pub fn plot_session(session: &Path) -> Result<Vec<PathBuf>> {
-    let transitions = session.join("transitions.jsonl");
+    let transitions = session.join(TRANSITIONS_FILE);
     if !transitions.exists() {
         bail!(
-            "{}: no transitions.jsonl: not a training session",
+            "{}: no {TRANSITIONS_FILE}: not a training session",
             session.display()
         );
     }
@@ -76,8 +74,8 @@ pub fn plot_session(session: &Path) -> Result<Vec<PathBuf>> {
     draw_curve(&curve, &path)
         .map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", path.display()))?;
     let mut written = vec![path];
-    let checkpoint = session.join("checkpoints/latest");
-    if inference::checkpoint::paths(&checkpoint).1.exists() {
+    let checkpoint = session.join(LATEST_CHECKPOINT);
+    if checkpoint_paths(&checkpoint).1.exists() {
         let overlay = out_dir.join("qmap_overlay.png");
         qmap_overlay(session, &checkpoint, &overlay)?;
         written.push(overlay);
@@ -87,14 +85,11 @@ pub fn plot_session(session: &Path) -> Result<Vec<PathBuf>> {
 
 /// The newest heightmap the session persisted (by frame id).
 fn newest_heightmap(session: &Path) -> Result<u64> {
-    let dir = session.join("heightmaps");
+    let dir = session.join(HEIGHTMAPS_DIR);
     let newest = std::fs::read_dir(&dir)
         .with_context(|| format!("cannot list {}", dir.display()))?
         .flatten()
-        .filter_map(|e| {
-            let name = e.file_name().to_string_lossy().to_string();
-            name.strip_suffix(".color.png")?.parse::<u64>().ok()
-        })
+        .filter_map(|e| heightmap_frame_id(&e.file_name().to_string_lossy()))
         .max();
     newest.with_context(|| format!("{}: no heightmaps", dir.display()))
 }
@@ -103,10 +98,9 @@ fn newest_heightmap(session: &Path) -> Result<u64> {
 /// rotations per cell over the colour heightmap at full resolution (3 pixels per 2 mm cell,
 /// +y up), the chosen grasp along its closing axis, and a labelled colour bar.
 pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<()> {
-    use inference::checkpoint;
-    let meta = checkpoint::read_meta(checkpoint)?;
+    let meta = read_meta(checkpoint)?;
     let frame = newest_heightmap(session)?;
-    let hm = inference::learner::load_heightmap_png(&session.join("heightmaps"), frame)?;
+    let hm = inference::learner::load_heightmap_png(&session.join(HEIGHTMAPS_DIR), frame)?;
     let model_config = ipc_types::config::ModelConfig {
         backbone: meta.backbone,
         num_rotations: meta.num_rotations as u32,
@@ -124,7 +118,7 @@ pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<()>
             weight_decay: meta.weight_decay,
         },
     );
-    checkpoint::load(checkpoint, &model, &mut opt)?;
+    inference::checkpoint::load(checkpoint, &model, &mut opt)?;
     let q = model.infer(hm.view())?;
     let (rows, cols) = (hm.rows, hm.cols);
     let mut best = vec![f32::NEG_INFINITY; rows * cols];

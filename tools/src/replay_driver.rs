@@ -14,6 +14,7 @@ use ipc_types::messages::{
     RobotRequest, RobotRequestKind, RobotResponse, RobotState, ServoCommand, COLOR_ENCODING_RGB8,
     DEPTH_ENCODING_F32_M,
 };
+use ipc_types::records::png::{read_color_depth, write_color_depth, ColorDepth};
 use ipc_types::services;
 use ipc_types::time::monotonic_ns;
 use ipc_types::transport::{f32_as_bytes, Bus};
@@ -52,13 +53,7 @@ pub fn write_frame(
     color: &[u8],
     depth_m: &[f32],
 ) -> Result<()> {
-    let (w, h) = (cam.width, cam.height);
-    let color_img = image::RgbImage::from_raw(w, h, color.to_vec())
-        .context("colour buffer size does not match the camera")?;
-    color_img
-        .save(dir.join(format!("frame_{index:04}_color.png")))
-        .with_context(|| format!("cannot write colour frame {index} in {}", dir.display()))?;
-    let depth_u16: Vec<u16> = depth_m
+    let depth = depth_m
         .iter()
         .map(|d| {
             if d.is_finite() && *d > 0.0 {
@@ -68,12 +63,23 @@ pub fn write_frame(
             }
         })
         .collect();
-    let depth_img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, depth_u16)
-        .context("depth buffer size does not match the camera")?;
-    depth_img
-        .save(dir.join(format!("frame_{index:04}_depth.png")))
-        .with_context(|| format!("cannot write depth frame {index} in {}", dir.display()))?;
-    Ok(())
+    let pair = ColorDepth {
+        width: cam.width,
+        height: cam.height,
+        color: color.to_vec(),
+        depth,
+    };
+    let (color_path, depth_path) = frame_paths(dir, index);
+    write_color_depth(&color_path, &depth_path, &pair)
+        .with_context(|| format!("cannot write frame {index} of the recording"))
+}
+
+/// The colour and depth PNG paths of a recorded frame.
+fn frame_paths(dir: &Path, index: usize) -> (PathBuf, PathBuf) {
+    (
+        dir.join(format!("frame_{index:04}_color.png")),
+        dir.join(format!("frame_{index:04}_depth.png")),
+    )
 }
 
 /// Loads a recording directory, naming the file and what is wrong with it.
@@ -91,33 +97,25 @@ pub fn load_recording(dir: &Path) -> Result<(RecordedCamera, Vec<RecordedFrame>)
     }
     let mut frames = Vec::new();
     for index in 0.. {
-        let color_path = dir.join(format!("frame_{index:04}_color.png"));
+        let (color_path, depth_path) = frame_paths(dir, index);
         if !color_path.exists() {
             break;
         }
-        let depth_path = dir.join(format!("frame_{index:04}_depth.png"));
-        let color = image::open(&color_path)
-            .with_context(|| format!("cannot decode {}", color_path.display()))?
-            .to_rgb8();
-        let depth = image::open(&depth_path)
-            .with_context(|| format!("cannot decode {}", depth_path.display()))?
-            .to_luma16();
-        if color.dimensions() != (cam.width, cam.height)
-            || depth.dimensions() != (cam.width, cam.height)
-        {
+        let pair = read_color_depth(&color_path, &depth_path)?;
+        if (pair.width, pair.height) != (cam.width, cam.height) {
             bail!(
-                "{}: frame {index} is {:?}/{:?}, camera.json says {}×{}",
+                "{}: frame {index} is {}×{}, camera.json says {}×{}",
                 dir.display(),
-                color.dimensions(),
-                depth.dimensions(),
+                pair.width,
+                pair.height,
                 cam.width,
                 cam.height
             );
         }
         frames.push(RecordedFrame {
-            color: color.into_raw(),
-            depth_m: depth
-                .into_raw()
+            color: pair.color,
+            depth_m: pair
+                .depth
                 .into_iter()
                 .map(|v| (v as f64 * cam.depth_scale_m) as f32)
                 .collect(),

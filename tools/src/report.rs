@@ -6,6 +6,9 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
+use ipc_types::records::eval_result::read_results;
+use ipc_types::records::BadLine;
+
 use crate::eval_summary::{EvalSummary, Rate};
 
 fn pct(r: Option<Rate>) -> String {
@@ -137,19 +140,8 @@ pub fn read(paths: &[PathBuf]) -> Result<Vec<(String, EvalSummary)>> {
     paths
         .iter()
         .map(|p| {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read {}", p.display()))?;
             if p.extension().is_some_and(|e| e == "jsonl") {
-                let runs: Vec<crate::eval_summary::RunResult> = text
-                    .lines()
-                    .enumerate()
-                    .filter(|(_, l)| !l.trim().is_empty())
-                    .map(|(i, l)| {
-                        serde_json::from_str(l).with_context(|| {
-                            format!("{}:{}: not a `qpick eval` result line", p.display(), i + 1)
-                        })
-                    })
-                    .collect::<Result<_>>()?;
+                let runs = read_results(p, BadLine::Fail)?;
                 let policy = runs.first().map(|r| r.policy.clone()).unwrap_or_default();
                 let label = p
                     .parent()
@@ -159,6 +151,8 @@ pub fn read(paths: &[PathBuf]) -> Result<Vec<(String, EvalSummary)>> {
                 let s = crate::eval_summary::summarise_all(&policy, None, &runs);
                 return Ok((label, s));
             }
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
             let f: EvalSummary = serde_json::from_str(&text)
                 .with_context(|| format!("{}: not the JSON of `qpick eval --json`", p.display()))?;
             let label = p
@@ -173,7 +167,8 @@ pub fn read(paths: &[PathBuf]) -> Result<Vec<(String, EvalSummary)>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::eval_summary::{summarise_all, RunResult};
+    use crate::eval_summary::summarise_all;
+    use ipc_types::records::eval_result::RunResult;
 
     fn s_run() -> RunResult {
         let mut r = crate::eval_summary::sample_run("flat-sparse-01", 4, 1, 1, 2);

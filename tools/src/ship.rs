@@ -8,6 +8,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
 
+use ipc_types::records::checkpoint::{checkpoint_paths, read_meta};
+use ipc_types::records::session::LATEST_CHECKPOINT;
+use ipc_types::records::training_log::{read_training_csv, training_csv};
+use ipc_types::records::transition::{read_transitions, TRANSITIONS_FILE};
+
 use crate::training_log::{figures, TrainingFigures};
 
 /// The model card written beside a shipped model.
@@ -69,8 +74,8 @@ pub fn ship(session: &Path, name: &str, out_dir: &Path) -> Result<Vec<PathBuf>> 
     if name.is_empty() || name.contains(['/', '\\']) {
         bail!("--name {name:?}: expected a plain file name such as qpick-light");
     }
-    let stem = session.join("checkpoints/latest");
-    let (weights, sidecar) = inference::checkpoint::paths(&stem);
+    let stem = session.join(LATEST_CHECKPOINT);
+    let (weights, sidecar) = checkpoint_paths(&stem);
     if !weights.exists() || !sidecar.exists() {
         bail!(
             "{}: no checkpoint (expected {} and {})",
@@ -79,15 +84,15 @@ pub fn ship(session: &Path, name: &str, out_dir: &Path) -> Result<Vec<PathBuf>> 
             sidecar.display()
         );
     }
-    let transitions = session.join("transitions.jsonl");
-    let records = controller::episode::read_records(&transitions)?;
+    let transitions = session.join(TRANSITIONS_FILE);
+    let records = read_transitions(&transitions)?;
     if records.is_empty() {
         bail!(
             "{}: no transitions to ship a training log from",
             transitions.display()
         );
     }
-    let csv = controller::transition_log::training_csv(&records);
+    let csv = training_csv(&records);
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
     let model = out_dir.join(format!("{name}.safetensors"));
@@ -95,7 +100,7 @@ pub fn ship(session: &Path, name: &str, out_dir: &Path) -> Result<Vec<PathBuf>> 
     let log = out_dir.join(format!("{name}.training.csv"));
     let card_path = out_dir.join(format!("{name}.model.json"));
     std::fs::write(&log, &csv).with_context(|| format!("cannot write {}", log.display()))?;
-    let rows = controller::transition_log::read_training_csv(&log)?;
+    let rows = read_training_csv(&log)?;
     std::fs::copy(&weights, &model)
         .with_context(|| format!("cannot copy {} to {}", weights.display(), model.display()))?;
     std::fs::copy(&sidecar, &model_json).with_context(|| {
@@ -105,7 +110,7 @@ pub fn ship(session: &Path, name: &str, out_dir: &Path) -> Result<Vec<PathBuf>> 
             model_json.display()
         )
     })?;
-    let meta = inference::checkpoint::read_meta(&stem)?;
+    let meta = read_meta(&stem)?;
     let config_text = std::fs::read_to_string(session.join("config.toml")).unwrap_or_default();
     let config = toml::from_str::<toml::Value>(&config_text)
         .ok()

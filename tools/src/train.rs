@@ -4,7 +4,8 @@
 //! Session layout (`runs/NAME/`):
 //! * `config.toml` — the session's config (written once; `--resume` reuses it);
 //! * `transitions.jsonl` — the controller's append-only log, flushed before each publish;
-//! * `learner/`, `heightmaps/`, `checkpoints/` — the learner's (see `inference::learner`);
+//! * `learner/`, `heightmaps/`, `checkpoints/` — the learner's (see
+//!   `ipc_types::records::session`);
 //! * `metrics.csv` — one row per transition with rolling success rates and the loss;
 //! * `training.csv` — the training log that ships beside a model
 //!   (`iteration,epsilon,explored,attempted,held,placed,reward`), written at the end of a run;
@@ -17,9 +18,12 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use controller::episode::TransitionRecord;
 use ipc_types::config::{Backbone, Config, ControllerMode};
 use ipc_types::messages::{outcome, ProcessKind};
+use ipc_types::records::checkpoint::checkpoint_paths;
+use ipc_types::records::session::LATEST_CHECKPOINT;
+use ipc_types::records::training_log::{training_csv, TrainingRow, TRAINING_CSV_FILE};
+use ipc_types::records::transition::{read_transitions, TransitionRecord, TRANSITIONS_FILE};
 
 use crate::supervisor::{self, SupervisorOptions};
 use crate::training_log::Rolling;
@@ -62,9 +66,9 @@ impl SessionPaths {
         Ok(SessionPaths {
             config: dir.join("config.toml"),
             run_config: dir.join(".run-config.toml"),
-            transitions: dir.join("transitions.jsonl"),
+            transitions: dir.join(TRANSITIONS_FILE),
             metrics: dir.join("metrics.csv"),
-            training_csv: dir.join("training.csv"),
+            training_csv: dir.join(TRAINING_CSV_FILE),
             logs: dir.join("logs"),
             dir,
         })
@@ -156,7 +160,7 @@ pub fn train(opts: &TrainOptions) -> Result<()> {
         std::fs::write(&paths.config, toml::to_string(&config)?)?;
     }
     let target = config.controller.iterations;
-    let done = controller::episode::read_records(&paths.transitions)?.len() as u64;
+    let done = read_transitions(&paths.transitions)?.len() as u64;
     if target > 0 && done >= target {
         println!(
             "session {} already holds {done} of {target} iterations",
@@ -173,7 +177,7 @@ pub fn train(opts: &TrainOptions) -> Result<()> {
         let stop = Arc::clone(&stop);
         let paths_transitions = paths.transitions.clone();
         let metrics = paths.metrics.clone();
-        let checkpoint = paths.dir.join("checkpoints/latest.json");
+        let checkpoint = checkpoint_paths(&paths.dir.join(LATEST_CHECKPOINT)).1;
         let show = opts.progress;
         std::thread::spawn(move || {
             monitor(
@@ -202,12 +206,9 @@ pub fn train(opts: &TrainOptions) -> Result<()> {
         .map_err(|_| anyhow::anyhow!("progress monitor panicked"))??;
     // The training log that ships beside a model (one row per iteration), rewritten whole
     // from the transitions log so that a resumed session's file is complete.
-    let records = controller::episode::read_records(&paths.transitions)?;
-    std::fs::write(
-        &paths.training_csv,
-        controller::transition_log::training_csv(&records),
-    )
-    .with_context(|| format!("cannot write {}", paths.training_csv.display()))?;
+    let records = read_transitions(&paths.transitions)?;
+    std::fs::write(&paths.training_csv, training_csv(&records))
+        .with_context(|| format!("cannot write {}", paths.training_csv.display()))?;
     result?;
     println!("{summary}");
     println!("training log: {}", paths.training_csv.display());
@@ -279,7 +280,7 @@ fn monitor(
                 let Ok(rec) = serde_json::from_str::<TransitionRecord>(full.trim()) else {
                     continue;
                 };
-                rolling.push(&controller::transition_log::TrainingRow::from_record(&rec));
+                rolling.push(&TrainingRow::from_record(&rec));
                 count += 1;
                 last_epsilon = rec.epsilon;
                 if count > rows_written {

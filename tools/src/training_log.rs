@@ -1,11 +1,11 @@
 //! Training figures from a training log (`training.csv`, one row per iteration; see
-//! `controller::transition_log`): the rolling grasp-success curve of the paper's Fig. 3 and
+//! `ipc_types::records::training_log`): the rolling grasp-success curve of the paper's Fig. 3 and
 //! the figures the README and a model's sidecar quote, all computed here, none typed in.
 //! Every row is an attempt; an unexecutable action is a failed one.
 
 use std::collections::VecDeque;
 
-use controller::transition_log::TrainingRow;
+use ipc_types::records::training_log::TrainingRow;
 use serde::Serialize;
 
 /// Rolling grasp statistics over the last `window` attempts (and, separately, the last
