@@ -8,21 +8,23 @@ use ipc_types::config::Config;
 use ipc_types::messages::{
     FixedText, HeightmapHeader, HeightmapView, ObjectTruth, ProposalHeader, RobotRequest,
     RobotRequestKind, RobotResponse, SimControlRequest, SimControlResponse, SimRequestKind,
-    Transition, TransitionAck,
 };
 use ipc_types::services;
 use ipc_types::stage::StageRunner;
 use ipc_types::time::monotonic_ns;
-use ipc_types::transport::{bytes_as_f32, Bus, Inbox, Outbox, Receive, SliceInbox, SliceSample};
+use ipc_types::transport::{bytes_as_f32, Bus, Client, Outbox, Receive, SliceInbox, SliceSample};
 
 use crate::episode::{Environment, GroundTruth, Heightmap, Observation, TransitionRecord};
 use crate::ipc_robot::{link_err, SLICE};
+use crate::learner_link::LearnerLink;
 use crate::servo::ServoError;
 
 /// Longest wait for a scene reset or load (a 30-object drop settles in about a second).
 const SIM_SCENE_TIMEOUT: Duration = Duration::from_secs(20);
 /// Longest wait for a ground-truth answer.
 const SIM_QUERY_TIMEOUT: Duration = Duration::from_secs(5);
+/// Longest wait for the robot dashboard's answer.
+const DASHBOARD_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// Camera, perception, inference, learner and sim-control services.
 pub struct IpcEnv<'b> {
@@ -33,16 +35,10 @@ pub struct IpcEnv<'b> {
     trigger: Outbox<ipc_types::CameraTrigger>,
     heightmaps: SliceInbox<HeightmapHeader>,
     proposals: SliceInbox<ProposalHeader>,
-    transitions: Outbox<Transition>,
-    acks: Inbox<TransitionAck>,
-    sim_request: Outbox<SimControlRequest>,
-    sim_response: Inbox<SimControlResponse>,
-    robot_request: Outbox<RobotRequest>,
-    robot_response: Inbox<RobotResponse>,
-    /// Published but not yet acknowledged, with when each was last sent.
-    pub unacked: Vec<(TransitionRecord, Option<Instant>)>,
+    pub learner: LearnerLink,
+    sim: Client<SimControlRequest, SimControlResponse>,
+    dashboard: Client<RobotRequest, RobotResponse>,
     last_trigger: u64,
-    last_request: u64,
 }
 
 impl<'b> IpcEnv<'b> {
@@ -55,84 +51,44 @@ impl<'b> IpcEnv<'b> {
             trigger: bus.outbox(&services::CAMERA_TRIGGER)?,
             heightmaps: bus.slice_inbox(&services::HEIGHTMAP)?,
             proposals: bus.slice_inbox(&services::PROPOSAL)?,
-            transitions: bus.outbox(&services::TRANSITION)?,
-            acks: bus.inbox(&services::TRANSITION_ACK)?,
-            sim_request: bus.outbox(&services::SIM_REQUEST)?,
-            sim_response: bus.inbox(&services::SIM_RESPONSE)?,
-            robot_request: bus.outbox(&services::ROBOT_REQUEST)?,
-            robot_response: bus.inbox(&services::ROBOT_RESPONSE)?,
-            unacked: Vec::new(),
+            learner: LearnerLink::open(
+                bus,
+                Duration::from_secs_f64(config.controller.ack_timeout_s),
+            )?,
+            sim: Client::open(bus, &services::SIM_REQUEST, &services::SIM_RESPONSE)?,
+            dashboard: Client::open(bus, &services::ROBOT_REQUEST, &services::ROBOT_RESPONSE)?,
             last_trigger: 0,
-            last_request: 0,
         })
     }
 
     fn check_term(&self) -> Result<(), ServoError> {
-        if self.bus.termination_requested() {
-            Err(ServoError::Terminated)
-        } else {
-            Ok(())
-        }
+        check_term(self.bus)
     }
 
     /// Drops acknowledged transitions; resends the rest when the ack is overdue.
     pub fn service_acks(&mut self) -> Result<(), ServoError> {
-        while let Some(ack) = self.acks.receive().map_err(link_err)? {
-            self.unacked
-                .retain(|(r, _)| r.iteration >= ack.persisted_through);
-        }
-        let timeout = Duration::from_secs_f64(self.config.controller.ack_timeout_s);
-        let overdue = self
-            .unacked
-            .iter()
-            .any(|(_, sent)| sent.is_none_or(|t| t.elapsed() >= timeout));
-        if overdue {
-            for (rec, sent) in &mut self.unacked {
-                self.transitions.send(rec.to_message()).map_err(link_err)?;
-                *sent = Some(Instant::now());
-            }
-        }
-        const CAP: usize = 4096;
-        if self.unacked.len() > CAP {
-            let drop = self.unacked.len() - CAP;
-            tracing::warn!("no learner acknowledges: forgetting {drop} old transitions");
-            self.unacked.drain(..drop);
-        }
-        Ok(())
+        self.learner.service_acks().map_err(link_err)
     }
 
     /// Sends a sim-only request and waits for its answer; `None` when none comes in time (no
     /// simulator: a real robot does not offer the service).
     pub fn sim_call(
         &mut self,
-        mut req: SimControlRequest,
+        req: SimControlRequest,
         timeout: Duration,
     ) -> Result<Option<SimControlResponse>, ServoError> {
-        req.request_id = monotonic_ns().max(self.last_request + 1);
-        self.last_request = req.request_id;
-        // Answers to requests that timed out earlier must not be taken for this one.
-        while self.sim_response.receive().map_err(link_err)?.is_some() {}
-        self.sim_request.send(req).map_err(link_err)?;
-        let deadline = Instant::now() + timeout;
-        while Instant::now() < deadline {
-            self.check_term()?;
-            let left = deadline.saturating_duration_since(Instant::now());
-            if let Some(r) = self
-                .sim_response
-                .receive_timeout(left.min(SLICE))
-                .map_err(link_err)?
-            {
-                if r.request_id == req.request_id {
-                    return Ok(Some(r));
-                }
-            }
-            self.service_acks()?;
+        let (bus, learner) = (self.bus, &mut self.learner);
+        let answer = self.sim.call(req, timeout, || {
+            check_term(bus)?;
+            learner.service_acks().map_err(link_err)
+        })?;
+        if answer.is_none() {
+            tracing::warn!(
+                kind = req.kind,
+                "no answer from the sim-only control service within {timeout:?}"
+            );
         }
-        tracing::warn!(
-            kind = req.kind,
-            "no answer from the sim-only control service within {timeout:?}"
-        );
-        Ok(None)
+        Ok(answer)
     }
 
     fn ground_truth_of(r: Option<SimControlResponse>) -> Result<GroundTruth, String> {
@@ -189,7 +145,7 @@ impl<'b> IpcEnv<'b> {
             cols: view.layout.cols,
             cell_m: view.header.cell_m,
             workspace: view.header.workspace,
-            depth: view.height_m.to_vec(),
+            depth: view.cells.depth.to_vec(),
         })
     }
 }
@@ -267,9 +223,7 @@ impl Environment for IpcEnv<'_> {
     }
 
     fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
-        self.transitions.send(rec.to_message()).map_err(link_err)?;
-        self.unacked.push((rec.clone(), Some(Instant::now())));
-        self.service_acks()
+        self.learner.publish(rec).map_err(link_err)
     }
 
     fn reset(&mut self, seed: u64) -> Result<bool, ServoError> {
@@ -333,28 +287,24 @@ impl Environment for IpcEnv<'_> {
     }
 
     fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
-        let request_id = monotonic_ns();
-        self.robot_request
-            .send(RobotRequest {
-                request_id,
-                kind: RobotRequestKind::ClearProtectiveStop as u32,
-                _pad: 0,
-            })
-            .map_err(link_err)?;
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < deadline {
-            self.check_term()?;
-            if let Some(r) = self
-                .robot_response
-                .receive_timeout(SLICE)
-                .map_err(link_err)?
-            {
-                if r.request_id == request_id {
-                    return Ok(r.ok != 0);
-                }
-            }
-        }
-        Ok(false)
+        let request = RobotRequest {
+            kind: RobotRequestKind::ClearProtectiveStop as u32,
+            ..Default::default()
+        };
+        let bus = self.bus;
+        let answer = self
+            .dashboard
+            .call(request, DASHBOARD_TIMEOUT, || check_term(bus))?;
+        Ok(answer.is_some_and(|r| r.ok != 0))
+    }
+}
+
+/// A termination request (SIGINT/SIGTERM) as the servo loop sees it.
+fn check_term(bus: &Bus) -> Result<(), ServoError> {
+    if bus.termination_requested() {
+        Err(ServoError::Terminated)
+    } else {
+        Ok(())
     }
 }
 

@@ -13,10 +13,16 @@ pub(crate) const SLICE: Duration = Duration::from_millis(50);
 
 /// A transport failure as the servo loop sees it.
 pub(crate) fn link_err(e: TransportError) -> ServoError {
-    match e {
-        // A wait interrupted by SIGINT/SIGTERM is a termination request, not a link failure.
-        TransportError::Interrupted { .. } => ServoError::Terminated,
-        other => ServoError::Link(other.to_string()),
+    e.into()
+}
+
+impl From<TransportError> for ServoError {
+    fn from(e: TransportError) -> Self {
+        match e {
+            // A wait interrupted by SIGINT/SIGTERM is a termination request, not a link failure.
+            TransportError::Interrupted { .. } => ServoError::Terminated,
+            other => ServoError::Link(other.to_string()),
+        }
     }
 }
 

@@ -10,6 +10,7 @@ pub mod eval;
 pub mod ipc_env;
 pub mod ipc_robot;
 pub mod kinematics;
+pub mod learner_link;
 pub mod observation;
 pub mod policy;
 pub mod primitives;

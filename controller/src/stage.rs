@@ -28,8 +28,8 @@ pub fn run(config: &Config) -> anyhow::Result<()> {
     }
     let result = stage.run_task(|_| {
         let (mut episode, tail) = Episode::new(config)?;
-        env.unacked = tail.into_iter().map(|r| (r, None)).collect();
-        tracing::info!(iteration = episode.iteration, resend = env.unacked.len(), mode = ?config.controller.mode, "controller running");
+        env.learner.unacked = tail.into_iter().map(|r| (r, None)).collect();
+        tracing::info!(iteration = episode.iteration, resend = env.learner.unacked.len(), mode = ?config.controller.mode, "controller running");
         let mut arm = Arm::new(robot, config);
         let result = drive(config, &mut episode, &mut arm, &mut env);
         let s = arm.servo.stats();
@@ -49,7 +49,7 @@ pub fn run(config: &Config) -> anyhow::Result<()> {
             // Give the learner a moment to acknowledge the last transitions.
             let deadline =
                 Instant::now() + Duration::from_secs_f64(config.controller.ack_timeout_s);
-            while !env.unacked.is_empty() && Instant::now() < deadline {
+            while !env.learner.unacked.is_empty() && Instant::now() < deadline {
                 if env.service_acks().is_err() || bus.termination_requested() {
                     break;
                 }

@@ -14,44 +14,9 @@ use crate::optim::SgdMomentum;
 use crate::rotation::{Rotations, INVALID_Q};
 use crate::unet::{UnetQNet, UnetSize};
 
-/// A heightmap as it travels on the bus: RGB8 colour and f32 depth (m), row-major.
-#[derive(Debug, Clone, Copy)]
-pub struct HeightmapRef<'a> {
-    pub rows: usize,
-    pub cols: usize,
-    pub color: &'a [u8],
-    pub depth: &'a [f32],
-}
-
-/// An owned heightmap (the learner keeps these).
-#[derive(Debug, Clone, PartialEq)]
-pub struct HeightmapData {
-    pub rows: usize,
-    pub cols: usize,
-    pub color: Vec<u8>,
-    pub depth: Vec<f32>,
-}
-
-impl HeightmapData {
-    /// A heightmap of one grey level and one height (m) everywhere.
-    pub fn uniform(rows: usize, cols: usize, grey: u8, depth_m: f32) -> Self {
-        Self {
-            rows,
-            cols,
-            color: vec![grey; rows * cols * 3],
-            depth: vec![depth_m; rows * cols],
-        }
-    }
-
-    pub fn view(&self) -> HeightmapRef<'_> {
-        HeightmapRef {
-            rows: self.rows,
-            cols: self.cols,
-            color: &self.color,
-            depth: &self.depth,
-        }
-    }
-}
+/// An owned heightmap (the learner keeps these) and a borrowed one (as it travels on the bus):
+/// the contract's types.
+pub use ipc_types::messages::{HeightmapImage as HeightmapData, HeightmapRef};
 
 /// Q-maps of every rotation in the unrotated heightmap frame, `rotation × row × col`;
 /// pixels a rotation cannot see hold [`INVALID_Q`].

@@ -91,13 +91,14 @@ impl InferenceNode {
     ) -> anyhow::Result<(ProposalHeader, &QMaps)> {
         let view = HeightmapView::parse(header, payload)?;
         // A real perception may send NaN or negative heights: those cells read as empty.
-        let clean = view.height_m.iter().all(|d| d.is_finite() && *d >= 0.0);
+        let clean = view.cells.depth.iter().all(|d| d.is_finite() && *d >= 0.0);
         let sanitized: Vec<f32>;
         let depth = if clean {
-            view.height_m
+            view.cells.depth
         } else {
             sanitized = view
-                .height_m
+                .cells
+                .depth
                 .iter()
                 .map(|d| if d.is_finite() { d.max(0.0) } else { 0.0 })
                 .collect();
@@ -105,10 +106,8 @@ impl InferenceNode {
         };
         let (rows, cols) = (view.layout.rows, view.layout.cols);
         let hm = HeightmapRef {
-            rows,
-            cols,
-            color: view.color_rgb8,
             depth,
+            ..view.cells
         };
         self.qmaps = self.model.infer(hm)?;
         let (rotation, row, col, q) = self
@@ -123,7 +122,7 @@ impl InferenceNode {
             let owned = HeightmapData {
                 rows,
                 cols,
-                color: view.color_rgb8.to_vec(),
+                color: view.cells.color.to_vec(),
                 depth: depth.to_vec(),
             };
             self.last = Some((header.source_frame_id, owned));

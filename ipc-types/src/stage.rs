@@ -163,22 +163,18 @@ impl<'b> StageRunner<'b> {
         stop: &AtomicBool,
     ) -> anyhow::Result<()> {
         let ws = self.bus.waitset()?;
-        let message_guards = inputs
-            .messages
-            .iter()
+        let attach_failed = |e| anyhow::anyhow!("{}: waitset attach: {e:?}", self.kind.name());
+        let message_guards = (inputs.messages.iter())
             .map(|(listener, _)| ws.attach_notification(*listener))
             .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| anyhow::anyhow!("{}: waitset attach: {e:?}", self.kind.name()))?;
-        let tick_guards = inputs
-            .ticks
-            .iter()
-            .map(|(period, _)| ws.attach_interval(*period))
+            .map_err(attach_failed)?;
+        let tick_guards = (inputs.ticks.iter().map(|(period, _)| *period))
+            .chain([STOP_POLL])
+            .map(|period| ws.attach_interval(period))
             .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| anyhow::anyhow!("{}: waitset interval: {e:?}", self.kind.name()))?;
-        let _stop_poll = ws
-            .attach_interval(STOP_POLL)
-            .map_err(|e| anyhow::anyhow!("{}: waitset interval: {e:?}", self.kind.name()))?;
+            .map_err(attach_failed)?;
         let mut woke_messages = vec![false; message_guards.len()];
+        // The last interval is the stop poll: it has no handler (zip below ends before it).
         let mut woke_ticks = vec![false; tick_guards.len()];
         self.ready();
         let stopping = || stop.load(Ordering::Relaxed);

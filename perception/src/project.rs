@@ -13,31 +13,9 @@ use ipc_types::messages::{FrameHeader, FrameLayout, MessageError, WorkspaceBound
 /// Height of the table top in the world (m).
 pub const TABLE_Z_M: f64 = 0.0;
 
-/// Colour (RGB8) and depth (f32 m above the table) heightmaps, row-major, row 0 at `y_min`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Heightmap {
-    pub rows: usize,
-    pub cols: usize,
-    /// `rows · cols · 3` bytes.
-    pub color: Vec<u8>,
-    /// `rows · cols` heights (m), 0 = empty.
-    pub depth: Vec<f32>,
-}
-
-impl Heightmap {
-    pub fn zeros(rows: usize, cols: usize) -> Self {
-        Self {
-            rows,
-            cols,
-            color: vec![0; rows * cols * 3],
-            depth: vec![0.0; rows * cols],
-        }
-    }
-
-    pub fn depth_at(&self, row: usize, col: usize) -> f32 {
-        self.depth[row * self.cols + col]
-    }
-}
+/// Colour (RGB8) and depth (f32 m above the table) heightmaps, row-major, row 0 at `y_min`:
+/// the contract's owned heightmap.
+pub use ipc_types::messages::HeightmapImage as Heightmap;
 
 fn grid_size(ws: &WorkspaceBounds, cell_m: f64) -> Result<(usize, usize), MessageError> {
     let bad = |found: String| MessageError::BadField {

@@ -3,7 +3,6 @@
 //! It commands the robot, so nothing else may drive it meanwhile (start the driver alone, e.g.
 //! `qpick run --only sim-server`).
 
-use ipc_types::Receive;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
@@ -14,7 +13,7 @@ use ipc_types::messages::{
 };
 use ipc_types::services;
 use ipc_types::time::monotonic_ns;
-use ipc_types::transport::{Bus, Inbox, Outbox, SliceInbox};
+use ipc_types::transport::{Bus, Client, Inbox, Outbox, Receive, SliceInbox};
 use serde::Serialize;
 
 #[derive(Debug, Clone, Serialize)]
@@ -27,8 +26,7 @@ pub struct CheckResult {
 struct Robot {
     states: Inbox<RobotState>,
     commands: Outbox<ServoCommand>,
-    requests: Outbox<RobotRequest>,
-    responses: Inbox<RobotResponse>,
+    dashboard: Client<RobotRequest, RobotResponse>,
     triggers: Outbox<CameraTrigger>,
     frames: SliceInbox<FrameHeader>,
     gripper_force_n: f64,
@@ -81,8 +79,7 @@ pub fn run(config: &Config) -> Result<Vec<CheckResult>> {
     let robot = Robot {
         states: bus.inbox(&services::ROBOT_STATE)?,
         commands: bus.outbox(&services::SERVO_COMMAND)?,
-        requests: bus.outbox(&services::ROBOT_REQUEST)?,
-        responses: bus.inbox(&services::ROBOT_RESPONSE)?,
+        dashboard: Client::open(&bus, &services::ROBOT_REQUEST, &services::ROBOT_RESPONSE)?,
         triggers: bus.outbox(&services::CAMERA_TRIGGER)?,
         frames: bus.slice_inbox(&services::CAMERA_FRAME)?,
         gripper_force_n: config.robot.gripper_force_n,
@@ -271,29 +268,19 @@ fn check_protective_stop(robot: &Robot, config: &Config) -> Result<String> {
     if (s.joint_positions_rad[0] - stopped_at[0]).abs() > 1e-6 {
         bail!("the arm moved while in protective stop");
     }
-    let request_id = monotonic_ns();
-    robot.requests.send(RobotRequest {
-        request_id,
+    let request = RobotRequest {
         kind: RobotRequestKind::ClearProtectiveStop as u32,
         ..Default::default()
-    })?;
-    let deadline = Instant::now() + robot.timeout;
-    let response = loop {
-        if let Some(r) = robot
-            .responses
-            .receive_timeout(Duration::from_millis(100))?
-        {
-            if r.request_id == request_id {
-                break r;
-            }
-        }
-        if Instant::now() > deadline {
-            bail!(
+    };
+    let response = robot
+        .dashboard
+        .call(request, robot.timeout, || anyhow::Ok(()))?
+        .with_context(|| {
+            format!(
                 "no response to ClearProtectiveStop within {:?}",
                 robot.timeout
-            );
-        }
-    };
+            )
+        })?;
     if response.ok == 0 {
         bail!("ClearProtectiveStop refused: {}", response.error.as_str());
     }

@@ -13,6 +13,7 @@ pub mod report;
 pub mod scenes;
 pub mod ship;
 pub mod supervisor;
+pub mod taps;
 pub mod train;
 pub mod training_log;
 pub mod viewer;

@@ -8,13 +8,11 @@ use std::io::Write;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use crate::taps::Taps;
 use anyhow::{Context, Result};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::{CallbackProgression, ZeroCopySend};
-use ipc_types::messages::{
-    FrameHeader, HeightmapHeader, ProposalHeader, RobotState, ServoCommand, StageStamps,
-};
-use ipc_types::services;
+use ipc_types::messages::{RobotState, StageStamps};
 use ipc_types::transport::{Bus, SliceInbox};
 use serde::Serialize;
 
@@ -144,11 +142,15 @@ fn drain_stage<H: std::fmt::Debug + Copy + Default + ZeroCopySend + 'static>(
 /// (chrome://tracing, Perfetto) of the most recent frames.
 pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result<ProfileReport> {
     let bus = Bus::open(prefix, "profiler")?;
-    let frames = bus.slice_inbox::<FrameHeader>(&services::CAMERA_FRAME)?;
-    let heightmaps = bus.slice_inbox::<HeightmapHeader>(&services::HEIGHTMAP)?;
-    let proposals = bus.slice_inbox::<ProposalHeader>(&services::PROPOSAL)?;
-    let commands = bus.inbox::<ServoCommand>(&services::SERVO_COMMAND)?;
-    let states = bus.inbox::<RobotState>(&services::ROBOT_STATE)?;
+    let taps = Taps::open(&bus)?;
+    let Taps {
+        frames,
+        heightmaps,
+        proposals,
+        commands,
+        states,
+        ..
+    } = &taps;
 
     let mut stage_hists: Vec<Hist> = STAGES.iter().map(|_| Hist::new()).collect::<Result<_>>()?;
     let mut tick_period = Hist::new()?;
@@ -166,13 +168,7 @@ pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result
     let mut first_setpoint_done: HashMap<u64, ()> = HashMap::new();
 
     let waitset = bus.waitset()?;
-    let guards = [
-        waitset.attach_notification(frames.listener())?,
-        waitset.attach_notification(heightmaps.listener())?,
-        waitset.attach_notification(proposals.listener())?,
-        waitset.attach_notification(commands.listener())?,
-        waitset.attach_notification(states.listener())?,
-    ];
+    let guards = taps.attach(&waitset)?;
     let _tick = waitset.attach_interval(Duration::from_millis(100))?;
     let start = Instant::now();
     let mut error: Option<anyhow::Error> = None;
@@ -190,21 +186,15 @@ pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result
         let _ = &guards;
         let mut step = || -> Result<()> {
             let (hists, seen) = (&mut stage_hists, &mut seen);
-            drain_stage(&frames, 0, |h| (h.stamps, h.frame_id), hists, seen)?;
+            drain_stage(frames, 0, |h| (h.stamps, h.frame_id), hists, seen)?;
             drain_stage(
-                &heightmaps,
+                heightmaps,
                 1,
                 |h| (h.stamps, h.source_frame_id),
                 hists,
                 seen,
             )?;
-            drain_stage(
-                &proposals,
-                2,
-                |h| (h.stamps, h.source_frame_id),
-                hists,
-                seen,
-            )?;
+            drain_stage(proposals, 2, |h| (h.stamps, h.source_frame_id), hists, seen)?;
             commands.drain_events();
             while let Some(c) = commands.receive()? {
                 if c.source_frame_id != 0

@@ -2,7 +2,7 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use super::{bad, MessageError, StageStamps};
+use super::{bad, color_then_f32, color_then_f32_mut, MessageError, StageStamps};
 use crate::transport::{PayloadWriter, TransportError};
 /// Request for one camera frame (controller → camera).
 #[repr(C)]
@@ -140,18 +140,16 @@ impl<'a> FrameView<'a> {
     /// Validates `header` against `payload` ([`FrameHeader::validate`]) and views its parts.
     pub fn parse(header: &FrameHeader, payload: &'a [u8]) -> Result<Self, MessageError> {
         let layout = header.validate(payload.len())?;
-        let depth_m = bytemuck::try_cast_slice(&payload[layout.depth_offset..]).map_err(|e| {
-            bad(
-                "camera frame",
-                "payload alignment",
-                format!("{e:?}"),
-                "f32 depth on a 4-byte boundary",
-            )
-        })?;
+        let (color_rgb8, depth_m) = color_then_f32(
+            payload,
+            layout.color_len(),
+            layout.depth_offset,
+            "camera frame",
+        )?;
         Ok(Self {
             header: *header,
             layout,
-            color_rgb8: &payload[..layout.color_len()],
+            color_rgb8,
             depth_m,
         })
     }
@@ -163,10 +161,7 @@ impl FrameLayout {
         &self,
         w: &mut PayloadWriter<'a>,
     ) -> Result<(&'a mut [u8], &'a mut [f32]), TransportError> {
-        let color = w.bytes(self.color_len())?;
-        w.align(4)?;
-        let depth = w.f32s(self.width * self.height)?;
-        Ok((color, depth))
+        color_then_f32_mut(w, self.color_len(), self.width * self.height)
     }
 }
 

@@ -2,7 +2,7 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use super::{bad, MessageError, StageStamps, WorkspaceBounds};
+use super::{bad, color_then_f32, color_then_f32_mut, MessageError, StageStamps, WorkspaceBounds};
 use crate::transport::{PayloadWriter, TransportError};
 /// Header of a heightmap; the payload is `[u8]` laid out by [`HeightmapLayout`].
 #[repr(C)]
@@ -64,35 +64,83 @@ impl HeightmapHeader {
     }
 }
 
-/// A heightmap read in place: the validated header and its colour and height cells as slices
-/// of the payload.
+/// A heightmap's cells, borrowed: from a message in place ([`HeightmapView`]) or from an
+/// owned [`HeightmapImage`]. RGB8 colour and f32 heights (m above the table, 0 = empty),
+/// row-major, row 0 at `y_min`.
+#[derive(Debug, Clone, Copy)]
+pub struct HeightmapRef<'a> {
+    pub rows: usize,
+    pub cols: usize,
+    /// `rows·cols·3` bytes.
+    pub color: &'a [u8],
+    /// `rows·cols` heights (m).
+    pub depth: &'a [f32],
+}
+
+/// An owned heightmap: perception's output buffers, the learner's stored states.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeightmapImage {
+    pub rows: usize,
+    pub cols: usize,
+    /// `rows·cols·3` bytes.
+    pub color: Vec<u8>,
+    /// `rows·cols` heights (m), 0 = empty.
+    pub depth: Vec<f32>,
+}
+
+impl HeightmapImage {
+    pub fn zeros(rows: usize, cols: usize) -> Self {
+        Self::uniform(rows, cols, 0, 0.0)
+    }
+
+    /// One grey level and one height (m) everywhere.
+    pub fn uniform(rows: usize, cols: usize, grey: u8, depth_m: f32) -> Self {
+        Self {
+            rows,
+            cols,
+            color: vec![grey; rows * cols * 3],
+            depth: vec![depth_m; rows * cols],
+        }
+    }
+
+    pub fn depth_at(&self, row: usize, col: usize) -> f32 {
+        self.depth[row * self.cols + col]
+    }
+
+    pub fn view(&self) -> HeightmapRef<'_> {
+        HeightmapRef {
+            rows: self.rows,
+            cols: self.cols,
+            color: &self.color,
+            depth: &self.depth,
+        }
+    }
+}
+
+/// A heightmap message read in place: the validated header and its cells as slices of the
+/// payload.
 #[derive(Debug, Clone, Copy)]
 pub struct HeightmapView<'a> {
     pub header: HeightmapHeader,
     pub layout: HeightmapLayout,
-    /// RGB8, `rows·cols·3`, row-major, row 0 at `y_min`.
-    pub color_rgb8: &'a [u8],
-    /// Metres above the table, `rows·cols`; 0 = empty.
-    pub height_m: &'a [f32],
+    pub cells: HeightmapRef<'a>,
 }
 
 impl<'a> HeightmapView<'a> {
     /// Validates `header` against `payload` ([`HeightmapHeader::validate`]) and views its parts.
     pub fn parse(header: &HeightmapHeader, payload: &'a [u8]) -> Result<Self, MessageError> {
         let layout = header.validate(payload.len())?;
-        let height_m = bytemuck::try_cast_slice(&payload[layout.depth_offset..]).map_err(|e| {
-            bad(
-                "heightmap",
-                "payload alignment",
-                format!("{e:?}"),
-                "f32 heights on a 4-byte boundary",
-            )
-        })?;
+        let cells = layout.rows * layout.cols;
+        let (color, depth) = color_then_f32(payload, 3 * cells, layout.depth_offset, "heightmap")?;
         Ok(Self {
             header: *header,
             layout,
-            color_rgb8: &payload[..layout.rows * layout.cols * 3],
-            height_m,
+            cells: HeightmapRef {
+                rows: layout.rows,
+                cols: layout.cols,
+                color,
+                depth,
+            },
         })
     }
 }
@@ -103,10 +151,7 @@ impl HeightmapLayout {
         &self,
         w: &mut PayloadWriter<'a>,
     ) -> Result<(&'a mut [u8], &'a mut [f32]), TransportError> {
-        let color = w.bytes(self.rows * self.cols * 3)?;
-        w.align(4)?;
-        let height = w.f32s(self.rows * self.cols)?;
-        Ok((color, height))
+        color_then_f32_mut(w, self.rows * self.cols * 3, self.rows * self.cols)
     }
 }
 

@@ -21,6 +21,8 @@ pub use sim::*;
 
 use iceoryx2::prelude::ZeroCopySend;
 
+use crate::transport::{PayloadWriter, TransportError};
+
 /// Stage stamps (monotonic ns) of everything derived from one camera frame; 0 = not passed yet.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
@@ -98,6 +100,36 @@ fn bad(
         found: found.to_string(),
         expected: expected.to_string(),
     }
+}
+
+/// The two parts of an image payload (frames, heightmaps): `color_len` colour bytes, then f32
+/// values from `f32_offset` to the end. The payload's length was validated by its header.
+fn color_then_f32<'a>(
+    payload: &'a [u8],
+    color_len: usize,
+    f32_offset: usize,
+    message: &'static str,
+) -> Result<(&'a [u8], &'a [f32]), MessageError> {
+    let values = bytemuck::try_cast_slice(&payload[f32_offset..]).map_err(|e| {
+        bad(
+            message,
+            "payload alignment",
+            format!("{e:?}"),
+            "f32 values on a 4-byte boundary",
+        )
+    })?;
+    Ok((&payload[..color_len], values))
+}
+
+/// The writing side of [`color_then_f32`]: colour bytes, zero padding to 4, `count` f32s.
+fn color_then_f32_mut<'a>(
+    w: &mut PayloadWriter<'a>,
+    color_len: usize,
+    count: usize,
+) -> Result<(&'a mut [u8], &'a mut [f32]), TransportError> {
+    let color = w.bytes(color_len)?;
+    w.align(4)?;
+    Ok((color, w.f32s(count)?))
 }
 
 /// A NUL-padded UTF-8 text of at most 255 bytes (paths and error messages).

@@ -108,3 +108,15 @@ pub struct RobotResponse {
     pub _pad: [u8; 7],
     pub error: FixedText,
 }
+
+impl crate::transport::Request for RobotRequest {
+    fn set_request_id(&mut self, id: u64) {
+        self.request_id = id;
+    }
+}
+
+impl crate::transport::Answer for RobotResponse {
+    fn request_id(&self) -> u64 {
+        self.request_id
+    }
+}

@@ -131,6 +131,18 @@ impl SimControlResponse {
     }
 }
 
+impl crate::transport::Request for SimControlRequest {
+    fn set_request_id(&mut self, id: u64) {
+        self.request_id = id;
+    }
+}
+
+impl crate::transport::Answer for SimControlResponse {
+    fn request_id(&self) -> u64 {
+        self.request_id
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -5,13 +5,18 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
 use super::heartbeat::HeartbeatShared;
 use super::ports::{Inbox, Outbox};
 use super::slice_ports::{SliceInbox, SliceOutbox};
 use super::{alive_nodes, ice, iceoryx_config, remove_deployment_residue, Svc, TransportError};
 use crate::services::{self, SliceTopic, Topic, TopicSpec};
+
+type PubSubFactory<P, H> = PortFactory<Svc, P, H>;
 
 /// One process's connection to a deployment: its iceoryx2 node and the prefix.
 pub struct Bus {
@@ -102,32 +107,72 @@ impl Bus {
             .map_err(|e| ice("event open", full, e))
     }
 
+    /// The wake-up side of a sender: every pub-sub topic has an event service of its name.
+    fn notifier(&self, full: &str, name: &ServiceName) -> Result<Notifier<Svc>, TransportError> {
+        let event = self.event(full, name)?;
+        let notifier = event.notifier_builder().create();
+        notifier.map_err(|e| ice("notifier create", full, e))
+    }
+
+    /// What a receiver blocks on (a WaitSet attaches it).
+    fn listener(&self, full: &str, name: &ServiceName) -> Result<Listener<Svc>, TransportError> {
+        let event = self.event(full, name)?;
+        let listener = event.listener_builder().create();
+        listener.map_err(|e| ice("listener create", full, e))
+    }
+
+    /// The pub-sub service of a fixed-size message topic, with the QoS every process agrees on.
+    fn message_service<T: Debug + Copy + ZeroCopySend + 'static>(
+        &self,
+        topic: &TopicSpec,
+        full: &str,
+        name: &ServiceName,
+    ) -> Result<PubSubFactory<T, ()>, TransportError> {
+        let builder = self.node.service_builder(name).publish_subscribe::<T>();
+        builder
+            .subscriber_max_buffer_size(topic.buffer)
+            .history_size(topic.history)
+            .max_publishers(topic.max_publishers)
+            .max_subscribers(topic.max_subscribers)
+            .open_or_create()
+            .map_err(|e| ice("pub-sub open", full, e))
+    }
+
+    /// The pub-sub service of a byte-payload topic: 8-byte aligned payloads behind header `H`.
+    fn slice_service<H: Debug + Copy + Default + ZeroCopySend + 'static>(
+        &self,
+        topic: &TopicSpec,
+        full: &str,
+        name: &ServiceName,
+    ) -> Result<PubSubFactory<[u8], H>, TransportError> {
+        let alignment =
+            Alignment::new(8).ok_or_else(|| ice("alignment", full, "8 is not a power of two"))?;
+        let builder = self.node.service_builder(name).publish_subscribe::<[u8]>();
+        builder
+            .user_header::<H>()
+            .payload_alignment(alignment)
+            .subscriber_max_buffer_size(topic.buffer)
+            .history_size(topic.history)
+            .max_publishers(topic.max_publishers)
+            .max_subscribers(topic.max_subscribers)
+            .open_or_create()
+            .map_err(|e| ice("pub-sub open", full, e))
+    }
+
     /// A publisher of fixed-size messages on `topic`.
     pub fn outbox<T: Debug + Copy + ZeroCopySend + 'static>(
         &self,
         topic: &Topic<T>,
     ) -> Result<Outbox<T>, TransportError> {
         let (full, name) = self.service_name(topic)?;
-        let service = self
-            .node
-            .service_builder(&name)
-            .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(topic.buffer)
-            .history_size(topic.history)
-            .max_publishers(topic.max_publishers)
-            .max_subscribers(topic.max_subscribers)
-            .open_or_create()
-            .map_err(|e| ice("pub-sub open", &full, e))?;
-        let publisher = service
-            .publisher_builder()
-            .create()
-            .map_err(|e| ice("publisher create", &full, e))?;
-        let notifier = self
-            .event(&full, &name)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| ice("notifier create", &full, e))?;
-        Ok(Outbox::new(publisher, notifier, full))
+        let service = self.message_service::<T>(topic, &full, &name)?;
+        let publisher = service.publisher_builder().create();
+        let publisher = publisher.map_err(|e| ice("publisher create", &full, e))?;
+        Ok(Outbox {
+            publisher,
+            notifier: self.notifier(&full, &name)?,
+            service: full,
+        })
     }
 
     /// A subscriber of fixed-size messages on `topic`.
@@ -136,30 +181,21 @@ impl Bus {
         topic: &Topic<T>,
     ) -> Result<Inbox<T>, TransportError> {
         let (full, name) = self.service_name(topic)?;
-        let service = self
-            .node
-            .service_builder(&name)
-            .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(topic.buffer)
-            .history_size(topic.history)
-            .max_publishers(topic.max_publishers)
-            .max_subscribers(topic.max_subscribers)
-            .open_or_create()
-            .map_err(|e| ice("pub-sub open", &full, e))?;
+        let service = self.message_service::<T>(topic, &full, &name)?;
         let subscriber = service
             .subscriber_builder()
             .buffer_size(topic.buffer)
-            .create()
-            .map_err(|e| ice("subscriber create", &full, e))?;
-        let listener = self
-            .event(&full, &name)?
-            .listener_builder()
-            .create()
-            .map_err(|e| ice("listener create", &full, e))?;
-        Ok(Inbox::new(subscriber, listener, full))
+            .create();
+        let subscriber = subscriber.map_err(|e| ice("subscriber create", &full, e))?;
+        Ok(Inbox {
+            subscriber,
+            listener: self.listener(&full, &name)?,
+            service: full,
+        })
     }
 
-    /// A publisher of `[u8]` payloads (8-byte aligned) behind a header `H`.
+    /// A publisher of `[u8]` payloads (8-byte aligned) behind a header `H`; its shared memory
+    /// grows (by powers of two) when a payload exceeds `initial_max_len`.
     pub fn slice_outbox<H: Debug + Copy + Default + ZeroCopySend + 'static>(
         &self,
         topic: &SliceTopic<H>,
@@ -171,14 +207,13 @@ impl Bus {
             .publisher_builder()
             .initial_max_slice_len(initial_max_len.max(1))
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
-            .create()
-            .map_err(|e| ice("publisher create", &full, e))?;
-        let notifier = self
-            .event(&full, &name)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| ice("notifier create", &full, e))?;
-        Ok(SliceOutbox::new(publisher, notifier, full))
+            .create();
+        let publisher = publisher.map_err(|e| ice("publisher create", &full, e))?;
+        Ok(SliceOutbox {
+            publisher,
+            notifier: self.notifier(&full, &name)?,
+            service: full,
+        })
     }
 
     /// A subscriber of `[u8]` payloads behind a header `H`.
@@ -191,38 +226,13 @@ impl Bus {
         let subscriber = service
             .subscriber_builder()
             .buffer_size(topic.buffer)
-            .create()
-            .map_err(|e| ice("subscriber create", &full, e))?;
-        let listener = self
-            .event(&full, &name)?
-            .listener_builder()
-            .create()
-            .map_err(|e| ice("listener create", &full, e))?;
-        Ok(SliceInbox::new(subscriber, listener, full))
-    }
-
-    fn slice_service<H: Debug + Copy + Default + ZeroCopySend + 'static>(
-        &self,
-        topic: &TopicSpec,
-        full: &str,
-        name: &ServiceName,
-    ) -> Result<
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [u8], H>,
-        TransportError,
-    > {
-        let alignment =
-            Alignment::new(8).ok_or_else(|| ice("alignment", full, "8 is not a power of two"))?;
-        self.node
-            .service_builder(name)
-            .publish_subscribe::<[u8]>()
-            .user_header::<H>()
-            .payload_alignment(alignment)
-            .subscriber_max_buffer_size(topic.buffer)
-            .history_size(topic.history)
-            .max_publishers(topic.max_publishers)
-            .max_subscribers(topic.max_subscribers)
-            .open_or_create()
-            .map_err(|e| ice("pub-sub open", full, e))
+            .create();
+        let subscriber = subscriber.map_err(|e| ice("subscriber create", &full, e))?;
+        Ok(SliceInbox {
+            subscriber,
+            listener: self.listener(&full, &name)?,
+            service: full,
+        })
     }
 
     /// A WaitSet that returns on SIGINT/SIGTERM.

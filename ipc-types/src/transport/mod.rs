@@ -3,11 +3,13 @@
 //! `WaitSet` instead of polling, and a heartbeat that keeps beating during long computation.
 
 mod bus;
+mod client;
 mod heartbeat;
 mod ports;
 mod slice_ports;
 
 pub use bus::Bus;
+pub use client::{Answer, Client, Request};
 pub use heartbeat::HeartbeatHandle;
 pub use ports::{Inbox, Outbox, Receive};
 pub use slice_ports::{PayloadWriter, SliceInbox, SliceOutbox, SliceSample};
@@ -121,6 +123,14 @@ mod tests {
         format!("ut{tag}{}", std::process::id())
     }
 
+    /// A bus of its own with both ends of the frame topic.
+    fn frame_ports(tag: &str) -> (Bus, SliceInbox<FrameHeader>, SliceOutbox<FrameHeader>) {
+        let bus = Bus::open(&unique_prefix(tag), "unit-test").unwrap();
+        let inbox = bus.slice_inbox(&services::CAMERA_FRAME).unwrap();
+        let outbox = bus.slice_outbox(&services::CAMERA_FRAME, 64).unwrap();
+        (bus, inbox, outbox)
+    }
+
     #[test]
     fn typed_message_round_trip_through_waitset() {
         let bus = Bus::open(&unique_prefix("a"), "unit-test").unwrap();
@@ -156,13 +166,7 @@ mod tests {
 
     #[test]
     fn slice_parts_are_aligned_and_intact() {
-        let bus = Bus::open(&unique_prefix("b"), "unit-test").unwrap();
-        let inbox = bus
-            .slice_inbox::<FrameHeader>(&services::CAMERA_FRAME)
-            .unwrap();
-        let outbox = bus
-            .slice_outbox::<FrameHeader>(&services::CAMERA_FRAME, 64)
-            .unwrap();
+        let (_bus, inbox, outbox) = frame_ports("b");
         let depth = [1.5f32, 2.5, -0.0];
         let header = FrameHeader {
             frame_id: 9,
@@ -184,13 +188,7 @@ mod tests {
 
     #[test]
     fn a_payload_not_written_exactly_to_its_end_is_not_sent() {
-        let bus = Bus::open(&unique_prefix("c"), "unit-test").unwrap();
-        let inbox = bus
-            .slice_inbox::<FrameHeader>(&services::CAMERA_FRAME)
-            .unwrap();
-        let outbox = bus
-            .slice_outbox::<FrameHeader>(&services::CAMERA_FRAME, 64)
-            .unwrap();
+        let (_bus, inbox, outbox) = frame_ports("c");
         let short = outbox
             .send_with::<TransportError>(FrameHeader::default(), 8, |_, w| w.put(&[1, 2, 3]))
             .unwrap_err()

@@ -54,6 +54,15 @@ pub trait Receive {
         wait_on(self.listener(), timeout, self.service())
     }
 
+    /// Resets the wake-ups, then hands every waiting message to `handle`, oldest first.
+    fn for_each_waiting(&self, mut handle: impl FnMut(Self::Item)) -> Result<(), TransportError> {
+        self.drain_events();
+        while let Some(message) = self.receive()? {
+            handle(message);
+        }
+        Ok(())
+    }
+
     /// The newest waiting message, discarding older ones.
     fn receive_latest(&self) -> Result<Option<Self::Item>, TransportError> {
         let mut latest = None;
@@ -84,24 +93,12 @@ pub trait Receive {
 
 /// Sends fixed-size messages and wakes the receivers.
 pub struct Outbox<T: Debug + Copy + ZeroCopySend + 'static> {
-    publisher: Publisher<Svc, T, ()>,
-    notifier: Notifier<Svc>,
-    service: String,
+    pub(super) publisher: Publisher<Svc, T, ()>,
+    pub(super) notifier: Notifier<Svc>,
+    pub(super) service: String,
 }
 
 impl<T: Debug + Copy + ZeroCopySend + 'static> Outbox<T> {
-    pub(super) fn new(
-        publisher: Publisher<Svc, T, ()>,
-        notifier: Notifier<Svc>,
-        service: String,
-    ) -> Self {
-        Self {
-            publisher,
-            notifier,
-            service,
-        }
-    }
-
     pub fn send(&self, value: T) -> Result<(), TransportError> {
         self.publisher
             .send_copy(value)
@@ -119,23 +116,9 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Outbox<T> {
 
 /// Receives fixed-size messages (copies: they are small); see [`Receive`].
 pub struct Inbox<T: Debug + Copy + ZeroCopySend + 'static> {
-    subscriber: Subscriber<Svc, T, ()>,
-    listener: Listener<Svc>,
-    service: String,
-}
-
-impl<T: Debug + Copy + ZeroCopySend + 'static> Inbox<T> {
-    pub(super) fn new(
-        subscriber: Subscriber<Svc, T, ()>,
-        listener: Listener<Svc>,
-        service: String,
-    ) -> Self {
-        Self {
-            subscriber,
-            listener,
-            service,
-        }
-    }
+    pub(super) subscriber: Subscriber<Svc, T, ()>,
+    pub(super) listener: Listener<Svc>,
+    pub(super) service: String,
 }
 
 impl<T: Debug + Copy + ZeroCopySend + 'static> Receive for Inbox<T> {

@@ -95,24 +95,12 @@ impl<'a> PayloadWriter<'a> {
 
 /// Sends `[u8]` payloads behind a header.
 pub struct SliceOutbox<H: Debug + Copy + Default + ZeroCopySend + 'static> {
-    publisher: Publisher<Svc, [u8], H>,
-    notifier: Notifier<Svc>,
-    service: String,
+    pub(super) publisher: Publisher<Svc, [u8], H>,
+    pub(super) notifier: Notifier<Svc>,
+    pub(super) service: String,
 }
 
 impl<H: Debug + Copy + Default + ZeroCopySend + 'static> SliceOutbox<H> {
-    pub(super) fn new(
-        publisher: Publisher<Svc, [u8], H>,
-        notifier: Notifier<Svc>,
-        service: String,
-    ) -> Self {
-        Self {
-            publisher,
-            notifier,
-            service,
-        }
-    }
-
     /// Loans `len` bytes of shared memory (zeroed), lets `fill` finish the header (pre-set to
     /// `header`) and write the payload through the writer, and sends it — only if `fill`
     /// succeeded and wrote exactly `len` bytes.
@@ -165,27 +153,13 @@ impl<H: Debug + Copy + Default + ZeroCopySend + 'static> SliceOutbox<H> {
 
 /// Receives `[u8]` payloads behind a header, zero-copy: the sample borrows shared memory.
 pub struct SliceInbox<H: Debug + Copy + Default + ZeroCopySend + 'static> {
-    subscriber: Subscriber<Svc, [u8], H>,
-    listener: Listener<Svc>,
-    service: String,
+    pub(super) subscriber: Subscriber<Svc, [u8], H>,
+    pub(super) listener: Listener<Svc>,
+    pub(super) service: String,
 }
 
 /// A received slice sample: header and bytes live in shared memory until dropped.
 pub type SliceSample<H> = Sample<Svc, [u8], H>;
-
-impl<H: Debug + Copy + Default + ZeroCopySend + 'static> SliceInbox<H> {
-    pub(super) fn new(
-        subscriber: Subscriber<Svc, [u8], H>,
-        listener: Listener<Svc>,
-        service: String,
-    ) -> Self {
-        Self {
-            subscriber,
-            listener,
-            service,
-        }
-    }
-}
 
 impl<H: Debug + Copy + Default + ZeroCopySend + 'static> Receive for SliceInbox<H> {
     type Item = SliceSample<H>;

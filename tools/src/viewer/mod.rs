@@ -17,14 +17,11 @@ use std::sync::{mpsc, Arc};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use crate::taps::Taps;
 use anyhow::{anyhow, Context, Result};
 use iceoryx2::prelude::CallbackProgression;
 use ipc_types::config::Config;
-use ipc_types::messages::{
-    FrameHeader, HeightmapHeader, ProposalHeader, RobotState, ServoCommand, SimControlResponse,
-    Transition,
-};
-use ipc_types::services;
+use ipc_types::messages::{FrameView, HeightmapView};
 use ipc_types::transport::{bytes_as_f32, Bus};
 
 pub use recorder::{RecordOptions, StreamCounts};
@@ -168,72 +165,47 @@ fn run(
     );
 
     let bus = Bus::open(prefix, "viewer")?;
-    let frames = bus.slice_inbox::<FrameHeader>(&services::CAMERA_FRAME)?;
-    let heightmaps = bus.slice_inbox::<HeightmapHeader>(&services::HEIGHTMAP)?;
-    let proposals = bus.slice_inbox::<ProposalHeader>(&services::PROPOSAL)?;
-    let transitions = bus.inbox::<Transition>(&services::TRANSITION)?;
-    let states = bus.inbox::<RobotState>(&services::ROBOT_STATE)?;
-    let commands = bus.inbox::<ServoCommand>(&services::SERVO_COMMAND)?;
-    let sim = bus.inbox::<SimControlResponse>(&services::SIM_RESPONSE)?;
+    let taps = Taps::open(&bus)?;
     let waitset = bus.waitset()?;
-    let _guards = [
-        waitset.attach_notification(frames.listener())?,
-        waitset.attach_notification(heightmaps.listener())?,
-        waitset.attach_notification(proposals.listener())?,
-        waitset.attach_notification(transitions.listener())?,
-        waitset.attach_notification(states.listener())?,
-        waitset.attach_notification(commands.listener())?,
-        waitset.attach_notification(sim.listener())?,
-    ];
+    let _guards = taps.attach(&waitset)?;
     let _tick = waitset.attach_interval(Duration::from_millis(100))?;
     // The caller may go on: every subscription exists.
     let _ = ready.send(());
 
+    // Malformed images are skipped: the processes that use them report them.
     let drain = |rec: &mut recorder::Recorder| -> Result<()> {
-        frames.drain_events();
-        while let Some(s) = frames.receive()? {
-            let h = *s.user_header();
-            let Ok(layout) = h.validate(s.payload().len()) else {
-                continue;
-            };
-            let payload = s.payload();
-            let depth = bytes_as_f32(&payload[layout.depth_offset..layout.total_len])?;
-            rec.on_frame(&h, &payload[..layout.color_len()], depth);
-        }
-        heightmaps.drain_events();
-        while let Some(s) = heightmaps.receive()? {
-            let h = *s.user_header();
-            let Ok(layout) = h.validate(s.payload().len()) else {
-                continue;
-            };
-            let payload = s.payload();
-            let depth = bytes_as_f32(&payload[layout.depth_offset..layout.total_len])?;
-            rec.on_heightmap(&h, &payload[..layout.rows * layout.cols * 3], depth);
-        }
-        proposals.drain_events();
-        while let Some(s) = proposals.receive()? {
-            let h = *s.user_header();
-            if s.payload().len() != h.qmaps_len() {
-                continue;
+        let Taps {
+            frames,
+            heightmaps,
+            proposals,
+            transitions,
+            states,
+            commands,
+            sim,
+        } = &taps;
+        frames.for_each_waiting(|s| {
+            if let Ok(v) = FrameView::parse(s.user_header(), s.payload()) {
+                rec.on_frame(&v.header, v.color_rgb8, v.depth_m);
             }
-            rec.on_proposal(&h, bytes_as_f32(s.payload())?);
-        }
-        transitions.drain_events();
-        while let Some(t) = transitions.receive()? {
-            rec.on_transition(&t);
-        }
-        states.drain_events();
-        while let Some(st) = states.receive()? {
-            rec.on_robot_state(&st);
-        }
-        commands.drain_events();
-        while let Some(c) = commands.receive()? {
-            rec.on_servo_command(&c);
-        }
-        sim.drain_events();
-        while let Some(r) = sim.receive()? {
-            rec.on_sim_response(&r);
-        }
+        })?;
+        heightmaps.for_each_waiting(|s| {
+            if let Ok(v) = HeightmapView::parse(s.user_header(), s.payload()) {
+                rec.on_heightmap(&v.header, v.cells.color, v.cells.depth);
+            }
+        })?;
+        proposals.for_each_waiting(|s| {
+            let h = *s.user_header();
+            if let (true, Ok(q)) = (
+                s.payload().len() == h.qmaps_len(),
+                bytes_as_f32(s.payload()),
+            ) {
+                rec.on_proposal(&h, q);
+            }
+        })?;
+        transitions.for_each_waiting(|t| rec.on_transition(&t))?;
+        states.for_each_waiting(|st| rec.on_robot_state(&st))?;
+        commands.for_each_waiting(|c| rec.on_servo_command(&c))?;
+        sim.for_each_waiting(|r| rec.on_sim_response(&r))?;
         Ok(())
     };
     while !stop.load(Ordering::Relaxed) && !bus.termination_requested() {
@@ -272,8 +244,8 @@ fn run(
 
 /// The shipped camera (640 × 480, 0.7 m above the workspace centre, looking down), for tests.
 #[cfg(test)]
-pub(crate) fn test_camera_header() -> FrameHeader {
-    FrameHeader {
+pub(crate) fn test_camera_header() -> ipc_types::FrameHeader {
+    ipc_types::FrameHeader {
         fx: 450.0,
         fy: 450.0,
         cx: 320.0,
