@@ -231,11 +231,18 @@ impl Kinematics {
     /// Height (world z, m) of the lowest of the elbow, wrist 1 and wrist 2 joint origins
     /// (DH frames 2–4).
     pub fn lowest_link_origin_z(&self, q: &Joints) -> f64 {
-        self.frames(q)
-            .take(4)
-            .skip(1)
-            .map(|t| t[(2, 3)])
-            .fold(f64::INFINITY, f64::min)
+        // Only the chain's z row is needed, and row 2 of T·A is (row 2 of T)·A: a quarter of
+        // the full products (this runs for every IK candidate).
+        let mut z_row = nalgebra::RowVector4::new(0.0, 0.0, 1.0, 0.0);
+        let mut lowest = f64::INFINITY;
+        for (i, qi) in q.iter().enumerate().take(4) {
+            let (d, a, alpha) = self.dh.row(i);
+            z_row *= dh(*qi, d, a, alpha);
+            if i >= 1 {
+                lowest = lowest.min(z_row[3]);
+            }
+        }
+        lowest
     }
 
     /// Flange pose in the base frame.

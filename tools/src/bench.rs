@@ -9,7 +9,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use ipc_types::messages::{CameraTrigger, FrameHeader, FrameLayout};
+use ipc_types::messages::{CameraTrigger, FrameHeader, FrameLayout, HeightmapHeader};
 use ipc_types::records::transition::{read_transitions, TRANSITIONS_FILE};
 use ipc_types::services;
 use ipc_types::time::monotonic_ns;
@@ -420,6 +420,105 @@ pub fn perception_rows(samples: usize) -> Result<Vec<BenchRow>> {
     ])
 }
 
+/// The frame path through shared memory, in-process: the simulator renders straight into the
+/// loaned frame, beside the way it did before (render into its own buffers, then copy into
+/// the loan); both sent and received, interleaved.
+pub fn frame_publish_rows(samples: usize) -> Result<Vec<BenchRow>> {
+    use sim_server::camera::Camera;
+    use sim_server::world::SimWorld;
+    let config = ipc_types::Config::default();
+    let mut world = SimWorld::new(&config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    world.reset_random(1234, 30);
+    let camera = std::cell::RefCell::new(Camera::new(&config.camera));
+    let layout = camera.borrow().layout();
+    let bus = Bus::open(&format!("qpickbenchfp{}", std::process::id()), "bench")?;
+    let frames = bus.slice_outbox(&services::CAMERA_FRAME, layout.total_len)?;
+    let inbox = bus.slice_inbox(&services::CAMERA_FRAME)?;
+    let received = |inbox: &transport::SliceInbox<FrameHeader>| -> Result<()> {
+        let s = inbox.receive()?.context("frame not received")?;
+        std::hint::black_box(s.payload().len());
+        Ok(())
+    };
+    let id = std::cell::Cell::new(0u64);
+    let next_id = || {
+        id.set(id.get() + 1);
+        id.get()
+    };
+    let (into_loan, copied) = time_pair_us(
+        samples,
+        || {
+            camera.borrow_mut().publish(&frames, &world, next_id())?;
+            received(&inbox)
+        },
+        || {
+            let mut camera = camera.borrow_mut();
+            let header = camera.next_header(next_id(), monotonic_ns(), 0);
+            let (rgb, depth) = camera.render(&world);
+            frames.send_with::<transport::TransportError>(header, layout.total_len, |_, w| {
+                w.put(rgb)?;
+                w.align(4)?;
+                w.put_f32s(depth)
+            })?;
+            received(&inbox)
+        },
+    )?;
+    Ok(vec![row(
+        "frame_render_into_loan_send_receive",
+        into_loan,
+        "us",
+        Some(("frame_render_then_copy_send_receive", copied)),
+    )])
+}
+
+/// The heightmap path through shared memory, in-process: perception scans the frame and writes
+/// the cells straight into the loaned heightmap, beside the way it did before (project into
+/// its own heightmap, then copy into the loan); both sent and received, interleaved.
+pub fn heightmap_publish_rows(samples: usize) -> Result<Vec<BenchRow>> {
+    let config = ipc_types::Config::default();
+    let (frame, payload) = rendered_frame(&config, 77, 20)?;
+    let node = std::cell::RefCell::new(perception::PerceptionNode::from_config(&config));
+    let mut projector = perception::Projector::new();
+    let mut own = perception::Heightmap::zeros(0, 0);
+    let (ws, cell) = (config.workspace.bounds, config.workspace.cell_m);
+    let len = node.borrow().layout().total_len;
+    let header = node.borrow_mut().scan(&frame, &payload)?;
+    let bus = Bus::open(&format!("qpickbenchhp{}", std::process::id()), "bench")?;
+    let heightmaps = bus.slice_outbox(&services::HEIGHTMAP, len)?;
+    let inbox = bus.slice_inbox(&services::HEIGHTMAP)?;
+    let received = |inbox: &transport::SliceInbox<HeightmapHeader>| -> Result<()> {
+        let s = inbox.receive()?.context("heightmap not received")?;
+        std::hint::black_box(s.payload().len());
+        Ok(())
+    };
+    let (into_loan, copied) = time_pair_us(
+        samples,
+        || {
+            let mut node = node.borrow_mut();
+            let header = node.scan(&frame, &payload)?;
+            heightmaps.send_with::<transport::TransportError>(header, len, |h, w| {
+                node.write(&frame, &payload, h, w)
+            })?;
+            received(&inbox)
+        },
+        || {
+            // The header as perception filled it before (no second projection).
+            projector.project_into(&frame, &payload, &ws, cell, &mut own)?;
+            heightmaps.send_with::<transport::TransportError>(header, len, |_, w| {
+                w.put(&own.color)?;
+                w.align(4)?;
+                w.put_f32s(&own.depth)
+            })?;
+            received(&inbox)
+        },
+    )?;
+    Ok(vec![row(
+        "heightmap_scan_into_loan_send_receive",
+        into_loan,
+        "us",
+        Some(("heightmap_project_then_copy_send_receive", copied)),
+    )])
+}
+
 /// Times `f` and `g` alternately (`n` each after one warm-up of each), so both see the same
 /// machine load; samples in microseconds.
 pub fn time_pair_us(
@@ -697,12 +796,14 @@ pub fn run_suite(quick: bool, full: bool, only: &[Group]) -> Result<Vec<BenchRow
     }
     if wanted(Group::Sim) {
         rows.extend(sim_rows(n)?);
+        rows.extend(frame_publish_rows(n)?);
     }
     if wanted(Group::Controller) {
         rows.extend(controller_rows(n)?);
     }
     if wanted(Group::Perception) {
         rows.extend(perception_rows(n)?);
+        rows.extend(heightmap_publish_rows(n)?);
     }
     if wanted(Group::Fcn) {
         use ipc_types::config::Backbone;
