@@ -446,6 +446,7 @@ impl Episode {
         }));
         let t0 = arm.motion_time_s;
         let resyncs = arm.servo.stats().resyncs;
+        arm.drop_index = self.place_index;
         let g = arm.grasp(x, y, z, yaw)?;
         let mut stop = false;
         match g {

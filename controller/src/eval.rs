@@ -162,6 +162,8 @@ mod tests {
         total: u32,
         in_bin: u32,
         seen_commands: usize,
+        /// The fingers closed and have not reopened since.
+        closed: bool,
         frame: u64,
         /// Propose an empty corner instead of a block (a policy that always misses).
         miss: bool,
@@ -184,13 +186,19 @@ mod tests {
             {
                 let robot = self.robot.borrow();
                 let new = &robot.commands[self.seen_commands.min(robot.commands.len())..];
-                let closed = new.iter().position(|c| c.gripper_target_width_m == 0.0);
-                let reopened = closed
-                    .is_some_and(|i| new[i..].iter().any(|c| c.gripper_target_width_m > 0.08));
-                if reopened && robot.object_width_m.is_some() && !self.blocks.is_empty() {
-                    self.blocks.remove(0);
-                    if !self.lose_in_transit {
-                        self.in_bin += 1;
+                // Closing and reopening may fall into different windows (a ground-truth query
+                // between the grasp's carry and the release): remember the close.
+                for c in new {
+                    if c.gripper_target_width_m == 0.0 {
+                        self.closed = true;
+                    } else if c.gripper_target_width_m > 0.08 && self.closed {
+                        self.closed = false;
+                        if robot.object_width_m.is_some() && !self.blocks.is_empty() {
+                            self.blocks.remove(0);
+                            if !self.lose_in_transit {
+                                self.in_bin += 1;
+                            }
+                        }
                     }
                 }
                 self.seen_commands = robot.commands.len();
@@ -258,6 +266,7 @@ mod tests {
             total: 0,
             in_bin: 0,
             seen_commands: 0,
+            closed: false,
             frame: 0,
             miss,
             holds,

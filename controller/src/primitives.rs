@@ -3,7 +3,7 @@
 //! Outcomes are judged only from what a real robot reports: finger width, the gripper's
 //! object-detected flag and protective stops; never from simulator ground truth.
 
-use ipc_types::config::Config;
+use ipc_types::config::{Config, CycleKind};
 use ipc_types::messages::RobotState;
 
 use crate::kinematics::{GraspPose, IkError, Joints, Kinematics};
@@ -27,6 +27,8 @@ pub struct PrimitiveConfig {
     pub bin_center_m: [f64; 2],
     pub bin_inner_size_m: [f64; 2],
     pub bin_wall_height_m: f64,
+    pub cycle: CycleKind,
+    pub lift_blend_height_m: f64,
 }
 
 impl PrimitiveConfig {
@@ -47,6 +49,8 @@ impl PrimitiveConfig {
             bin_center_m: c.workspace.bin_center_m,
             bin_inner_size_m: c.workspace.bin_inner_size_m,
             bin_wall_height_m: c.workspace.bin_wall_height_m,
+            cycle: c.controller.cycle,
+            lift_blend_height_m: c.controller.lift_blend_height_m,
         }
     }
 }
@@ -105,6 +109,12 @@ pub struct Arm<L: RobotLink> {
     pub cfg: PrimitiveConfig,
     /// Simulated (robot) time spent in motions, s.
     pub motion_time_s: f64,
+    /// Where the next held object goes in the bin's drop grid ([`Arm::drop_point`]); the fast
+    /// cycle plans the carry before the grasp judgement, so it needs it up front.
+    pub drop_index: u64,
+    /// The arm waits over the bin, out of the camera's view (the fast cycle's observe pose),
+    /// after a carry that has not been released yet or after a release.
+    pub over_bin: bool,
 }
 
 fn planning_limits(c: &Config) -> (JointLimits, CartesianLimits) {
@@ -152,6 +162,8 @@ impl<L: RobotLink> Arm<L> {
             planner: planner_from_config(config),
             cfg,
             motion_time_s: 0.0,
+            drop_index: 0,
+            over_bin: false,
         }
     }
 
@@ -170,6 +182,27 @@ impl<L: RobotLink> Arm<L> {
         if let Some(s) = self.servo.last_state().copied() {
             self.motion_time_s += s.tick.saturating_sub(t0) as f64 * self.planner.dt_s;
         }
+    }
+
+    /// Moves the gripper towards `width` until `done` holds (or the fingers stop).
+    pub fn gripper_to_until(
+        &mut self,
+        width: f64,
+        mut done: impl FnMut(&RobotState) -> bool,
+    ) -> Result<MotionEnd, ServoError> {
+        self.servo.set_gripper_target(width);
+        let t0 = self.servo.last_state().map(|s| s.tick).unwrap_or(0);
+        let mut ticks = 0usize;
+        let end = self.servo.hold(
+            self.cfg.gripper_timeout_ticks.max(4),
+            |s| {
+                ticks += 1;
+                ticks >= 3 && (done(s) || s.gripper_moving == 0)
+            },
+            |_| {},
+        )?;
+        self.account(t0);
+        Ok(end)
     }
 
     /// Moves the gripper to `width` and waits for the fingers to stop.
@@ -324,6 +357,7 @@ impl<L: RobotLink> Arm<L> {
             Ok(p) => p,
             Err(e) => return Ok(GraspOutcome::Invalid(e)),
         };
+        self.over_bin = false;
         let stopped = |e: MotionEnd| e.stopped();
         let mut contact = false;
         let done = |contact, held, width_m, protective_stop| GraspOutcome::Done {
@@ -342,13 +376,78 @@ impl<L: RobotLink> Arm<L> {
             return Ok(done(contact, false, 0.0, true));
         }
         self.servo.clear_tag();
-        if stopped(self.play(&lift, |s| watch(s, &mut contact))?) {
+        let blended = match self.cfg.cycle {
+            CycleKind::Fast => self.plan_lift_into_carry(&lift, pose.position_m[2]),
+            CycleKind::Classic => None,
+        };
+        let lift = blended.as_ref().map_or(&lift, |(part, _)| part);
+        if stopped(self.play(lift, |s| watch(s, &mut contact))?) {
             return Ok(done(contact, false, 0.0, true));
         }
         let state = self.servo.sync()?;
         let width = state.gripper_width_m;
         let held = state.gripper_object_detected != 0 && width > self.cfg.empty_width_m;
+        if let Some((_, carry)) = blended {
+            // Held or not, the arm goes on to the bin without stopping: that is where it
+            // waits for the next frame. Empty fingers open on the way.
+            if !held {
+                self.servo.set_gripper_target(self.cfg.open_width_m);
+            }
+            if stopped(self.play(&carry, |_| {})?) {
+                return Ok(done(contact, held, width, true));
+            }
+            self.over_bin = true;
+        }
         Ok(done(contact, held, width, false))
+    }
+
+    /// The fast cycle's lift: cut where the tool is `lift_blend_height_m` above the grasp at
+    /// `grasp_z`, and the carry to the bin planned from that moving sample, so the arm never
+    /// stops between them. `None` (play the whole lift, carry from rest) when the carry cannot
+    /// be planned or would sink back towards the workspace or the table.
+    fn plan_lift_into_carry(&mut self, lift: &Segment, grasp_z: f64) -> Option<(Segment, Segment)> {
+        let blend_z = grasp_z + self.cfg.lift_blend_height_m;
+        let k = lift
+            .samples
+            .iter()
+            .position(|s| self.planner.kin.fk(&s.q).translation.vector.z >= blend_z)?;
+        if k + 1 >= lift.samples.len() {
+            return None;
+        }
+        let from = lift.samples[k];
+        let target = self.bin_joints(self.drop_index, &from)?;
+        let carry = self.planner.joint_move(&from, &target).ok()?;
+        let clear = self.cfg.table_height_m + APPROACH_CLEARANCE_M;
+        self.planner.check_clearance(&carry, clear).ok()?;
+        // Over the workspace the tool keeps rising (within 5 mm): it carries an object over
+        // a pile.
+        let ws = self.cfg.workspace;
+        let sinks = carry.samples.iter().any(|s| {
+            let p = self.planner.kin.fk(&s.q).translation.vector;
+            ws.contains_xy(p.x, p.y) && p.z < blend_z - 0.005
+        });
+        if sinks {
+            return None;
+        }
+        let part = Segment {
+            samples: lift.samples[..=k].to_vec(),
+            dt_s: lift.dt_s,
+        };
+        Some((part, carry))
+    }
+
+    /// The joint configuration over the bin's `index`-th drop point, near `from`: at least
+    /// 12 cm over the bin's walls, the wrist turned with the base (so it does not spin).
+    pub fn bin_joints(&self, index: u64, from: &JointSample) -> Option<Joints> {
+        let here = self.planner.kin.fk(&from.q);
+        let (dx, dy) = self.drop_point(index);
+        let p = here.translation.vector;
+        let carry_z =
+            p.z.max(self.cfg.table_height_m + self.cfg.bin_wall_height_m + 0.12);
+        // Keep the wrist still relative to the base: the yaw turns with the base angle.
+        let yaw = GraspPose::yaw_of(&here) + dy.atan2(dx) - p.y.atan2(p.x);
+        let pose = GraspPose::new(dx, dy, carry_z, yaw);
+        self.planner.kin.ik_nearest(&pose.isometry(), &from.q).ok()
     }
 
     /// The drop point for the `index`-th place: a 3 × 3 grid inside the bin, shifted by a
@@ -368,38 +467,38 @@ impl<L: RobotLink> Arm<L> {
         )
     }
 
-    /// Carries the held object to the bin, checks it is still held, opens, returns home.
+    /// Carries the held object to the bin (unless the fast cycle's grasp already did), checks
+    /// it is still held, opens, and waits for the next frame: over the bin in the fast cycle,
+    /// at home in the classic one.
     pub fn place(&mut self, index: u64) -> Result<PlaceOutcome, ServoError> {
-        let start = self.servo.start_sample()?;
-        let here = self.planner.kin.fk(&start.q);
-        let (dx, dy) = self.drop_point(index);
-        let p = here.translation.vector;
-        let carry_z =
-            p.z.max(self.cfg.table_height_m + self.cfg.bin_wall_height_m + 0.12);
-        // Keep the wrist still relative to the base: the yaw turns with the base angle.
-        let yaw = GraspPose::yaw_of(&here) + dy.atan2(dx) - p.y.atan2(p.x);
-        let pose = GraspPose::new(dx, dy, carry_z, yaw);
-        let target = self.planner.kin.ik_nearest(&pose.isometry(), &start.q);
-        let seg = target
-            .ok()
-            .and_then(|q| self.planner.joint_move(&start, &q).ok());
         let mut out = PlaceOutcome {
             placed: false,
             slipped: false,
             protective_stop: false,
         };
-        let mut reached_bin = false;
-        if let Some(seg) = seg {
-            if self.play(&seg, |_| {})?.stopped() {
-                out.protective_stop = true;
-                return Ok(out);
-            }
-            reached_bin = true;
-        } else {
-            tracing::warn!(
-                "bin drop pose at ({dx:.3}, {dy:.3}) unreachable; releasing here: a failed place"
-            );
-        }
+        let reached_bin = self.over_bin
+            || {
+                let start = self.servo.start_sample()?;
+                let seg = self
+                    .bin_joints(index, &start)
+                    .and_then(|q| self.planner.joint_move(&start, &q).ok());
+                match seg {
+                    Some(seg) => {
+                        if self.play(&seg, |_| {})?.stopped() {
+                            out.protective_stop = true;
+                            return Ok(out);
+                        }
+                        true
+                    }
+                    None => {
+                        let (dx, dy) = self.drop_point(index);
+                        tracing::warn!(
+                        "bin drop pose at ({dx:.3}, {dy:.3}) unreachable; releasing here: a failed place"
+                    );
+                        false
+                    }
+                }
+            };
         let state = self.servo.sync()?;
         let held =
             state.gripper_object_detected != 0 && state.gripper_width_m > self.cfg.empty_width_m;
@@ -410,20 +509,37 @@ impl<L: RobotLink> Arm<L> {
                 "object slipped before the bin"
             );
         }
-        if self.gripper_to(self.cfg.open_width_m, |_| {})?.stopped() {
+        // Released over the bin while still held; anywhere else is not a place.
+        out.placed = held && reached_bin;
+        let fast = self.cfg.cycle == CycleKind::Fast && reached_bin;
+        let released = if fast {
+            // The object drops once the fingers are a centimetre wider than it: the next
+            // approach may start while they open on.
+            let clear = state.gripper_width_m + 0.01;
+            self.gripper_to_until(self.cfg.open_width_m, |s| s.gripper_width_m >= clear)?
+        } else {
+            self.gripper_to(self.cfg.open_width_m, |_| {})?
+        };
+        if released.stopped() {
             out.protective_stop = true;
             return Ok(out);
         }
-        // Released over the bin while still held; anywhere else is not a place.
-        out.placed = held && reached_bin;
-        if self.go_home()?.stopped() {
+        if fast {
+            self.over_bin = true;
+        } else if self.go_home()?.stopped() {
             out.protective_stop = true;
         }
         Ok(out)
     }
 
-    /// Opens and returns home (after a failed grasp or a protective stop was cleared).
+    /// Opens and goes where the arm waits for the next frame (after a failed grasp or a
+    /// cleared protective stop): over the bin in the fast cycle, home in the classic one.
     pub fn retreat(&mut self) -> Result<bool, ServoError> {
+        if self.over_bin {
+            // The fast cycle's carry already brought the empty fingers here, opening.
+            self.servo.set_gripper_target(self.cfg.open_width_m);
+            return Ok(true);
+        }
         let a = self.gripper_to(self.cfg.open_width_m, |_| {})?;
         if a.stopped() {
             return Ok(false);
@@ -441,6 +557,21 @@ impl<L: RobotLink> Arm<L> {
                 }
             }
         }
+        if self.cfg.cycle == CycleKind::Fast {
+            let start = self.servo.start_sample()?;
+            let over_bin = self
+                .bin_joints(self.drop_index, &start)
+                .and_then(|q| self.planner.joint_move(&start, &q).ok())
+                .filter(|seg| {
+                    let clear = self.cfg.table_height_m + APPROACH_CLEARANCE_M;
+                    self.planner.check_clearance(seg, clear).is_ok()
+                });
+            if let Some(seg) = over_bin {
+                let ok = !self.play(&seg, |_| {})?.stopped();
+                self.over_bin = ok;
+                return Ok(ok);
+            }
+        }
         Ok(!self.go_home()?.stopped())
     }
 }
@@ -450,9 +581,116 @@ mod tests {
     use super::*;
     use crate::servo::fake::FakeRobot;
 
+    /// The classic cycle (rest at every via point, home between attempts): what most tests
+    /// below pin down.
     fn arm() -> Arm<FakeRobot> {
-        let config = Config::default();
+        arm_with(CycleKind::Classic)
+    }
+
+    fn arm_with(cycle: CycleKind) -> Arm<FakeRobot> {
+        let mut config = Config::default();
+        config.controller.cycle = cycle;
         Arm::new(FakeRobot::for_config(&config), &config)
+    }
+
+    fn tool_xy_z(arm: &Arm<FakeRobot>, q: &Joints) -> (f64, f64, f64) {
+        let p = arm.planner.kin.fk(q).translation.vector;
+        (p.x, p.y, p.z)
+    }
+
+    fn over_the_bin(arm: &Arm<FakeRobot>, q: &Joints) -> bool {
+        let (x, y, _) = tool_xy_z(arm, q);
+        let ([cx, cy], [sx, sy]) = (arm.cfg.bin_center_m, arm.cfg.bin_inner_size_m);
+        (x - cx).abs() < sx / 2.0 && (y - cy).abs() < sy / 2.0
+    }
+
+    #[test]
+    fn fast_cycle_carries_without_stopping_and_waits_over_the_bin() {
+        let mut fast = arm_with(CycleKind::Fast);
+        fast.servo.link_mut().object_width_m = Some(0.04);
+        let out = fast.grasp(0.5, 0.05, 0.04, 0.3).unwrap();
+        assert!(
+            matches!(
+                out,
+                GraspOutcome::Done {
+                    held: true,
+                    protective_stop: false,
+                    ..
+                }
+            ),
+            "{out:?}"
+        );
+        // The grasp already carried the object over the bin: the lift never came to rest.
+        assert!(fast.over_bin);
+        let commands = &fast.servo.link().commands;
+        let last = commands.last().unwrap().joint_positions_rad;
+        assert!(over_the_bin(&fast, &last));
+        let top = commands
+            .iter()
+            .map(|c| tool_xy_z(&fast, &c.joint_positions_rad).2)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let still = commands.windows(2).filter(|w| {
+            let (a, b) = (&w[0].joint_positions_rad, &w[1].joint_positions_rad);
+            let z = tool_xy_z(&fast, b).2;
+            // At rest somewhere between the blend height and the top of the carry: a stop.
+            z > 0.01 + 0.1 + 0.01
+                && z < top - 0.01
+                && a.iter().zip(b).all(|(p, q)| (p - q).abs() < 1e-12)
+        });
+        assert_eq!(still.count(), 0, "the arm stopped between lift and carry");
+        let placed = fast.place(0).unwrap();
+        assert!(placed.placed && !placed.slipped && !placed.protective_stop);
+        // It waits there (out of the camera's view) with the fingers opening, not at home.
+        let s = *fast.servo.last_state().unwrap();
+        assert_eq!(s.protective_stop, 0);
+        assert!(over_the_bin(&fast, &s.joint_positions_rad));
+        assert!(s.gripper_width_m >= 0.04 + 0.01 - 1e-9);
+
+        // The same grasp in the classic cycle takes longer; the limits are the same.
+        let mut classic = arm();
+        classic.servo.link_mut().object_width_m = Some(0.04);
+        classic.grasp(0.5, 0.05, 0.04, 0.3).unwrap();
+        assert!(classic.place(0).unwrap().placed);
+        assert!(
+            fast.motion_time_s < 0.8 * classic.motion_time_s,
+            "fast {:.2} s vs classic {:.2} s",
+            fast.motion_time_s,
+            classic.motion_time_s
+        );
+    }
+
+    #[test]
+    fn fast_cycle_empty_grasp_waits_over_the_bin_and_a_slip_on_the_way_is_seen() {
+        let mut arm = arm_with(CycleKind::Fast);
+        let out = arm.grasp(0.45, -0.1, 0.0, 1.0).unwrap();
+        assert!(
+            matches!(out, GraspOutcome::Done { held: false, .. }),
+            "{out:?}"
+        );
+        assert!(arm.over_bin);
+        let sent = arm.servo.link().commands.len();
+        assert!(arm.retreat().unwrap());
+        assert_eq!(
+            arm.servo.link().commands.len(),
+            sent,
+            "nothing left to move"
+        );
+
+        // Held at the lift, lost during the carry: the place says so.
+        let mut probe = arm_with(CycleKind::Fast);
+        probe.servo.link_mut().object_width_m = Some(0.03);
+        probe.grasp(0.55, 0.0, 0.03, 0.0).unwrap();
+        let arrival = probe.servo.last_state().unwrap().tick;
+        let mut arm = arm_with(CycleKind::Fast);
+        arm.servo.link_mut().object_width_m = Some(0.03);
+        arm.servo.link_mut().slip_at_tick = Some(arrival - 20);
+        let out = arm.grasp(0.55, 0.0, 0.03, 0.0).unwrap();
+        assert!(
+            matches!(out, GraspOutcome::Done { held: true, .. }),
+            "{out:?}"
+        );
+        let placed = arm.place(1).unwrap();
+        assert!(placed.slipped && !placed.placed, "{placed:?}");
     }
 
     #[test]

@@ -168,6 +168,16 @@ pub enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Robot time per grasp-and-place and objects placed per robot hour, from a session's
+    /// transitions log (or any `transitions.jsonl`).
+    CycleTime {
+        #[arg(long, required_unless_present = "transitions")]
+        session: Option<PathBuf>,
+        #[arg(long, conflicts_with = "session")]
+        transitions: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Copy a session's latest checkpoint into models/ with its training log
     /// (NAME.training.csv) and a model card whose figures are computed from that log.
     Ship {
@@ -560,6 +570,22 @@ pub fn run(cli: Cli) -> Result<()> {
                 println!("wrote {}", p.display());
             }
             Ok(())
+        }
+        Cmd::CycleTime {
+            session,
+            transitions,
+            json,
+        } => {
+            use ipc_types::records::transition::{read_transitions, TRANSITIONS_FILE};
+            let path = match (transitions, session) {
+                (Some(t), _) => t,
+                (None, Some(s)) => s.join(TRANSITIONS_FILE),
+                (None, None) => anyhow::bail!("--session or --transitions"),
+            };
+            let records = read_transitions(&path)?;
+            anyhow::ensure!(!records.is_empty(), "{}: no transitions", path.display());
+            let c = crate::cycle_time::cycle_time(&records);
+            emit(json, &c, crate::cycle_time::format)
         }
         Cmd::Plot {
             session,

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod cli;
 pub mod conformance;
+pub mod cycle_time;
 pub mod eval;
 pub mod eval_summary;
 pub mod plot;

@@ -185,6 +185,10 @@ pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result
         );
         let _ = &guards;
         let mut step = || -> Result<()> {
+            // Taps the profiler does not read still wake the wait set: reset them, or the
+            // loop spins (measured: 69 % of a core, and inference 2× slower beside it).
+            taps.transitions.drain_events();
+            taps.sim.drain_events();
             let (hists, seen) = (&mut stage_hists, &mut seen);
             drain_stage(frames, 0, |h| (h.stamps, h.frame_id), hists, seen)?;
             drain_stage(

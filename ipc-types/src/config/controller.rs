@@ -19,6 +19,13 @@ pub struct ControllerConfig {
     pub grasp_depth_below_surface_m: f64,
     /// Height of the lift after closing (m).
     pub lift_height_m: f64,
+    /// How a grasp-and-place cycle moves: `fast` waits over the bin (out of the camera's view)
+    /// and blends the lift into the carry; `classic` stops at every via point and returns to
+    /// the home pose after each attempt. The robot's limits are the same in both.
+    pub cycle: CycleKind,
+    /// `fast` cycle: the lift hands over to the carry once the tool is this far above the
+    /// grasp (m), without stopping; the held judgement is made there.
+    pub lift_blend_height_m: f64,
     /// Width below which closed fingers are judged empty (m).
     pub empty_width_m: f64,
     /// Reset after this many consecutive failures.
@@ -132,6 +139,14 @@ impl std::str::FromStr for ControllerPolicy {
     }
 }
 
+/// How a grasp-and-place cycle moves ([`ControllerConfig::cycle`]).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum CycleKind {
+    Fast,
+    Classic,
+}
+
 /// What the controller's episode loop does ([`ControllerConfig::mode`]).
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
@@ -151,6 +166,8 @@ impl Default for ControllerConfig {
             approach_height_m: 0.15,
             grasp_depth_below_surface_m: 0.03,
             lift_height_m: 0.2,
+            cycle: CycleKind::Fast,
+            lift_blend_height_m: 0.1,
             empty_width_m: 0.005,
             max_consecutive_failures: 10,
             empty_workspace_cells: 300,
@@ -197,6 +214,12 @@ impl ControllerConfig {
         v.fraction("controller.epsilon_end", self.epsilon_end);
         v.positive("controller.approach_height_m", self.approach_height_m);
         v.positive("controller.lift_height_m", self.lift_height_m);
+        v.require(
+            self.lift_blend_height_m > 0.0 && self.lift_blend_height_m <= self.lift_height_m,
+            "controller.lift_blend_height_m",
+            self.lift_blend_height_m,
+            "a height in (0, controller.lift_height_m] m",
+        );
         v.positive("controller.frame_timeout_s", self.frame_timeout_s);
         v.at_least_one("controller.eval_runs", self.eval_runs);
         v.require(

@@ -22,7 +22,7 @@ mod testing;
 mod workspace;
 
 pub use camera::CameraConfig;
-pub use controller::{ControllerConfig, ControllerMode, ControllerPolicy};
+pub use controller::{ControllerConfig, ControllerMode, ControllerPolicy, CycleKind};
 pub use deployment::{ClockConfig, ClockMode, DeploymentConfig};
 pub use learning::LearningConfig;
 pub use model::{Backbone, ModelConfig};

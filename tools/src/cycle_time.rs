@@ -1,0 +1,116 @@
+//! Robot time per cycle from a transitions log: how long the arm moves per grasp-and-place and
+//! per attempt, and objects placed per hour of robot time — the figures a cell is judged by.
+//! Robot time is the servo ticks of every motion (failed grasps, recoveries and the way back
+//! included); waiting for a frame or a proposal is not robot time in lockstep, and a
+//! simulator reset moves no robot.
+
+use serde::Serialize;
+
+use ipc_types::messages::outcome;
+use ipc_types::records::transition::TransitionRecord;
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct CycleTime {
+    /// Transitions in the log (attempts, invalid actions included).
+    pub transitions: usize,
+    /// Objects placed in the bin (judged by the robot's own gripper state).
+    pub placed: usize,
+    /// Median and 90th percentile robot time of the iterations that placed an object (s).
+    pub median_grasp_and_place_s: f64,
+    pub p90_grasp_and_place_s: f64,
+    /// Median robot time of every iteration (s).
+    pub median_iteration_s: f64,
+    /// All robot time over the log (s).
+    pub robot_time_s: f64,
+    /// Objects placed per hour of robot time.
+    pub placed_per_robot_hour: f64,
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+/// The figures of `records` (in log order).
+pub fn cycle_time(records: &[TransitionRecord]) -> CycleTime {
+    let mut placed: Vec<f64> = records
+        .iter()
+        .filter(|r| r.outcome & outcome::PLACED != 0)
+        .map(|r| r.motion_time_s)
+        .collect();
+    let mut all: Vec<f64> = records.iter().map(|r| r.motion_time_s).collect();
+    placed.sort_by(f64::total_cmp);
+    all.sort_by(f64::total_cmp);
+    let robot_time_s: f64 = all.iter().sum();
+    CycleTime {
+        transitions: records.len(),
+        placed: placed.len(),
+        median_grasp_and_place_s: percentile(&placed, 0.5),
+        p90_grasp_and_place_s: percentile(&placed, 0.9),
+        median_iteration_s: percentile(&all, 0.5),
+        robot_time_s,
+        placed_per_robot_hour: placed.len() as f64 / (robot_time_s / 3600.0),
+    }
+}
+
+pub fn format(c: &CycleTime) -> String {
+    format!(
+        "transitions {}  placed {}\n\
+         robot time per grasp-and-place: median {:.2} s, p90 {:.2} s\n\
+         robot time per iteration (any outcome): median {:.2} s\n\
+         robot time in all: {:.0} s  →  {:.0} objects placed per robot hour\n",
+        c.transitions,
+        c.placed,
+        c.median_grasp_and_place_s,
+        c.p90_grasp_and_place_s,
+        c.median_iteration_s,
+        c.robot_time_s,
+        c.placed_per_robot_hour
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rec(outcome: u32, motion_time_s: f64) -> TransitionRecord {
+        TransitionRecord {
+            iteration: 0,
+            frame_id_s: 0,
+            frame_id_s_next: 0,
+            rotation_index: 0,
+            row: 0,
+            col: 0,
+            reward: 0.0,
+            predicted_q: 0.0,
+            next_max_q: 0.0,
+            epsilon: 0.0,
+            outcome,
+            flags: Vec::new(),
+            target: None,
+            motion_time_s,
+            stamp_ns: 0,
+        }
+    }
+
+    #[test]
+    fn failed_attempts_count_against_the_hourly_rate_but_not_the_cycle() {
+        let p = outcome::HELD | outcome::PLACED;
+        let log = [
+            rec(p, 4.0),
+            rec(p, 3.0),
+            rec(0, 2.5),
+            rec(p, 5.0),
+            rec(0, 3.5),
+        ];
+        let c = cycle_time(&log);
+        assert_eq!((c.transitions, c.placed), (5, 3));
+        assert_eq!(c.median_grasp_and_place_s, 4.0);
+        assert_eq!(c.p90_grasp_and_place_s, 5.0);
+        assert_eq!(c.median_iteration_s, 3.5);
+        assert_eq!(c.robot_time_s, 18.0);
+        assert!((c.placed_per_robot_hour - 3.0 / 18.0 * 3600.0).abs() < 1e-9);
+    }
+}
