@@ -20,6 +20,8 @@ use crate::servo::ServoError;
 pub fn run(config: &Config) -> anyhow::Result<()> {
     let bus = open_process_bus(config, ProcessKind::Controller)?;
     let stage = StageRunner::start(&bus, config, ProcessKind::Controller)?;
+    // The servo loop runs on this thread (the episode feeds it between motions).
+    ipc_types::realtime::apply(&config.realtime.controller, "controller servo");
     let robot = IpcRobot::open(&bus)?;
     let mut env = IpcEnv::open(&stage, config)?;
     let idle = !config.controller.autorun || config.controller.mode == ControllerMode::Idle;

@@ -10,6 +10,7 @@ pub mod config;
 pub mod conventions;
 pub mod messages;
 pub mod process;
+pub mod realtime;
 pub mod records;
 pub mod robot_model;
 pub mod services;

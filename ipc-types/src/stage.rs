@@ -15,7 +15,7 @@
 //! after each unit of work.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
@@ -63,7 +63,8 @@ impl<'a, S> Inputs<'a, S> {
         self
     }
 
-    /// Calls `handler` every `period` (a wall-clock interval of the WaitSet).
+    /// Calls `handler` every `period` of the monotonic clock, on absolute deadlines (a tick
+    /// that cannot be kept is skipped, not bunched up).
     pub fn every(
         mut self,
         period: Duration,
@@ -168,36 +169,41 @@ impl<'b> StageRunner<'b> {
             .map(|(listener, _)| ws.attach_notification(*listener))
             .collect::<Result<Vec<_>, _>>()
             .map_err(attach_failed)?;
-        let tick_guards = (inputs.ticks.iter().map(|(period, _)| *period))
-            .chain([STOP_POLL])
-            .map(|period| ws.attach_interval(period))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(attach_failed)?;
+        // Wakes the loop to look at its stop flag (and keeps a WaitSet without inputs valid).
+        let _stop_poll = ws.attach_interval(STOP_POLL).map_err(attach_failed)?;
         let mut woke_messages = vec![false; message_guards.len()];
-        // The last interval is the stop poll: it has no handler (zip below ends before it).
-        let mut woke_ticks = vec![false; tick_guards.len()];
+        let mut deadlines = Deadlines::new(inputs.ticks.iter().map(|(period, _)| *period));
         self.ready();
         let stopping = || stop.load(Ordering::Relaxed);
         while !stopping() {
             woke_messages.fill(false);
-            woke_ticks.fill(false);
-            let run = ws
-                .wait_and_process_once(|id| {
-                    for (woke, guard) in woke_messages.iter_mut().zip(&message_guards) {
-                        *woke |= id.has_event_from(guard);
-                    }
-                    for (woke, guard) in woke_ticks.iter_mut().zip(&tick_guards) {
-                        *woke |= id.has_event_from(guard);
-                    }
-                    CallbackProgression::Continue
-                })
-                .map_err(|e| anyhow::anyhow!("{}: waitset: {e:?}", self.kind.name()))?;
+            let wait = deadlines.wait_before_next();
+            if wait.is_zero() {
+                // At a tick: sleep to its deadline exactly, then serve what arrived meanwhile
+                // (a servo command for this tick) before the tick handler runs.
+                deadlines.sleep_to_next();
+                woke_messages.fill(true);
+            } else {
+                let run = ws
+                    .wait_and_process_once_with_timeout(
+                        |id| {
+                            for (woke, guard) in woke_messages.iter_mut().zip(&message_guards) {
+                                *woke |= id.has_event_from(guard);
+                            }
+                            CallbackProgression::Continue
+                        },
+                        wait,
+                    )
+                    .map_err(|e| anyhow::anyhow!("{}: waitset: {e:?}", self.kind.name()))?;
+                if matches!(
+                    run,
+                    WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+                ) {
+                    break;
+                }
+            }
             self.progress();
-            if matches!(
-                run,
-                WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
-            ) || stopping()
-            {
+            if stopping() {
                 break;
             }
             for (woke, (listener, handler)) in woke_messages.iter().zip(&mut inputs.messages) {
@@ -206,8 +212,8 @@ impl<'b> StageRunner<'b> {
                     handler(state, self)?;
                 }
             }
-            for (woke, (_, handler)) in woke_ticks.iter().zip(&mut inputs.ticks) {
-                if *woke {
+            for (due, (_, handler)) in deadlines.take_due().zip(&mut inputs.ticks) {
+                if due {
                     handler(state, self)?;
                 }
             }
@@ -222,6 +228,67 @@ impl<'b> StageRunner<'b> {
         }
         tracing::info!(process = self.kind.name(), "stopping");
         Ok(())
+    }
+}
+
+/// The WaitSet's timeouts have millisecond resolution (epoll): a tick is waited for by the
+/// WaitSet until this close to its deadline, then slept for exactly.
+const PRECISE_SLEEP: Duration = Duration::from_millis(2);
+
+/// The next deadline of each periodic tick.
+struct Deadlines {
+    periods: Vec<Duration>,
+    next: Vec<Instant>,
+    due: Vec<bool>,
+}
+
+impl Deadlines {
+    fn new(periods: impl Iterator<Item = Duration>) -> Self {
+        let now = Instant::now();
+        let periods: Vec<Duration> = periods.collect();
+        Self {
+            next: periods.iter().map(|p| now + *p).collect(),
+            due: vec![false; periods.len()],
+            periods,
+        }
+    }
+
+    fn earliest(&self) -> Option<Instant> {
+        self.next.iter().min().copied()
+    }
+
+    /// How long the WaitSet may wait now: up to [`PRECISE_SLEEP`] before the next tick, and
+    /// never longer than [`STOP_POLL`]; zero when the next tick is that close.
+    fn wait_before_next(&self) -> Duration {
+        match self.earliest() {
+            Some(t) => t
+                .saturating_duration_since(Instant::now())
+                .saturating_sub(PRECISE_SLEEP)
+                .min(STOP_POLL),
+            None => STOP_POLL,
+        }
+    }
+
+    fn sleep_to_next(&self) {
+        if let Some(t) = self.earliest() {
+            let left = t.saturating_duration_since(Instant::now());
+            if !left.is_zero() {
+                std::thread::sleep(left);
+            }
+        }
+    }
+
+    /// Which ticks are due now (in declaration order); each due one moves to its next deadline
+    /// after now, skipping any it missed.
+    fn take_due(&mut self) -> impl Iterator<Item = bool> + '_ {
+        let now = Instant::now();
+        for ((next, period), due) in self.next.iter_mut().zip(&self.periods).zip(&mut self.due) {
+            *due = *next <= now;
+            while *next <= now {
+                *next += *period;
+            }
+        }
+        self.due.iter().copied()
     }
 }
 

@@ -50,6 +50,8 @@ impl SimStage {
 /// Opens this process's bus and serves until SIGINT/SIGTERM.
 pub fn run(config: &Config) -> anyhow::Result<()> {
     let bus = open_process_bus(config, ProcessKind::SimServer)?;
+    // The servo ticks run on this thread: it stands in for the robot's own clock.
+    ipc_types::realtime::apply(&config.realtime.sim, "sim-server servo");
     let stats = serve(&bus, config, &AtomicBool::new(false))?;
     tracing::info!(?stats, "sim-server stopped");
     Ok(())
@@ -94,11 +96,8 @@ pub fn serve(
                     cx.count_handled();
                 } else {
                     s.stats.ignored_commands += 1;
-                    tracing::debug!(
-                        got = cmd.tick,
-                        expected = s.robot.tick() + 1,
-                        "servo command for another tick ignored"
-                    );
+                    let expected = s.robot.tick() + 1;
+                    tracing::debug!(got = cmd.tick, expected, "command for another tick ignored");
                 }
             }
             Ok(())
@@ -130,6 +129,10 @@ pub fn serve(
         })
         .every(if realtime { period } else { STATE_REPUBLISH }, |s, cx| {
             if realtime {
+                // The newest command at the tick, also one that came in during a render.
+                while let Some(cmd) = commands.receive()? {
+                    s.pending = Some(cmd);
+                }
                 let cmd = s.pending.take();
                 states.send(s.robot.servo(cmd.as_ref(), cmd.is_none()))?;
                 s.stats.ticks += 1;

@@ -64,6 +64,20 @@ pub enum Cmd {
         #[arg(long, value_enum)]
         only: Vec<bench::Group>,
     },
+    /// The servo loop in realtime mode while training runs on the same cores: starts
+    /// `qpick train` with CONFIG (clock.mode = "realtime"), profiles it for DURATION, stops it,
+    /// and reports tick jitter, missed ticks and late commands.
+    BenchRealtime {
+        #[arg(long)]
+        config: PathBuf,
+        #[arg(long, default_value = "10m", value_parser = crate::profile::parse_duration)]
+        duration: std::time::Duration,
+        /// Keep the training session here (a temporary one otherwise).
+        #[arg(long)]
+        session: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Attach to a running deployment and report per-stage and servo-loop latencies.
     /// Attach the viewer to a running deployment (`qpick run`) until Ctrl-C or --duration:
     /// live to the Foxglove app and/or recorded to MCAP.
@@ -435,6 +449,16 @@ pub fn run(cli: Cli) -> Result<()> {
         } => {
             let rows = bench::run_suite(quick, full, &only)?;
             emit(json, rows.as_slice(), bench::format_table)
+        }
+        Cmd::BenchRealtime {
+            config,
+            duration,
+            session,
+            json,
+        } => {
+            let report =
+                crate::realtime_bench::bench_realtime(&config, duration, session.as_deref())?;
+            emit(json, &report, crate::realtime_bench::format_report)
         }
         Cmd::View {
             config,

@@ -9,6 +9,7 @@ pub mod eval;
 pub mod eval_summary;
 pub mod plot;
 pub mod profile;
+pub mod realtime_bench;
 pub mod replay_driver;
 pub mod report;
 pub mod scenes;

@@ -3,7 +3,7 @@
 //! Histograms are fixed-size HDR histograms: recording never allocates.
 
 use ipc_types::Receive;
-use std::collections::{HashMap, VecDeque};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::io::Write;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -138,6 +138,102 @@ fn drain_stage<H: std::fmt::Debug + Copy + Default + ZeroCopySend + 'static>(
     Ok(())
 }
 
+/// Ticks of history the deadline check keeps (4 s at 1 kHz).
+const DEADLINE_WINDOW_TICKS: u64 = 4096;
+
+/// Servo commands that missed their tick, judged from both sides of the link: the command
+/// for tick T was on time when the robot's state of tick T says it applied it
+/// (`applied_command_tick == T`); a late one is applied a tick later, or never. Ticks in which
+/// the controller sends nothing (at rest between motions) are not judged.
+struct DeadlineCheck {
+    /// Commanded ticks whose state has not been seen yet, with the command's send stamp.
+    commanded: BTreeMap<u64, u64>,
+    /// Recent states: tick → (whether that tick's own command was applied, state stamp).
+    applied: BTreeMap<u64, (bool, u64)>,
+    on_time: u64,
+    late: u64,
+    /// The controller's reaction: state of tick T − 1 published → command for T sent.
+    reaction: Hist,
+}
+
+impl std::fmt::Debug for DeadlineCheck {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DeadlineCheck")
+            .field("commanded", &self.commanded)
+            .field("applied", &self.applied)
+            .field("on_time", &self.on_time)
+            .field("late", &self.late)
+            .finish()
+    }
+}
+
+impl DeadlineCheck {
+    fn new() -> Result<Self> {
+        Ok(Self {
+            commanded: BTreeMap::new(),
+            applied: BTreeMap::new(),
+            on_time: 0,
+            late: 0,
+            reaction: Hist::new()?,
+        })
+    }
+
+    fn command(&mut self, tick: u64, stamp_ns: u64) {
+        self.commanded.insert(tick, stamp_ns);
+        self.settle();
+    }
+
+    fn state(&mut self, st: &RobotState) {
+        self.applied
+            .insert(st.tick, (st.applied_command_tick == st.tick, st.stamp_ns));
+        self.settle();
+    }
+
+    fn settle(&mut self) {
+        let applied = &self.applied;
+        let (mut on_time, mut late) = (0, 0);
+        let reaction = &mut self.reaction;
+        self.commanded.retain(|t, sent_ns| match applied.get(t) {
+            Some(&(ok, _)) => {
+                if ok {
+                    on_time += 1;
+                } else {
+                    late += 1;
+                }
+                if let Some(&(_, prev_ns)) = t.checked_sub(1).and_then(|p| applied.get(&p)) {
+                    reaction.record(sent_ns.saturating_sub(prev_ns));
+                }
+                false
+            }
+            None => true,
+        });
+        self.on_time += on_time;
+        self.late += late;
+        // Bounded memory: forget states (and commands whose state the profiler missed) that
+        // fell out of the window.
+        if let Some(&newest) = self.applied.keys().next_back() {
+            let oldest = newest.saturating_sub(DEADLINE_WINDOW_TICKS);
+            self.applied = self.applied.split_off(&oldest);
+            self.commanded = self.commanded.split_off(&oldest);
+        }
+    }
+
+    /// The late-command row (count: commands judged) and the controller's reaction row.
+    fn summary(&self) -> [StageReport; 2] {
+        let late = StageReport {
+            stage: "servo_commands_late".into(),
+            count: self.on_time + self.late,
+            p50_ms: 0.0,
+            p90_ms: 0.0,
+            p99_ms: 0.0,
+            max_ms: 0.0,
+            dropped: 0,
+            late: self.late,
+        };
+        [late, self.reaction.summary("servo_state_to_command", 0, 0)]
+    }
+}
+
 /// Attaches to `prefix` for `duration` and reports. `trace` receives a Chrome trace
 /// (chrome://tracing, Perfetto) of the most recent frames.
 pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result<ProfileReport> {
@@ -156,6 +252,7 @@ pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result
     let mut tick_period = Hist::new()?;
     let mut cmd_to_state = Hist::new()?;
     let mut jitter = Hist::new()?;
+    let mut deadlines = DeadlineCheck::new()?;
     let mut servo_dropped = 0u64;
     let mut late_first: Option<u32> = None;
     let mut late_last = 0u32;
@@ -201,6 +298,7 @@ pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result
             drain_stage(proposals, 2, |h| (h.stamps, h.source_frame_id), hists, seen)?;
             commands.drain_events();
             while let Some(c) = commands.receive()? {
+                deadlines.command(c.tick, c.stamp_ns);
                 if c.source_frame_id != 0
                     && c.stamps.first_setpoint_ns != 0
                     && first_setpoint_done.insert(c.source_frame_id, ()).is_none()
@@ -218,6 +316,7 @@ pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result
             }
             states.drain_events();
             while let Some(st) = states.receive()? {
+                deadlines.state(&st);
                 if st.servo_period_ns > 0 {
                     nominal_period_ns = st.servo_period_ns;
                 }
@@ -234,7 +333,10 @@ pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result
                         servo_dropped += st.tick - prev.tick - 1;
                     }
                 }
+                // Only a tick that applied its own command (in realtime, ticks at rest apply
+                // none and keep the last one's stamp).
                 if st.applied_command_stamp_ns != 0
+                    && st.applied_command_tick == st.tick
                     && st.tick != last_state.map_or(u64::MAX, |p| p.tick)
                 {
                     cmd_to_state.record(st.stamp_ns.saturating_sub(st.applied_command_stamp_ns));
@@ -273,11 +375,12 @@ pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result
         .map(|(i, (name, _, _))| stage_hists[i].summary(name, drops[i], 0))
         .collect();
     let late = late_last.saturating_sub(late_first.unwrap_or(late_last)) as u64;
-    let servo = vec![
+    let mut servo = vec![
         tick_period.summary("servo_tick_period", servo_dropped, late),
         jitter.summary("servo_tick_jitter", 0, 0),
         cmd_to_state.summary("servo_command_to_state", 0, late),
     ];
+    servo.extend(deadlines.summary());
     if let Some(path) = trace {
         write_chrome_trace(path, &recent)?;
     }
@@ -404,5 +507,52 @@ mod tests {
         assert!((s.p99_ms - 99.0).abs() < 0.2, "{s:?}");
         assert!((s.max_ms - 100.0).abs() < 0.2, "{s:?}");
         assert_eq!((s.dropped, s.late), (2, 1));
+    }
+
+    /// A state of `tick` at `tick` ms that applied the command of tick `applied`.
+    fn state(tick: u64, applied: u64) -> RobotState {
+        RobotState {
+            tick,
+            stamp_ns: tick * 1_000_000,
+            applied_command_tick: applied,
+            ..Default::default()
+        }
+    }
+
+    /// A command for `tick` sent 300 µs after the state before it.
+    fn command(d: &mut DeadlineCheck, tick: u64) {
+        d.command(tick, (tick - 1) * 1_000_000 + 300_000);
+    }
+
+    #[test]
+    fn a_command_applied_a_tick_late_is_late_whichever_arrives_first() {
+        let mut d = DeadlineCheck::new().unwrap();
+        // Tick 10 on time (command seen before the state), 11 late (applied at 12 instead),
+        // 12's command seen only after its state (the profiler's order), on time.
+        d.state(&state(9, 9));
+        command(&mut d, 10);
+        d.state(&state(10, 10));
+        command(&mut d, 11);
+        d.state(&state(11, 10));
+        d.state(&state(12, 12));
+        command(&mut d, 12);
+        // At rest: states without commands are not judged.
+        d.state(&state(13, 12));
+        d.state(&state(14, 12));
+        let [s, reaction] = d.summary();
+        assert_eq!((s.count, s.late), (3, 1), "{d:?}");
+        assert_eq!(reaction.count, 3);
+        assert!((reaction.p50_ms - 0.3).abs() < 0.01, "{reaction:?}");
+    }
+
+    #[test]
+    fn the_deadline_window_stays_bounded() {
+        let mut d = DeadlineCheck::new().unwrap();
+        for t in 0..3 * DEADLINE_WINDOW_TICKS {
+            d.state(&state(t, 0));
+        }
+        command(&mut d, 1); // its state fell out of the window: never judged, not kept
+        assert!(d.applied.len() as u64 <= DEADLINE_WINDOW_TICKS + 1);
+        assert!(d.commanded.is_empty());
     }
 }

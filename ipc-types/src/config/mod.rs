@@ -15,6 +15,7 @@ mod controller;
 mod deployment;
 mod learning;
 mod model;
+mod realtime;
 mod robot;
 mod sim;
 mod supervisor;
@@ -26,6 +27,7 @@ pub use controller::{ControllerConfig, ControllerMode, ControllerPolicy, CycleKi
 pub use deployment::{ClockConfig, ClockMode, DeploymentConfig};
 pub use learning::LearningConfig;
 pub use model::{Backbone, ModelConfig};
+pub use realtime::{RealtimeConfig, ThreadSchedule, MAX_CPUS};
 pub use robot::{RobotConfig, RobotModel};
 pub use sim::SimConfig;
 pub use supervisor::{RestartPolicy, SupervisorConfig};
@@ -46,6 +48,7 @@ pub struct Config {
     pub model: ModelConfig,
     pub learning: LearningConfig,
     pub controller: ControllerConfig,
+    pub realtime: RealtimeConfig,
     pub supervisor: SupervisorConfig,
     pub testing: TestingConfig,
 }
@@ -193,6 +196,7 @@ impl Config {
         self.model.validate(v);
         self.learning.validate(v);
         self.controller.validate(v);
+        self.realtime.validate(v);
         self.supervisor.validate(v);
         self.testing.validate(v);
     }
