@@ -8,7 +8,9 @@ use ipc_types::messages::RobotState;
 
 use crate::kinematics::{GraspPose, IkError, Joints, Kinematics};
 use crate::servo::{GripperCommand, MotionEnd, RobotLink, Servo, ServoError};
-use crate::trajectory::{CartesianLimits, JointLimits, JointSample, PlanError, Planner, Segment};
+use crate::trajectory::{
+    check_limits_after, CartesianLimits, JointLimits, JointSample, PlanError, Planner, Segment,
+};
 
 /// Knobs of the primitives, from the config.
 #[derive(Debug, Clone, PartialEq)]
@@ -377,7 +379,11 @@ impl<L: RobotLink> Arm<L> {
         }
         self.servo.clear_tag();
         let blended = match self.cfg.cycle {
-            CycleKind::Fast => self.plan_lift_into_carry(&lift, pose.position_m[2]),
+            CycleKind::Fast => {
+                let blend = self.plan_lift_into_carry(&lift, pose.position_m[2]);
+                tracing::debug!(blended = blend.is_some(), "lift into carry");
+                blend
+            }
             CycleKind::Classic => None,
         };
         let lift = blended.as_ref().map_or(&lift, |(part, _)| part);
@@ -411,12 +417,21 @@ impl<L: RobotLink> Arm<L> {
             .samples
             .iter()
             .position(|s| self.planner.kin.fk(&s.q).translation.vector.z >= blend_z)?;
-        if k + 1 >= lift.samples.len() {
+        if k < 2 || k + 1 >= lift.samples.len() {
             return None;
         }
-        let from = lift.samples[k];
+        let sent = [
+            lift.samples[k - 2].q,
+            lift.samples[k - 1].q,
+            lift.samples[k].q,
+        ];
+        let dt = lift.dt_s;
+        let from = JointSample::continuing([&sent[0], &sent[1], &sent[2]], dt);
         let target = self.bin_joints(self.drop_index, &from)?;
         let carry = self.planner.joint_move(&from, &target).ok()?;
+        // The robot judges the handover by finite differences over the set-points it gets:
+        // so does this check, with the planning limits (tighter than the robot's).
+        check_limits_after(sent, &carry.samples, dt, &self.planner.joint).ok()?;
         let clear = self.cfg.table_height_m + APPROACH_CLEARANCE_M;
         self.planner.check_clearance(&carry, clear).ok()?;
         // Over the workspace the tool keeps rising (within 5 mm): it carries an object over
@@ -604,6 +619,26 @@ mod tests {
         (x - cx).abs() < sx / 2.0 && (y - cy).abs() < sy / 2.0
     }
 
+    /// Every set-point sent within the robot's own limits, judged as the simulator judges
+    /// them: finite differences over consecutive set-points (one per tick).
+    fn assert_within_robot_limits(commands: &[ipc_types::messages::ServoCommand]) {
+        let r = Config::default().robot;
+        let limits = JointLimits {
+            velocity: r.joint_velocity_limit_rad_s,
+            acceleration: r.joint_acceleration_limit_rad_s2,
+            jerk: r.joint_jerk_limit_rad_s3,
+        };
+        let q0 = commands[0].joint_positions_rad;
+        let samples: Vec<JointSample> = commands[1..]
+            .iter()
+            .map(|c| JointSample::at_rest(c.joint_positions_rad))
+            .collect();
+        let dt = 1.0 / Config::default().clock.servo_rate_hz;
+        if let Err(e) = check_limits_after([q0, q0, q0], &samples, dt, &limits) {
+            panic!("a set-point beyond the robot's limits: {e}");
+        }
+    }
+
     #[test]
     fn fast_cycle_carries_without_stopping_and_waits_over_the_bin() {
         let mut fast = arm_with(CycleKind::Fast);
@@ -640,6 +675,10 @@ mod tests {
         assert_eq!(still.count(), 0, "the arm stopped between lift and carry");
         let placed = fast.place(0).unwrap();
         assert!(placed.placed && !placed.slipped && !placed.protective_stop);
+        // The lift hands over to the carry with no jerk spike (measured before the handover
+        // started from the lift's continuing state: 67-92 rad/s³ against 50, a protective
+        // stop in 25 of 30 training iterations).
+        assert_within_robot_limits(&fast.servo.link().commands);
         // It waits there (out of the camera's view) with the fingers opening, not at home.
         let s = *fast.servo.last_state().unwrap();
         assert_eq!(s.protective_stop, 0);

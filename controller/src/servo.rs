@@ -69,6 +69,9 @@ pub struct ServoStats {
     pub resyncs: u64,
 }
 
+/// Overruns logged with their place in the motion (the rest are only counted).
+const OVERRUNS_LOGGED: u64 = 20;
+
 /// Joint change (rad) between two consecutive states that no motion within the limits can
 /// make: the robot was restarted or reset.
 pub const JOINT_JUMP_RAD: f64 = 0.1;
@@ -226,13 +229,20 @@ impl<L: RobotLink> Servo<L> {
         fresh
     }
 
-    /// The start of the next motion: the last set-point when the robot is where it was
-    /// commanded (continuity), else the measured position at rest.
+    /// The start of the next motion: the last set-point (with its velocity) when the robot
+    /// is where it was commanded and applied a set-point in its latest tick (continuity),
+    /// else the measured position at rest: in real time a robot left without set-points
+    /// holds still, whatever velocity the last one had.
     pub fn start_sample(&mut self) -> Result<JointSample, ServoError> {
         let state = self.sync()?;
         let measured = state.joint_positions_rad;
+        let streaming = state.applied_command_tick == state.tick;
         match self.commanded {
-            Some(c) if c.q.iter().zip(&measured).all(|(a, b)| (a - b).abs() < 1e-3) => Ok(c),
+            Some(c)
+                if streaming && c.q.iter().zip(&measured).all(|(a, b)| (a - b).abs() < 1e-3) =>
+            {
+                Ok(c)
+            }
             _ => Ok(JointSample::at_rest(measured)),
         }
     }
@@ -290,12 +300,31 @@ impl<L: RobotLink> Servo<L> {
             self.stats.max_cycle_ns = self.stats.max_cycle_ns.max(cycle);
             if cycle > self.period_ns {
                 self.stats.overruns += 1;
+                if self.stats.overruns <= OVERRUNS_LOGGED {
+                    tracing::warn!(
+                        cycle_us = cycle / 1000,
+                        sample = index,
+                        samples = last,
+                        "servo cycle overran its period"
+                    );
+                }
             }
             let next = self
                 .link
                 .next_state(Some(state.tick), self.state_timeout)?
                 .ok_or(ServoError::RobotSilent(self.state_timeout))?;
             received_ns = monotonic_ns();
+            if next.applied_command_tick != target_tick && next.protective_stop == 0 {
+                tracing::warn!(
+                    target_tick,
+                    state_tick = next.tick,
+                    applied = next.applied_command_tick,
+                    sample = index,
+                    samples = last,
+                    sent_after_state_us = cycle / 1000,
+                    "set-point missed its tick"
+                );
+            }
             let fresh = self.observe(&next);
             state = next;
             if !fresh {
@@ -303,6 +332,12 @@ impl<L: RobotLink> Servo<L> {
             }
             watch(&state);
             if state.protective_stop != 0 {
+                tracing::warn!(
+                    sample = index,
+                    samples = last,
+                    first_velocity = ?segment.samples[0].v,
+                    "protective stop during the motion"
+                );
                 self.stats.protective_stops += 1;
                 self.commanded = None;
                 return Ok(MotionEnd::ProtectiveStop(state.protective_stop_reason));

@@ -54,6 +54,19 @@ pub struct JointSample {
 }
 
 impl JointSample {
+    /// The state at the last of three consecutive set-points `dt` apart (oldest first),
+    /// from the quadratic through them: the velocity and acceleration a motion continuing
+    /// from it must start with. (Backward differences lag by half a tick and one tick: a
+    /// motion started from them jerks at the handover.)
+    pub fn continuing(q: [&Joints; 3], dt: f64) -> JointSample {
+        let mut s = JointSample::at_rest(*q[2]);
+        for i in 0..6 {
+            s.v[i] = (3.0 * q[2][i] - 4.0 * q[1][i] + q[0][i]) / (2.0 * dt);
+            s.a[i] = (q[2][i] - 2.0 * q[1][i] + q[0][i]) / (dt * dt);
+        }
+        s
+    }
+
     pub fn at_rest(q: Joints) -> Self {
         Self {
             q,
@@ -136,6 +149,17 @@ pub fn check_limits(
         prev[1][i] = q - v * dt + 0.5 * a * dt * dt;
         prev[0][i] = q - 2.0 * v * dt + 2.0 * a * dt * dt;
     }
+    check_limits_after(prev, samples, dt, limits)
+}
+
+/// [`check_limits`] after the three set-points actually sent before `samples` (oldest
+/// first): the finite differences the robot takes across a handover between two motions.
+pub fn check_limits_after(
+    mut prev: [Joints; 3],
+    samples: &[JointSample],
+    dt: f64,
+    limits: &JointLimits,
+) -> Result<(), PlanError> {
     let tol = 1e-6;
     for s in samples {
         for i in 0..6 {

@@ -132,7 +132,7 @@ impl Robot {
     }
 
     fn enter_stop(&mut self, v: Violation) {
-        tracing::warn!(reason = ?v.reason, "protective stop: {}", v.detail);
+        tracing::warn!(reason = ?v.reason, tick = self.tick, last_applied = self.applied_command_tick, "protective stop: {}", v.detail);
         self.stop = Some(v);
         self.forget_motion();
     }
