@@ -190,27 +190,24 @@ impl<L: RobotLink> Arm<L> {
     pub fn gripper_to_until(
         &mut self,
         width: f64,
-        mut done: impl FnMut(&RobotState) -> bool,
+        done: impl FnMut(&RobotState) -> bool,
     ) -> Result<MotionEnd, ServoError> {
-        self.servo.set_gripper_target(width);
-        let t0 = self.servo.last_state().map(|s| s.tick).unwrap_or(0);
-        let mut ticks = 0usize;
-        let end = self.servo.hold(
-            self.cfg.gripper_timeout_ticks.max(4),
-            |s| {
-                ticks += 1;
-                ticks >= 3 && (done(s) || s.gripper_moving == 0)
-            },
-            |_| {},
-        )?;
-        self.account(t0);
-        Ok(end)
+        self.gripper_move(width, done, |_| {})
     }
 
     /// Moves the gripper to `width` and waits for the fingers to stop.
     pub fn gripper_to(
         &mut self,
         width: f64,
+        watch: impl FnMut(&RobotState),
+    ) -> Result<MotionEnd, ServoError> {
+        self.gripper_move(width, |_| false, watch)
+    }
+
+    fn gripper_move(
+        &mut self,
+        width: f64,
+        mut done: impl FnMut(&RobotState) -> bool,
         watch: impl FnMut(&RobotState),
     ) -> Result<MotionEnd, ServoError> {
         self.servo.set_gripper_target(width);
@@ -221,7 +218,7 @@ impl<L: RobotLink> Arm<L> {
             self.cfg.gripper_timeout_ticks.max(4),
             |s| {
                 ticks += 1;
-                ticks >= 3 && s.gripper_moving == 0
+                ticks >= 3 && (done(s) || s.gripper_moving == 0)
             },
             watch,
         )?;

@@ -271,17 +271,7 @@ impl Deployment {
 impl Drop for Deployment {
     fn drop(&mut self) {
         if let Some(mut child) = self.child.take() {
-            // SAFETY: kill(2) on our own child; no memory is touched.
-            unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
-            let deadline = Instant::now() + Duration::from_secs(15);
-            while Instant::now() < deadline {
-                if let Ok(Some(_)) = child.try_wait() {
-                    return;
-                }
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            let _ = child.kill();
-            let _ = child.wait();
+            ipc_types::process::interrupt_child(&mut child, Duration::from_secs(15));
         }
     }
 }

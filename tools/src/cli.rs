@@ -183,12 +183,15 @@ pub enum Cmd {
         json: bool,
     },
     /// Robot time per grasp-and-place and objects placed per robot hour, from a session's
-    /// transitions log (or any `transitions.jsonl`).
+    /// transitions log (or any `transitions.jsonl`), or from `qpick eval` results.
     CycleTime {
-        #[arg(long, required_unless_present = "transitions")]
+        #[arg(long, required_unless_present_any = ["transitions", "eval"])]
         session: Option<PathBuf>,
-        #[arg(long, conflicts_with = "session")]
+        #[arg(long, conflicts_with_all = ["session", "eval"])]
         transitions: Option<PathBuf>,
+        /// `qpick eval` results (DIR/results.jsonl): robot time per placed object.
+        #[arg(long, conflicts_with = "session")]
+        eval: Option<PathBuf>,
         #[arg(long)]
         json: bool,
     },
@@ -598,9 +601,17 @@ pub fn run(cli: Cli) -> Result<()> {
         Cmd::CycleTime {
             session,
             transitions,
+            eval,
             json,
         } => {
             use ipc_types::records::transition::{read_transitions, TRANSITIONS_FILE};
+            if let Some(path) = eval {
+                use ipc_types::records::{eval_result::read_results, BadLine};
+                let runs = read_results(&path, BadLine::Fail)?;
+                anyhow::ensure!(!runs.is_empty(), "{}: no evaluation runs", path.display());
+                let c = crate::cycle_time::eval_cycle_time(&runs);
+                return emit(json, &c, crate::cycle_time::format_eval);
+            }
             let path = match (transitions, session) {
                 (Some(t), _) => t,
                 (None, Some(s)) => s.join(TRANSITIONS_FILE),

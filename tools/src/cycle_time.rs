@@ -7,6 +7,7 @@
 use serde::Serialize;
 
 use ipc_types::messages::outcome;
+use ipc_types::records::eval_result::RunResult;
 use ipc_types::records::transition::TransitionRecord;
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -53,6 +54,50 @@ pub fn cycle_time(records: &[TransitionRecord]) -> CycleTime {
         robot_time_s,
         placed_per_robot_hour: placed.len() as f64 / (robot_time_s / 3600.0),
     }
+}
+
+/// Robot time over evaluation runs (`qpick eval` results): each run's robot time from the
+/// robot's own clock, so a suite cleared by two cycles or two policies compares directly.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct EvalCycleTime {
+    pub runs: usize,
+    /// Objects placed (the robot's own judgement) and their attempts.
+    pub placed: u64,
+    pub attempts: u64,
+    pub robot_time_s: f64,
+    /// Robot time per placed object, failed attempts included (s).
+    pub robot_time_per_placed_s: f64,
+    pub placed_per_robot_hour: f64,
+}
+
+/// The figures of evaluation runs (runs that ended in an error are left out).
+pub fn eval_cycle_time(runs: &[RunResult]) -> EvalCycleTime {
+    let ok: Vec<&RunResult> = runs.iter().filter(|r| r.error.is_none()).collect();
+    let placed: u64 = ok.iter().map(|r| r.places_ok).sum();
+    let attempts: u64 = ok.iter().map(|r| r.attempts).sum();
+    let robot_time_s: f64 = ok.iter().map(|r| r.sim_time_s).sum();
+    EvalCycleTime {
+        runs: ok.len(),
+        placed,
+        attempts,
+        robot_time_s,
+        robot_time_per_placed_s: robot_time_s / placed as f64,
+        placed_per_robot_hour: placed as f64 / (robot_time_s / 3600.0),
+    }
+}
+
+pub fn format_eval(c: &EvalCycleTime) -> String {
+    format!(
+        "runs {}  attempts {}  placed {}\n\
+         robot time per placed object (failures included): {:.2} s\n\
+         robot time in all: {:.0} s  →  {:.0} objects placed per robot hour\n",
+        c.runs,
+        c.attempts,
+        c.placed,
+        c.robot_time_per_placed_s,
+        c.robot_time_s,
+        c.placed_per_robot_hour
+    )
 }
 
 pub fn format(c: &CycleTime) -> String {
@@ -112,5 +157,24 @@ mod tests {
         assert_eq!(c.median_iteration_s, 3.5);
         assert_eq!(c.robot_time_s, 18.0);
         assert!((c.placed_per_robot_hour - 3.0 / 18.0 * 3600.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn eval_runs_count_every_attempt_and_leave_out_broken_runs() {
+        let run = |placed: u64, attempts: u64, t: f64, error: Option<&str>| RunResult {
+            places_ok: placed,
+            attempts,
+            sim_time_s: t,
+            error: error.map(str::to_string),
+            ..RunResult::empty("s.toml", "s", 0, "model")
+        };
+        let c = eval_cycle_time(&[
+            run(3, 4, 12.0, None),
+            run(1, 3, 8.0, None),
+            run(9, 9, 1.0, Some("broken")),
+        ]);
+        assert_eq!((c.runs, c.placed, c.attempts), (2, 4, 7));
+        assert_eq!(c.robot_time_per_placed_s, 5.0);
+        assert!((c.placed_per_robot_hour - 720.0).abs() < 1e-9);
     }
 }

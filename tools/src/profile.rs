@@ -210,11 +210,24 @@ impl DeadlineCheck {
         self.on_time += on_time;
         self.late += late;
         // Bounded memory: forget states (and commands whose state the profiler missed) that
-        // fell out of the window.
+        // fell out of the window, oldest first (a split_off per message moved the whole
+        // window every time).
         if let Some(&newest) = self.applied.keys().next_back() {
             let oldest = newest.saturating_sub(DEADLINE_WINDOW_TICKS);
-            self.applied = self.applied.split_off(&oldest);
-            self.commanded = self.commanded.split_off(&oldest);
+            while self
+                .applied
+                .first_key_value()
+                .is_some_and(|(&t, _)| t < oldest)
+            {
+                self.applied.pop_first();
+            }
+            while self
+                .commanded
+                .first_key_value()
+                .is_some_and(|(&t, _)| t < oldest)
+            {
+                self.commanded.pop_first();
+            }
         }
     }
 

@@ -72,7 +72,8 @@ pub fn bench_realtime(
         .spawn()
         .context("cannot start qpick train for the realtime benchmark")?;
     let result = listen(&paths, &mut child, duration);
-    stop(&mut child);
+    // SIGINT: the supervisor stops its processes in order.
+    ipc_types::process::interrupt_child(&mut child, Duration::from_secs(30));
     let (prefix_config, before, report) = result?;
     let after = transitions(&paths);
     if temporary {
@@ -148,21 +149,6 @@ fn listen(
 fn transitions(paths: &SessionPaths) -> u64 {
     ipc_types::records::transition::read_transitions(&paths.transitions)
         .map_or(0, |r| r.len() as u64)
-}
-
-/// SIGINT (the supervisor stops its processes in order), then SIGKILL after 30 s.
-fn stop(child: &mut Child) {
-    // SAFETY: plain kill(2) on our own child's pid.
-    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while Instant::now() < deadline {
-        if let Ok(Some(_)) = child.try_wait() {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
 }
 
 /// The report as a table.

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Validator;
+use super::{Section, Validator};
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -50,8 +50,8 @@ impl Default for CameraConfig {
     }
 }
 
-impl CameraConfig {
-    pub(super) fn validate(&self, v: &mut Validator) {
+impl Section for CameraConfig {
+    fn validate(&self, v: &mut Validator) {
         let size_ok = |n: u32| (1..=8192).contains(&n);
         v.require(
             size_ok(self.width) && size_ok(self.height),

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Validator;
+use super::{Section, Validator};
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -202,8 +202,8 @@ impl Default for ControllerConfig {
     }
 }
 
-impl ControllerConfig {
-    pub(super) fn validate(&self, v: &mut Validator) {
+impl Section for ControllerConfig {
+    fn validate(&self, v: &mut Validator) {
         v.require(
             self.planning_fraction > 0.0 && self.planning_fraction <= 1.0,
             "controller.planning_fraction",

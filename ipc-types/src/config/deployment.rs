@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Validator;
+use super::{Section, Validator};
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -51,16 +51,16 @@ impl ClockConfig {
     }
 }
 
-impl DeploymentConfig {
-    pub(super) fn validate(&self, v: &mut Validator) {
+impl Section for DeploymentConfig {
+    fn validate(&self, v: &mut Validator) {
         if let Err(e) = crate::services::validate_prefix(&self.prefix) {
             v.problem("deployment.prefix", format!("{:?}", self.prefix), e);
         }
     }
 }
 
-impl ClockConfig {
-    pub(super) fn validate(&self, v: &mut Validator) {
+impl Section for ClockConfig {
+    fn validate(&self, v: &mut Validator) {
         v.positive("clock.servo_rate_hz", self.servo_rate_hz);
         if self.servo_rate_hz > 2000.0 {
             v.problem("clock.servo_rate_hz", self.servo_rate_hz, "at most 2000 Hz");

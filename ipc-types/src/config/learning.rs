@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Validator;
+use super::{Section, Validator};
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -47,8 +47,8 @@ impl Default for LearningConfig {
     }
 }
 
-impl LearningConfig {
-    pub(super) fn validate(&self, v: &mut Validator) {
+impl Section for LearningConfig {
+    fn validate(&self, v: &mut Validator) {
         v.fraction("learning.gamma", self.gamma);
         v.positive("learning.learning_rate", self.learning_rate);
         v.fraction("learning.momentum", self.momentum);

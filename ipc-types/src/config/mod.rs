@@ -115,6 +115,11 @@ fn list_problems(path: &str, problems: &[Problem]) -> String {
     out
 }
 
+/// One `[section]` of the file: checks its own fields.
+trait Section {
+    fn validate(&self, v: &mut Validator);
+}
+
 /// Collects the problems of a config as the sections' `validate` find them, each with the
 /// line of its key in the config text.
 pub(crate) struct Validator<'a> {
@@ -185,20 +190,18 @@ impl Config {
         Ok(config)
     }
 
-    /// Pushes every problem of every section (no check compares two sections yet).
+    /// Pushes every problem of every section, in file order (no check compares two sections
+    /// yet).
     fn validate(&self, v: &mut Validator) {
-        self.deployment.validate(v);
-        self.clock.validate(v);
-        self.robot.validate(v);
-        self.camera.validate(v);
-        self.workspace.validate(v);
-        self.sim.validate(v);
-        self.model.validate(v);
-        self.learning.validate(v);
-        self.controller.validate(v);
-        self.realtime.validate(v);
-        self.supervisor.validate(v);
-        self.testing.validate(v);
+        #[rustfmt::skip]
+        let sections: [&dyn Section; 12] = [
+            &self.deployment, &self.clock, &self.robot, &self.camera, &self.workspace,
+            &self.sim, &self.model, &self.learning, &self.controller, &self.realtime,
+            &self.supervisor, &self.testing,
+        ];
+        for section in sections {
+            section.validate(v);
+        }
     }
 
     /// The test-only hang of `stage`, if configured.

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Validator;
+use super::{Section, Validator};
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
@@ -54,8 +54,8 @@ impl Default for ModelConfig {
     }
 }
 
-impl ModelConfig {
-    pub(super) fn validate(&self, v: &mut Validator) {
+impl Section for ModelConfig {
+    fn validate(&self, v: &mut Validator) {
         v.require(
             (1..=64).contains(&self.num_rotations),
             "model.num_rotations",

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Validator;
+use super::{Section, Validator};
 
 /// CPUs a `cpu_set_t` can name.
 pub const MAX_CPUS: usize = 1024;
@@ -50,8 +50,8 @@ impl ThreadSchedule {
     }
 }
 
-impl RealtimeConfig {
-    pub(super) fn validate(&self, v: &mut Validator) {
+impl Section for RealtimeConfig {
+    fn validate(&self, v: &mut Validator) {
         self.controller.validate("realtime.controller", v);
         self.sim.validate("realtime.sim", v);
     }

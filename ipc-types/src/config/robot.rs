@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Validator;
+use super::{Section, Validator};
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
@@ -60,8 +60,8 @@ impl Default for RobotConfig {
     }
 }
 
-impl RobotConfig {
-    pub(super) fn validate(&self, v: &mut Validator) {
+impl Section for RobotConfig {
+    fn validate(&self, v: &mut Validator) {
         v.positive(
             "robot.joint_velocity_limit_rad_s",
             self.joint_velocity_limit_rad_s,

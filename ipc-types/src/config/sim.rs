@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Validator;
+use super::{Section, Validator};
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -43,8 +43,8 @@ impl Default for SimConfig {
     }
 }
 
-impl SimConfig {
-    pub(super) fn validate(&self, v: &mut Validator) {
+impl Section for SimConfig {
+    fn validate(&self, v: &mut Validator) {
         v.require(
             (1..=64).contains(&self.substeps),
             "sim.substeps",

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Validator;
+use super::{Section, Validator};
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
@@ -47,8 +47,8 @@ impl Default for SupervisorConfig {
     }
 }
 
-impl SupervisorConfig {
-    pub(super) fn validate(&self, v: &mut Validator) {
+impl Section for SupervisorConfig {
+    fn validate(&self, v: &mut Validator) {
         v.positive("supervisor.ready_timeout_s", self.ready_timeout_s);
         v.positive("supervisor.heartbeat_timeout_s", self.heartbeat_timeout_s);
         v.positive("supervisor.stop_timeout_s", self.stop_timeout_s);

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Validator;
+use super::{Section, Validator};
 
 /// Knobs that exist only for tests (fault and delay injection). Zero in production.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
@@ -21,8 +21,8 @@ pub struct TestingConfig {
 /// The stages a test knob may name ("" for none).
 const STAGES: [&str; 5] = ["", "sim-server", "perception", "inference", "controller"];
 
-impl TestingConfig {
-    pub(super) fn validate(&self, v: &mut Validator) {
+impl Section for TestingConfig {
+    fn validate(&self, v: &mut Validator) {
         for (key, stage) in [
             ("testing.hang_stage", &self.hang_stage),
             ("testing.delay_stage", &self.delay_stage),

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Validator;
+use super::{Section, Validator};
 use crate::messages::WorkspaceBounds;
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -33,8 +33,8 @@ impl Default for WorkspaceConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct PerceptionConfig {}
 
-impl WorkspaceConfig {
-    pub(super) fn validate(&self, v: &mut Validator) {
+impl Section for WorkspaceConfig {
+    fn validate(&self, v: &mut Validator) {
         let b = &self.bounds;
         v.require(
             b.x_max_m > b.x_min_m && b.y_max_m > b.y_min_m && b.z_max_m > b.z_min_m,
