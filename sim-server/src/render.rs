@@ -84,32 +84,12 @@ fn append_shape(shape: &dyn Shape, pose: &Pose, out: &mut RenderMesh) -> Option<
             TypedShape::TriMesh(m) => (m.vertices().to_vec(), m.indices().to_vec(), DoubleSided),
             TypedShape::HeightField(h) => tuple(h.to_trimesh(), DoubleSided),
             TypedShape::Voxels(v) => tuple(v.to_trimesh(), DoubleSided),
-            TypedShape::RoundCuboid(s) => rounded(
-                &s.inner_shape,
-                s.border_radius,
-                round_directions(s.border_radius, 1),
-            ),
-            TypedShape::RoundConvexPolyhedron(s) => rounded(
-                &s.inner_shape,
-                s.border_radius,
-                round_directions(s.border_radius, 1),
-            ),
-            TypedShape::RoundTriangle(s) => rounded(
-                &s.inner_shape,
-                s.border_radius,
-                round_directions(s.border_radius, 1),
-            ),
+            TypedShape::RoundCuboid(s) => rounded_min(&s.inner_shape, s.border_radius, 1),
+            TypedShape::RoundConvexPolyhedron(s) => rounded_min(&s.inner_shape, s.border_radius, 1),
+            TypedShape::RoundTriangle(s) => rounded_min(&s.inner_shape, s.border_radius, 1),
             // The side of a rounded cylinder or cone is curved: 4·12 = 48 segments around.
-            TypedShape::RoundCylinder(s) => rounded(
-                &s.inner_shape,
-                s.border_radius,
-                round_directions(s.border_radius, 12),
-            ),
-            TypedShape::RoundCone(s) => rounded(
-                &s.inner_shape,
-                s.border_radius,
-                round_directions(s.border_radius, 12),
-            ),
+            TypedShape::RoundCylinder(s) => rounded_min(&s.inner_shape, s.border_radius, 12),
+            TypedShape::RoundCone(s) => rounded_min(&s.inner_shape, s.border_radius, 12),
             TypedShape::Compound(c) => {
                 for (sub_pose, sub_shape) in c.shapes() {
                     append_shape(sub_shape.as_ref(), &(*pose * *sub_pose), out)?;
@@ -159,6 +139,15 @@ fn round_directions(border_radius: f32, min: i32) -> i32 {
     // 4 per face is ≤ 0.03 mm off the true surface for a 2 mm border; scale up for big borders.
     let by_radius = (border_radius / 0.002).ceil() as i32 * 4;
     by_radius.clamp(4, 16).max(min)
+}
+
+/// [`rounded`] with at least `min` cells per face edge (more for big borders).
+fn rounded_min(
+    inner: &dyn SupportMap,
+    radius: f32,
+    min: i32,
+) -> (Vec<Vector>, Vec<[u32; 3]>, Winding) {
+    rounded(inner, radius, round_directions(radius, min))
 }
 
 /// Mesh of the Minkowski sum of a convex shape and a ball: each vertex is the inner shape's

@@ -12,7 +12,7 @@ d = sys.argv[1] if len(sys.argv) > 1 else os.path.dirname(os.path.abspath(__file
 
 def rounds(tag):
     out = []
-    for f in sorted(glob.glob(os.path.join(d, f"{tag}-*.json"))):
+    for f in sorted(glob.glob(os.path.join(d, f"{tag}-[0-9]*.json"))):
         rows = json.load(open(f))
         out.append({r["name"]: r for r in rows})
     return out
@@ -35,6 +35,20 @@ for name in A[0]:
         outside.append(name)
     print(f"| {name} | {unit} | {bm:.3f} | {bp:.3f} | {am:.3f} | {am / bm:.3f} | {'yes' if ok else '**no**'} |")
 print(f"\nrows outside the before p90: {len(outside)}" + (f" ({', '.join(outside)})" if outside else ""))
+
+# The network rows again: the fcn-only rounds (`qpick bench --only fcn`, alternating), and
+# those pooled with the full-suite rounds.
+FB, FA = rounds("fcn-before"), rounds("fcn-after")
+if FB and FA:
+    for title, bb, aa in [("fcn-only rounds", FB, FA), ("pooled with the full-suite rounds", B + FB, A + FA)]:
+        print(f"\n## network rows, {title}: {len(bb)} before, {len(aa)} after\n")
+        print("| row | before median | before p90 | after median | after / before | within |")
+        print("|---|---:|---:|---:|---:|---|")
+        for name in FA[0]:
+            bm = statistics.median(b[name]["median"] for b in bb if name in b)
+            bp = statistics.median(b[name]["p90"] for b in bb if name in b)
+            am = statistics.median(a[name]["median"] for a in aa if name in a)
+            print(f"| {name} | {bm:.3f} | {bp:.3f} | {am:.3f} | {am / bm:.3f} | {'yes' if am <= bp else '**no**'} |")
 
 def profiles(tag):
     out = []
