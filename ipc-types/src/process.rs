@@ -76,6 +76,22 @@ pub fn main(name: &str, run: impl FnOnce(Config) -> anyhow::Result<()>) -> ExitC
     }
 }
 
+/// Stops a child process as Ctrl-C would (SIGINT: a qpick process or supervisor stops in
+/// order and keeps what it recorded), then SIGKILL if it outlives `grace`.
+pub fn interrupt_child(child: &mut std::process::Child, grace: std::time::Duration) {
+    // SAFETY: kill(2) on our own child's pid; no memory is touched.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+    let deadline = std::time::Instant::now() + grace;
+    while std::time::Instant::now() < deadline {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -105,20 +121,4 @@ mod tests {
         };
         assert!(bad_prefix.load_config().is_err());
     }
-}
-
-/// Stops a child process as Ctrl-C would (SIGINT: a qpick process or supervisor stops in
-/// order and keeps what it recorded), then SIGKILL if it outlives `grace`.
-pub fn interrupt_child(child: &mut std::process::Child, grace: std::time::Duration) {
-    // SAFETY: kill(2) on our own child's pid; no memory is touched.
-    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
-    let deadline = std::time::Instant::now() + grace;
-    while std::time::Instant::now() < deadline {
-        if let Ok(Some(_)) = child.try_wait() {
-            return;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
 }
