@@ -119,6 +119,10 @@ pub struct Arm<L: RobotLink> {
     pub over_bin: bool,
 }
 
+/// After a fast release: the time a released object takes to fall clear of the fingertips
+/// (free fall of 5 cm ≈ 0.1 s, with a margin).
+const RELEASE_FALL_S: f64 = 0.15;
+
 fn planning_limits(c: &Config) -> (JointLimits, CartesianLimits) {
     let f = c.controller.planning_fraction;
     (
@@ -525,10 +529,24 @@ impl<L: RobotLink> Arm<L> {
         out.placed = held && reached_bin;
         let fast = self.cfg.cycle == CycleKind::Fast && reached_bin;
         let released = if fast {
-            // The object drops once the fingers are a centimetre wider than it: the next
-            // approach may start while they open on.
+            // Open until the fingers are a centimetre wider than the object and the gripper
+            // no longer feels it, then give it the time to fall clear of the fingertips
+            // (the fingers open on): the next approach starts from there. Without the wait
+            // the arm left at once (in lockstep no time passes while the next frame is
+            // judged) and dragged objects out of the bin: 34 lost on scenes/flat.
             let clear = state.gripper_width_m + 0.01;
-            self.gripper_to_until(self.cfg.open_width_m, |s| s.gripper_width_m >= clear)?
+            let end = self.gripper_to_until(self.cfg.open_width_m, |s| {
+                s.gripper_width_m >= clear && s.gripper_object_detected == 0
+            })?;
+            if end.stopped() {
+                end
+            } else {
+                let ticks = (RELEASE_FALL_S / self.planner.dt_s).ceil() as usize;
+                let t0 = self.servo.last_state().map(|s| s.tick).unwrap_or(0);
+                let end = self.servo.hold(ticks, |_| false, |_| {})?;
+                self.account(t0);
+                end
+            }
         } else {
             self.gripper_to(self.cfg.open_width_m, |_| {})?
         };
