@@ -215,17 +215,28 @@ impl<L: RobotLink> Arm<L> {
         watch: impl FnMut(&RobotState),
     ) -> Result<MotionEnd, ServoError> {
         self.servo.set_gripper_target(width);
-        let t0 = self.servo.last_state().map(|s| s.tick).unwrap_or(0);
         let mut ticks = 0usize;
         // At least a few ticks so the command is applied before "not moving" counts.
-        let end = self.servo.hold(
+        self.hold(
             self.cfg.gripper_timeout_ticks.max(4),
             |s| {
                 ticks += 1;
                 ticks >= 3 && (done(s) || s.gripper_moving == 0)
             },
             watch,
-        )?;
+        )
+    }
+
+    /// Holds the arm where it is for at most `ticks` ticks (until `until`), counted as robot
+    /// time like every motion.
+    fn hold(
+        &mut self,
+        ticks: usize,
+        until: impl FnMut(&RobotState) -> bool,
+        watch: impl FnMut(&RobotState),
+    ) -> Result<MotionEnd, ServoError> {
+        let t0 = self.servo.last_state().map(|s| s.tick).unwrap_or(0);
+        let end = self.servo.hold(ticks, until, watch)?;
         self.account(t0);
         Ok(end)
     }
@@ -542,10 +553,7 @@ impl<L: RobotLink> Arm<L> {
                 end
             } else {
                 let ticks = (RELEASE_FALL_S / self.planner.dt_s).ceil() as usize;
-                let t0 = self.servo.last_state().map(|s| s.tick).unwrap_or(0);
-                let end = self.servo.hold(ticks, |_| false, |_| {})?;
-                self.account(t0);
-                end
+                self.hold(ticks, |_| false, |_| {})?
             }
         } else {
             self.gripper_to(self.cfg.open_width_m, |_| {})?

@@ -98,20 +98,20 @@ fn set_fifo_priority(priority: u32) -> std::io::Result<()> {
     Ok(())
 }
 
-/// The calling thread's scheduling policy and priority (for tests and logs).
-pub fn current_policy() -> (i32, i32) {
-    // SAFETY: plain queries of the calling thread.
-    unsafe {
-        let policy = libc::sched_getscheduler(0);
-        let mut param = libc::sched_param { sched_priority: 0 };
-        libc::sched_getparam(0, &mut param);
-        (policy, param.sched_priority)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The calling thread's scheduling policy and priority.
+    fn current_policy() -> (i32, i32) {
+        // SAFETY: plain queries of the calling thread.
+        unsafe {
+            let policy = libc::sched_getscheduler(0);
+            let mut param = libc::sched_param { sched_priority: 0 };
+            libc::sched_getparam(0, &mut param);
+            (policy, param.sched_priority)
+        }
+    }
 
     #[test]
     fn nothing_asked_changes_nothing() {
