@@ -31,6 +31,7 @@ pub struct PrimitiveConfig {
     pub bin_wall_height_m: f64,
     pub cycle: CycleKind,
     pub lift_blend_height_m: f64,
+    pub approach_blend_speed_m_s: f64,
 }
 
 impl PrimitiveConfig {
@@ -53,6 +54,7 @@ impl PrimitiveConfig {
             bin_wall_height_m: c.workspace.bin_wall_height_m,
             cycle: c.controller.cycle,
             lift_blend_height_m: c.controller.lift_blend_height_m,
+            approach_blend_speed_m_s: c.controller.approach_blend_speed_m_s,
         }
     }
 }
@@ -327,7 +329,8 @@ impl<L: RobotLink> Arm<L> {
         ))
     }
 
-    /// Descent and lift from one pre-grasp configuration, then the approach to it.
+    /// Descent and lift from one pre-grasp configuration, then the approach to it: in the
+    /// fast cycle blended into the descent where that plans, else stopping over the grasp.
     fn plan_from_pre_grasp(
         &mut self,
         start: &JointSample,
@@ -336,24 +339,84 @@ impl<L: RobotLink> Arm<L> {
         lift: &GraspPose,
     ) -> Result<[Segment; 3], InvalidAction> {
         let plan = |what| move |source| InvalidAction::Plan { what, source };
-        let a = JointSample::at_rest(q_above);
-        let descend = self
-            .planner
-            .cartesian_move(&a, grasp)
-            .map_err(plan("descent"))?;
-        let b = descend.end().unwrap_or(a);
+        let blended = match self.cfg.cycle {
+            CycleKind::Fast => self.plan_blended_approach(start, &q_above, grasp),
+            CycleKind::Classic => None,
+        };
+        let (to_above, descend) = match blended {
+            Some(pair) => pair,
+            None => {
+                let a = JointSample::at_rest(q_above);
+                let descend = self
+                    .planner
+                    .cartesian_move(&a, grasp)
+                    .map_err(plan("descent"))?;
+                let to_above = self
+                    .planner
+                    .joint_move(start, &q_above)
+                    .map_err(plan("approach"))?;
+                self.planner
+                    .check_clearance(&to_above, self.cfg.table_height_m + APPROACH_CLEARANCE_M)
+                    .map_err(plan("approach"))?;
+                (to_above, descend)
+            }
+        };
+        let b = descend.end().unwrap_or(JointSample::at_rest(q_above));
         let up = self
             .planner
             .cartesian_move(&b, lift)
             .map_err(plan("lift"))?;
+        Ok([to_above, descend, up])
+    }
+
+    /// The fast cycle's approach: it passes the pre-grasp `q_above` moving straight down at
+    /// `approach_blend_speed_m_s` and the descent to `grasp` carries on from its last three
+    /// set-points, checked across the handover with the robot's finite differences. `None`
+    /// (stop over the grasp) where any part does not plan or the approach sweeps too low.
+    fn plan_blended_approach(
+        &mut self,
+        start: &JointSample,
+        q_above: &Joints,
+        grasp: &GraspPose,
+    ) -> Option<(Segment, Segment)> {
+        let speed = self.cfg.approach_blend_speed_m_s;
+        if speed <= 0.0 {
+            return None;
+        }
+        // The joint velocity and acceleration that move the tool straight down at `speed`:
+        // IK a millimetre below and above.
+        let above = self.planner.kin.fk(q_above);
+        let p = above.translation.vector;
+        let yaw = GraspPose::yaw_of(&above);
+        let step_m = 1e-3;
+        let ik_at = |dz: f64| {
+            let pose = GraspPose::new(p.x, p.y, p.z + dz, yaw);
+            self.planner.kin.ik_nearest(&pose.isometry(), q_above).ok()
+        };
+        let (q_lower, q_upper) = (ik_at(-step_m)?, ik_at(step_m)?);
+        let (mut through_v, mut through_a) = ([0.0; 6], [0.0; 6]);
+        for i in 0..6 {
+            through_v[i] = (q_lower[i] - q_above[i]) / step_m * speed;
+            through_a[i] =
+                (q_lower[i] - 2.0 * q_above[i] + q_upper[i]) / (step_m * step_m) * speed * speed;
+        }
         let to_above = self
             .planner
-            .joint_move(start, &q_above)
-            .map_err(plan("approach"))?;
-        self.planner
-            .check_clearance(&to_above, self.cfg.table_height_m + APPROACH_CLEARANCE_M)
-            .map_err(plan("approach"))?;
-        Ok([to_above, descend, up])
+            .joint_move_through(start, q_above, &through_v, &through_a)
+            .ok()?;
+        let clear = self.cfg.table_height_m + APPROACH_CLEARANCE_M;
+        self.planner.check_clearance(&to_above, clear).ok()?;
+        let n = to_above.samples.len();
+        if n < 3 {
+            return None;
+        }
+        let sent = [
+            to_above.samples[n - 3].q,
+            to_above.samples[n - 2].q,
+            to_above.samples[n - 1].q,
+        ];
+        let descend = self.planner.cartesian_move_after(sent, grasp).ok()?;
+        Some((to_above, descend))
     }
 
     /// Grasp at a surface point: open, approach above, descend, close with force, lift,
@@ -719,6 +782,44 @@ mod tests {
             fast.motion_time_s,
             classic.motion_time_s
         );
+    }
+
+    #[test]
+    fn fast_approach_passes_the_pre_grasp_moving_down_into_the_descent() {
+        let mut fast = arm_with(CycleKind::Fast);
+        fast.servo.link_mut().object_width_m = Some(0.04);
+        fast.grasp(0.5, 0.05, 0.04, 0.3).unwrap();
+        assert!(fast.place(0).unwrap().placed);
+        // The next grasp starts over the bin, where the arm waited.
+        let first = fast.servo.link().commands.len();
+        fast.servo.link_mut().object_width_m = Some(0.04);
+        fast.grasp(0.45, -0.1, 0.04, 1.0).unwrap();
+        let commands = &fast.servo.link().commands;
+        let z: Vec<f64> = commands[first..]
+            .iter()
+            .map(|c| tool_xy_z(&fast, &c.joint_positions_rad).2)
+            .collect();
+        let bottom = (0..z.len()).fold(0, |m, k| if z[k] < z[m] { k } else { m });
+        let (grasp_z, pre_grasp_z) = (0.04 - 0.03, 0.04 - 0.03 + 0.15);
+        assert!(
+            (z[bottom] - grasp_z).abs() < 1e-6,
+            "bottom at {}",
+            z[bottom]
+        );
+        // From over the bin down to the grasp the tool never stops, and it passes the
+        // pre-grasp height moving down at about the blend speed (0.3 m/s).
+        let dt = 1.0 / Config::default().clock.servo_rate_hz;
+        let still = z[..bottom]
+            .windows(2)
+            .zip(&commands[first..first + bottom])
+            .filter(|(w, _)| w[0] > grasp_z + 0.01 && (w[1] - w[0]).abs() < 1e-9)
+            .count();
+        assert_eq!(still, 0, "the approach stopped before the descent");
+        let k = (1..bottom).find(|&k| z[k] < pre_grasp_z).unwrap();
+        let speed = (z[k - 1] - z[k]) / dt;
+        assert!((0.2..0.4).contains(&speed), "{speed} m/s at the pre-grasp");
+        // Every set-point of both cycles within the robot's limits, handovers included.
+        assert_within_robot_limits(commands);
     }
 
     #[test]

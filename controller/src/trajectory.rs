@@ -121,6 +121,8 @@ pub enum PlanError {
     },
     #[error("a straight-line move must start at rest")]
     NotAtRest,
+    #[error("a blended straight-line move must start moving along its line: the set-points before it are {off_line_m:.4} m off it")]
+    OffLine { off_line_m: f64 },
     #[error("the move sweeps the {part} down to z = {z_m:.3} m, below the clearance {min_z_m:.3} m over the table, {at_s:.2} s in")]
     Clearance {
         part: &'static str,
@@ -228,6 +230,20 @@ impl Planner {
     /// Plans the 6-DoF ruckig profile only (no sampling); returns its duration (s). Used by
     /// [`Planner::joint_move`] and the benches.
     pub fn plan_joint(&mut self, start: &JointSample, target: &Joints) -> Result<f64, PlanError> {
+        self.input6
+            .target_velocity
+            .iter_mut()
+            .for_each(|v| *v = 0.0);
+        self.input6
+            .target_acceleration
+            .iter_mut()
+            .for_each(|v| *v = 0.0);
+        self.plan_joint_to(start, target)
+    }
+
+    /// [`Planner::plan_joint`] to the target velocity and acceleration already in `input6`
+    /// (zero but while [`Planner::joint_move_through`] plans).
+    fn plan_joint_to(&mut self, start: &JointSample, target: &Joints) -> Result<f64, PlanError> {
         if target.iter().any(|v| !v.is_finite()) {
             return Err(PlanError::NotFinite);
         }
@@ -236,8 +252,6 @@ impl Planner {
         inp.current_velocity.copy_from_slice(&start.v);
         inp.current_acceleration.copy_from_slice(&start.a);
         inp.target_position.copy_from_slice(target);
-        inp.target_velocity.iter_mut().for_each(|v| *v = 0.0);
-        inp.target_acceleration.iter_mut().for_each(|v| *v = 0.0);
         let r = self.ruckig.calculate(inp, &mut self.traj);
         planned_duration(r, &self.traj)
     }
@@ -253,12 +267,7 @@ impl Planner {
         let mut samples = Vec::with_capacity(n);
         for k in 1..=n {
             let t = (k as f64 * self.dt_s).min(duration);
-            let (p, v, a) = self.traj.at_time(t);
-            let mut s = JointSample::default();
-            s.q.copy_from_slice(&p);
-            s.v.copy_from_slice(&v);
-            s.a.copy_from_slice(&a);
-            samples.push(s);
+            samples.push(self.joint_sample_at(t));
         }
         if let Some(last) = samples.last_mut() {
             *last = JointSample::at_rest(*target);
@@ -267,6 +276,64 @@ impl Planner {
             samples,
             dt_s: self.dt_s,
         })
+    }
+
+    /// A joint-space move from `start` that passes `target` with velocity `through_v` and
+    /// acceleration `through_a` instead of stopping there: the first part of a blended
+    /// motion. The profile rarely ends on a tick, so the last set-point carries on past
+    /// `target` with that state to the next tick (a short last step would read as an
+    /// acceleration spike).
+    pub fn joint_move_through(
+        &mut self,
+        start: &JointSample,
+        target: &Joints,
+        through_v: &Joints,
+        through_a: &Joints,
+    ) -> Result<Segment, PlanError> {
+        if through_v.iter().chain(through_a).any(|v| !v.is_finite()) {
+            return Err(PlanError::NotFinite);
+        }
+        self.input6.target_velocity.copy_from_slice(through_v);
+        self.input6.target_acceleration.copy_from_slice(through_a);
+        let planned = self.plan_joint_to(start, target);
+        self.input6
+            .target_velocity
+            .iter_mut()
+            .for_each(|v| *v = 0.0);
+        self.input6
+            .target_acceleration
+            .iter_mut()
+            .for_each(|v| *v = 0.0);
+        let duration = planned?;
+        let n = ((duration / self.dt_s) - 1e-9).ceil().max(1.0) as usize;
+        let mut samples = Vec::with_capacity(n);
+        for k in 1..=n {
+            let t = k as f64 * self.dt_s;
+            if t <= duration {
+                samples.push(self.joint_sample_at(t));
+            } else {
+                let (tau, mut s) = (t - duration, JointSample::at_rest(*target));
+                for i in 0..6 {
+                    s.q[i] += through_v[i] * tau + 0.5 * through_a[i] * tau * tau;
+                    s.v[i] = through_v[i] + through_a[i] * tau;
+                    s.a[i] = through_a[i];
+                }
+                samples.push(s);
+            }
+        }
+        Ok(Segment {
+            samples,
+            dt_s: self.dt_s,
+        })
+    }
+
+    fn joint_sample_at(&self, t: f64) -> JointSample {
+        let (p, v, a) = self.traj.at_time(t);
+        let mut s = JointSample::default();
+        s.q.copy_from_slice(&p);
+        s.v.copy_from_slice(&v);
+        s.a.copy_from_slice(&a);
+        s
     }
 
     /// Checks the path a segment sweeps against the table plane (known geometry, not the
@@ -300,12 +367,18 @@ impl Planner {
         Ok(())
     }
 
-    /// Plans the 1-D path-parameter profile with limits (v, a, j) on u; returns its duration.
+    /// Plans the 1-D path-parameter profile with limits (v, a, j) on u, from rest at 0 to
+    /// rest at 1; returns its duration.
     pub fn plan_path(&mut self, v: f64, a: f64, j: f64) -> Result<f64, PlanError> {
+        self.plan_path_from((0.0, 0.0), v, a, j)
+    }
+
+    /// [`Planner::plan_path`] from the path velocity and acceleration `(u̇, ü)` at u = 0.
+    fn plan_path_from(&mut self, u0: (f64, f64), v: f64, a: f64, j: f64) -> Result<f64, PlanError> {
         let inp = &mut self.input1;
         inp.current_position[0] = 0.0;
-        inp.current_velocity[0] = 0.0;
-        inp.current_acceleration[0] = 0.0;
+        inp.current_velocity[0] = u0.0;
+        inp.current_acceleration[0] = u0.1;
         inp.target_position[0] = 1.0;
         inp.target_velocity[0] = 0.0;
         inp.target_acceleration[0] = 0.0;
@@ -325,10 +398,56 @@ impl Planner {
         if !start.is_at_rest(1e-9) {
             return Err(PlanError::NotAtRest);
         }
+        self.straight_line([start.q; 3], (0.0, 0.0), target)
+    }
+
+    /// A straight-line tool move to rest at `target` that continues a motion already moving
+    /// along that line (a blended approach): `sent` are the last three set-points sent, oldest
+    /// first, and the line starts at the last. The tool's speed and acceleration along the
+    /// line are those of the quadratic through them (as [`JointSample::continuing`]), and the
+    /// limits are checked across the handover with the robot's own finite differences.
+    pub fn cartesian_move_after(
+        &mut self,
+        sent: [Joints; 3],
+        target: &GraspPose,
+    ) -> Result<Segment, PlanError> {
+        let p0 = self.kin.fk(&sent[2]).translation.vector;
+        let p1 = nalgebra::Vector3::from(target.position_m);
+        let length = (p1 - p0).norm();
+        if !p1.iter().all(|v| v.is_finite()) || length < 1e-6 {
+            return Err(PlanError::NotFinite);
+        }
+        let dir = (p1 - p0) / length;
+        let mut along = [0.0; 3];
+        for (k, q) in sent.iter().enumerate() {
+            let d = self.kin.fk(q).translation.vector - p0;
+            along[k] = d.dot(&dir);
+            let off_line_m = (d - dir * along[k]).norm();
+            if off_line_m > 1e-3 {
+                return Err(PlanError::OffLine { off_line_m });
+            }
+        }
+        let dt = self.dt_s;
+        let u_v = (3.0 * along[2] - 4.0 * along[1] + along[0]) / (2.0 * dt) / length;
+        let u_a = (along[2] - 2.0 * along[1] + along[0]) / (dt * dt) / length;
+        self.straight_line(sent, (u_v, u_a), target)
+    }
+
+    /// The straight line from the last of `sent` to `target`, starting with path velocity
+    /// and acceleration `u0`. Slowed down until every finite difference the robot takes
+    /// (from the set-points `sent` on) is within the planning limits: only the derivative
+    /// that breaks a limit is reduced (a jerk-bound descent keeps its speed).
+    fn straight_line(
+        &mut self,
+        sent: [Joints; 3],
+        u0: (f64, f64),
+        target: &GraspPose,
+    ) -> Result<Segment, PlanError> {
         if target.position_m.iter().any(|v| !v.is_finite()) || !target.yaw_rad.is_finite() {
             return Err(PlanError::NotFinite);
         }
-        let from = self.kin.fk(&start.q);
+        let start_q = sent[2];
+        let from = self.kin.fk(&start_q);
         let p0 = from.translation.vector;
         let yaw0 = GraspPose::yaw_of(&from);
         let p1 = nalgebra::Vector3::from(target.position_m);
@@ -345,32 +464,61 @@ impl Planner {
         }
         if !ratio.is_finite() {
             return Ok(Segment {
-                samples: vec![*start],
+                samples: vec![JointSample::at_rest(start_q)],
                 dt_s: self.dt_s,
             });
         }
-        let (acc_per_speed, jerk_per_speed) =
-            (c.acceleration_m_s2 / c.speed_m_s, c.jerk_m_s3 / c.speed_m_s);
-        let mut scale = 1.0;
+        let (v, a, j) = (
+            ratio,
+            ratio * c.acceleration_m_s2 / c.speed_m_s,
+            ratio * c.jerk_m_s3 / c.speed_m_s,
+        );
+        // Slowed-down profiles, quickest first: each derivative's limit on u reduced on its
+        // own, so that a jerk-bound descent keeps its speed (the uniform time-scaling used
+        // before, v·s, a·s², j·s³, is among them).
+        let mut candidates = Vec::with_capacity(6 * 8 * 11);
+        for kv in 0..6 {
+            for ka in 0..8 {
+                for kj in 0..11 {
+                    let f = [kv, ka, kj].map(|k| SLOW_DOWN.powi(k));
+                    let lim = (v * f[0], a * f[1], j * f[2]);
+                    if let Ok(d) = self.plan_path_from(u0, lim.0, lim.1, lim.2) {
+                        candidates.push((d, lim));
+                    }
+                }
+            }
+        }
+        candidates.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let moving = u0.0 != 0.0 || u0.1 != 0.0;
         let mut last_err = None;
-        for _ in 0..8 {
-            let v = ratio * scale;
-            let a = ratio * acc_per_speed * scale * scale;
-            let j = ratio * jerk_per_speed * scale * scale * scale;
-            let duration = self.plan_path(v, a, j)?;
+        for &(_, (v, a, j)) in candidates.iter().take(MAX_PROFILES_CHECKED) {
+            let duration = self.plan_path_from(u0, v, a, j)?;
             let n = ((duration / self.dt_s) - 1e-9).ceil().max(1.0) as usize;
+            // From rest, stretch the profile to a whole number of ticks, so the last tick is
+            // no shorter than the others (a short last step reads as an acceleration spike).
+            // A moving start keeps its speed: a stretch would slow its first tick.
+            let stretch = if moving {
+                1.0
+            } else {
+                duration / (n as f64 * self.dt_s)
+            };
+            let us: Vec<f64> = (1..=n)
+                .map(|k| {
+                    let t = (k as f64 * self.dt_s * stretch).min(duration);
+                    if k == n {
+                        1.0
+                    } else {
+                        self.traj1.at_time(t).0[0]
+                    }
+                })
+                .collect();
+            // A fast start that cannot stop in time overshoots the target and comes back.
+            if us.iter().any(|u| !(-1e-9..=1.0 + 1e-9).contains(u)) {
+                continue;
+            }
             let mut samples = Vec::with_capacity(n);
-            let mut prev = *start;
-            // Stretch the profile to a whole number of ticks, so the last tick is no shorter
-            // than the others (a short last step reads as an acceleration spike).
-            let stretch = duration / (n as f64 * self.dt_s);
-            for k in 1..=n {
-                let t = (k as f64 * self.dt_s * stretch).min(duration);
-                let u = if k == n {
-                    1.0
-                } else {
-                    self.traj1.at_time(t).0[0]
-                };
+            let mut prev = JointSample::at_rest(start_q);
+            for &u in &us {
                 let p = p0 + (p1 - p0) * u;
                 let pose = GraspPose::new(p.x, p.y, p.z, yaw0 + dyaw * u).isometry();
                 let q = self
@@ -389,7 +537,7 @@ impl Planner {
                 last.v = [0.0; 6];
                 last.a = [0.0; 6];
             }
-            match check_limits(start, &samples, self.dt_s, &self.joint) {
+            match check_limits_after(sent, &samples, self.dt_s, &self.joint) {
                 Ok(()) => {
                     return Ok(Segment {
                         samples,
@@ -398,11 +546,16 @@ impl Planner {
                 }
                 Err(e) => last_err = Some(e),
             }
-            scale *= 0.7;
         }
         Err(last_err.unwrap_or(PlanError::NotAtRest))
     }
 }
+
+/// The factor each slow-down step applies to one derivative's limit of a straight line.
+const SLOW_DOWN: f64 = 0.7;
+/// How many slowed-down profiles of a straight line are sampled and checked, quickest first,
+/// before it is refused (each is ~100 IK solutions).
+const MAX_PROFILES_CHECKED: usize = 48;
 
 /// The duration of the profile that ruckig computed into `traj`, or why it refused.
 fn planned_duration(result: ruckig::Result, traj: &Trajectory) -> Result<f64, PlanError> {
@@ -551,6 +704,46 @@ mod tests {
         assert!((end.translation.vector - b).norm() < 1e-9);
         assert!((GraspPose::yaw_of(&end) - 2.3).abs() < 1e-9);
         check_limits(&start, &seg.samples, p.dt_s, &p.joint).unwrap();
+    }
+
+    #[test]
+    fn a_jerk_bound_descent_keeps_its_speed_and_a_blended_one_starts_moving() {
+        let (mut p, cfg) = planner();
+        let home = JointSample::at_rest(cfg.home_joint_positions_rad);
+        let above = GraspPose::new(0.5, 0.0, 0.16, 0.3);
+        let q = p.kin.ik_nearest(&above.isometry(), &home.q).unwrap();
+        let target = GraspPose::new(0.5, 0.0, 0.01, 0.3);
+        let rest = JointSample::at_rest(q);
+        let seg = p.cartesian_move(&rest, &target).unwrap();
+        check_limits(&rest, &seg.samples, p.dt_s, &p.joint).unwrap();
+        // The line's joint jerk binds first here; slowing v, a and j together (v·s, a·s²,
+        // j·s³ with s = 0.7) took 0.864 s.
+        assert!(seg.duration_s() < 0.85, "{} s", seg.duration_s());
+        // Continuing set-points moving down the line at 0.3 m/s: the descent starts at that
+        // speed, within the limits across the handover, and is shorter.
+        let kin = p.kin.clone();
+        let ik_z = |z: f64| {
+            kin.ik_nearest(&GraspPose::new(0.5, 0.0, z, 0.3).isometry(), &q)
+                .unwrap()
+        };
+        let dz = 0.3 * p.dt_s;
+        let sent = [ik_z(0.16 + 2.0 * dz), ik_z(0.16 + dz), q];
+        let blended = p.cartesian_move_after(sent, &target).unwrap();
+        check_limits_after(sent, &blended.samples, p.dt_s, &p.joint).unwrap();
+        let first_z = p.kin.fk(&blended.samples[0].q).translation.vector.z;
+        assert!(
+            (0.16 - first_z - dz).abs() < 0.1 * dz,
+            "first step {}",
+            0.16 - first_z
+        );
+        assert!(blended.duration_s() < seg.duration_s() - 0.1);
+        // Set-points that were not moving along the line are refused.
+        let mut off = sent;
+        off[0][0] += 0.01;
+        assert!(matches!(
+            p.cartesian_move_after(off, &target),
+            Err(PlanError::OffLine { .. })
+        ));
     }
 
     #[test]

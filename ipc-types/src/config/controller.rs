@@ -26,6 +26,10 @@ pub struct ControllerConfig {
     /// `fast` cycle: the lift hands over to the carry once the tool is this far above the
     /// grasp (m), without stopping; the held judgement is made there.
     pub lift_blend_height_m: f64,
+    /// `fast` cycle: the approach passes the pre-grasp moving straight down at this tool
+    /// speed (m/s) and the descent carries on from it, instead of stopping there; 0 stops.
+    /// At most `cartesian_speed_m_s`.
+    pub approach_blend_speed_m_s: f64,
     /// Width below which closed fingers are judged empty (m).
     pub empty_width_m: f64,
     /// Reset after this many consecutive failures.
@@ -168,6 +172,7 @@ impl Default for ControllerConfig {
             lift_height_m: 0.2,
             cycle: CycleKind::Fast,
             lift_blend_height_m: 0.1,
+            approach_blend_speed_m_s: 0.3,
             empty_width_m: 0.005,
             max_consecutive_failures: 10,
             empty_workspace_cells: 300,
@@ -219,6 +224,13 @@ impl Section for ControllerConfig {
             "controller.lift_blend_height_m",
             self.lift_blend_height_m,
             "a height in (0, controller.lift_height_m] m",
+        );
+        v.require(
+            self.approach_blend_speed_m_s >= 0.0
+                && self.approach_blend_speed_m_s <= self.cartesian_speed_m_s,
+            "controller.approach_blend_speed_m_s",
+            self.approach_blend_speed_m_s,
+            "a speed in [0, controller.cartesian_speed_m_s] m/s",
         );
         v.positive("controller.frame_timeout_s", self.frame_timeout_s);
         v.at_least_one("controller.eval_runs", self.eval_runs);
