@@ -475,23 +475,39 @@ impl Planner {
         );
         // Slowed-down profiles, quickest first: each derivative's limit on u reduced on its
         // own, so that a jerk-bound descent keeps its speed (the uniform time-scaling used
-        // before, v·s, a·s², j·s³, is among them).
-        let mut candidates = Vec::with_capacity(6 * 8 * 11);
-        for kv in 0..6 {
-            for ka in 0..8 {
-                for kj in 0..11 {
-                    let f = [kv, ka, kj].map(|k| SLOW_DOWN.powi(k));
-                    let lim = (v * f[0], a * f[1], j * f[2]);
-                    if let Ok(d) = self.plan_path_from(u0, lim.0, lim.1, lim.2) {
-                        candidates.push((d, lim));
+        // before, v·s, a·s², j·s³, is among them). Best-first over the steps of slow-down per
+        // derivative: a profile's duration only grows with its steps, so the frontier's
+        // quickest is the quickest not yet checked.
+        let limits = |k: [i32; 3]| {
+            let f = k.map(|k| SLOW_DOWN.powi(k));
+            (v * f[0], a * f[1], j * f[2])
+        };
+        let mut frontier: Vec<(f64, [i32; 3])> = Vec::new();
+        let mut seen = vec![[0; 3]];
+        if let Ok(d) = self.plan_path_from(u0, v, a, j) {
+            frontier.push((d, [0; 3]));
+        }
+        let moving = u0.0 != 0.0 || u0.1 != 0.0;
+        let mut last_err = None;
+        for _ in 0..MAX_PROFILES_CHECKED {
+            let Some(best) =
+                (0..frontier.len()).min_by(|&x, &y| frontier[x].0.total_cmp(&frontier[y].0))
+            else {
+                break;
+            };
+            let (_, steps) = frontier.swap_remove(best);
+            for axis in 0..3 {
+                let mut next = steps;
+                next[axis] += 1;
+                if next[axis] <= MAX_SLOW_DOWN_STEPS && !seen.contains(&next) {
+                    seen.push(next);
+                    let (v, a, j) = limits(next);
+                    if let Ok(d) = self.plan_path_from(u0, v, a, j) {
+                        frontier.push((d, next));
                     }
                 }
             }
-        }
-        candidates.sort_by(|x, y| x.0.total_cmp(&y.0));
-        let moving = u0.0 != 0.0 || u0.1 != 0.0;
-        let mut last_err = None;
-        for &(_, (v, a, j)) in candidates.iter().take(MAX_PROFILES_CHECKED) {
+            let (v, a, j) = limits(steps);
             let duration = self.plan_path_from(u0, v, a, j)?;
             let n = ((duration / self.dt_s) - 1e-9).ceil().max(1.0) as usize;
             // From rest, stretch the profile to a whole number of ticks, so the last tick is
@@ -553,6 +569,8 @@ impl Planner {
 
 /// The factor each slow-down step applies to one derivative's limit of a straight line.
 const SLOW_DOWN: f64 = 0.7;
+/// The most slow-down steps of one derivative (0.7^10 ≈ 3 %).
+const MAX_SLOW_DOWN_STEPS: i32 = 10;
 /// How many slowed-down profiles of a straight line are sampled and checked, quickest first,
 /// before it is refused (each is ~100 IK solutions).
 const MAX_PROFILES_CHECKED: usize = 48;

@@ -178,10 +178,18 @@ impl<'b> StageRunner<'b> {
         while !stopping() {
             woke_messages.fill(false);
             let wait = deadlines.wait_before_next();
-            if wait.is_zero() {
-                // At a tick: sleep to its deadline exactly, then serve what arrived meanwhile
-                // (a servo command for this tick) before the tick handler runs.
+            let at_tick = wait.is_zero();
+            if at_tick {
+                // At a tick: sleep to its deadline exactly and run the tick first; what
+                // arrived meanwhile is served after it (a render or a reset requested during
+                // the sleep would otherwise make the tick late: the robot's clock does not
+                // wait). A tick handler that needs the newest message reads its inbox.
                 deadlines.sleep_to_next();
+                for (due, (_, handler)) in deadlines.take_due().zip(&mut inputs.ticks) {
+                    if due {
+                        handler(state, self)?;
+                    }
+                }
                 woke_messages.fill(true);
             } else {
                 let run = ws
@@ -212,9 +220,11 @@ impl<'b> StageRunner<'b> {
                     handler(state, self)?;
                 }
             }
-            for (due, (_, handler)) in deadlines.take_due().zip(&mut inputs.ticks) {
-                if due {
-                    handler(state, self)?;
+            if !at_tick {
+                for (due, (_, handler)) in deadlines.take_due().zip(&mut inputs.ticks) {
+                    if due {
+                        handler(state, self)?;
+                    }
                 }
             }
             if let Some(work) = &mut inputs.between {
