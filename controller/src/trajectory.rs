@@ -230,21 +230,24 @@ impl Planner {
     /// Plans the 6-DoF ruckig profile only (no sampling); returns its duration (s). Used by
     /// [`Planner::joint_move`] and the benches.
     pub fn plan_joint(&mut self, start: &JointSample, target: &Joints) -> Result<f64, PlanError> {
-        self.input6
-            .target_velocity
-            .iter_mut()
-            .for_each(|v| *v = 0.0);
-        self.input6
-            .target_acceleration
-            .iter_mut()
-            .for_each(|v| *v = 0.0);
-        self.plan_joint_to(start, target)
+        self.plan_joint_through(start, target, &[0.0; 6], &[0.0; 6])
     }
 
-    /// [`Planner::plan_joint`] to the target velocity and acceleration already in `input6`
-    /// (zero but while [`Planner::joint_move_through`] plans).
-    fn plan_joint_to(&mut self, start: &JointSample, target: &Joints) -> Result<f64, PlanError> {
-        if target.iter().any(|v| !v.is_finite()) {
+    /// [`Planner::plan_joint`] to a target passed with velocity `through_v` and acceleration
+    /// `through_a`.
+    fn plan_joint_through(
+        &mut self,
+        start: &JointSample,
+        target: &Joints,
+        through_v: &Joints,
+        through_a: &Joints,
+    ) -> Result<f64, PlanError> {
+        if target
+            .iter()
+            .chain(through_v)
+            .chain(through_a)
+            .any(|v| !v.is_finite())
+        {
             return Err(PlanError::NotFinite);
         }
         let inp = &mut self.input6;
@@ -252,6 +255,8 @@ impl Planner {
         inp.current_velocity.copy_from_slice(&start.v);
         inp.current_acceleration.copy_from_slice(&start.a);
         inp.target_position.copy_from_slice(target);
+        inp.target_velocity.copy_from_slice(through_v);
+        inp.target_acceleration.copy_from_slice(through_a);
         let r = self.ruckig.calculate(inp, &mut self.traj);
         planned_duration(r, &self.traj)
     }
@@ -290,21 +295,7 @@ impl Planner {
         through_v: &Joints,
         through_a: &Joints,
     ) -> Result<Segment, PlanError> {
-        if through_v.iter().chain(through_a).any(|v| !v.is_finite()) {
-            return Err(PlanError::NotFinite);
-        }
-        self.input6.target_velocity.copy_from_slice(through_v);
-        self.input6.target_acceleration.copy_from_slice(through_a);
-        let planned = self.plan_joint_to(start, target);
-        self.input6
-            .target_velocity
-            .iter_mut()
-            .for_each(|v| *v = 0.0);
-        self.input6
-            .target_acceleration
-            .iter_mut()
-            .for_each(|v| *v = 0.0);
-        let duration = planned?;
+        let duration = self.plan_joint_through(start, target, through_v, through_a)?;
         let n = ((duration / self.dt_s) - 1e-9).ceil().max(1.0) as usize;
         let mut samples = Vec::with_capacity(n);
         for k in 1..=n {
