@@ -26,6 +26,8 @@ pub struct Robot {
     tick: u64,
     applied_command_tick: u64,
     applied_command_stamp_ns: u64,
+    /// When the last tick started (monotonic ns).
+    tick_started_ns: u64,
     stop: Option<Violation>,
     late_commands: u32,
     /// Commanded joint velocity of the last applied tick (for the acceleration check).
@@ -41,6 +43,7 @@ impl Robot {
             tick: 0,
             applied_command_tick: 0,
             applied_command_stamp_ns: 0,
+            tick_started_ns: 0,
             stop: None,
             late_commands: 0,
             last_velocity: [0.0; 6],
@@ -147,6 +150,7 @@ impl Robot {
     /// (which starts a protective stop); `None` holds the last set-point (a late command when
     /// `late` is set).
     pub fn servo(&mut self, cmd: Option<&ServoCommand>, late: bool) -> RobotState {
+        self.tick_started_ns = monotonic_ns();
         let mut target = self.world.joint_positions();
         let mut moved = false;
         match cmd {
@@ -214,6 +218,7 @@ impl Robot {
         RobotState {
             tick: self.tick,
             stamp_ns: monotonic_ns(),
+            tick_started_ns: self.tick_started_ns,
             sim_time_ns: self.world.sim_time_ns(),
             applied_command_tick: self.applied_command_tick,
             applied_command_stamp_ns: self.applied_command_stamp_ns,
@@ -360,6 +365,20 @@ mod tests {
                 r.protective_stop()
             );
         }
+    }
+
+    #[test]
+    fn a_state_reports_when_its_tick_started_before_the_physics_ran() {
+        let mut r = robot();
+        assert_eq!(r.state().tick_started_ns, 0, "no tick yet");
+        let before = monotonic_ns();
+        let s = r.servo(Some(&command(&r, [0.0; 6])), false);
+        assert!(s.tick_started_ns >= before, "{s:?}");
+        assert!(s.tick_started_ns <= s.stamp_ns, "{s:?}");
+        // A re-publication at rest keeps the tick's own time.
+        let again = r.state();
+        assert_eq!(again.tick_started_ns, s.tick_started_ns);
+        assert!(again.stamp_ns >= s.stamp_ns);
     }
 
     #[test]

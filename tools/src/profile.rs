@@ -265,6 +265,7 @@ pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result
     let mut tick_period = Hist::new()?;
     let mut cmd_to_state = Hist::new()?;
     let mut jitter = Hist::new()?;
+    let mut publish_jitter = Hist::new()?;
     let mut deadlines = DeadlineCheck::new()?;
     let mut servo_dropped = 0u64;
     let mut late_first: Option<u32> = None;
@@ -337,10 +338,21 @@ pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result
                 late_last = st.late_commands;
                 if let Some(prev) = last_state {
                     if st.tick == prev.tick + 1 {
-                        let dt = st.stamp_ns.saturating_sub(prev.stamp_ns);
+                        // The robot's clock: when each tick started (where the robot reports
+                        // it), else when its state was published.
+                        let started = |s: &RobotState| {
+                            if s.tick_started_ns > 0 {
+                                s.tick_started_ns
+                            } else {
+                                s.stamp_ns
+                            }
+                        };
+                        let dt = started(&st).saturating_sub(started(&prev));
+                        let published = st.stamp_ns.saturating_sub(prev.stamp_ns);
                         tick_period.record(dt);
                         if nominal_period_ns > 0 {
                             jitter.record(dt.abs_diff(nominal_period_ns));
+                            publish_jitter.record(published.abs_diff(nominal_period_ns));
                         }
                     } else if st.tick > prev.tick + 1 {
                         servo_dropped += st.tick - prev.tick - 1;
@@ -391,6 +403,7 @@ pub fn profile(prefix: &str, duration: Duration, trace: Option<&Path>) -> Result
     let mut servo = vec![
         tick_period.summary("servo_tick_period", servo_dropped, late),
         jitter.summary("servo_tick_jitter", 0, 0),
+        publish_jitter.summary("servo_state_publish_jitter", 0, 0),
         cmd_to_state.summary("servo_command_to_state", 0, late),
     ];
     servo.extend(deadlines.summary());

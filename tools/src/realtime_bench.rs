@@ -24,9 +24,15 @@ pub struct RealtimeBenchReport {
     pub duration_s: f64,
     /// Training iterations completed while listening.
     pub iterations: u64,
+    /// The robot's clock: |interval between two ticks' starts − period|.
     pub tick_jitter_p50_us: f64,
     pub tick_jitter_p99_us: f64,
     pub tick_jitter_max_us: f64,
+    /// The same between two states' publications: the tick's own work (on the simulator,
+    /// physics and any render or reset that delayed the tick) included.
+    pub state_publish_jitter_p50_us: f64,
+    pub state_publish_jitter_p99_us: f64,
+    pub state_publish_jitter_max_us: f64,
     /// Robot ticks the profiler saw skipped (the robot's clock missed them).
     pub missed_ticks: u64,
     /// Commands judged (each one's tick seen) and those applied after their tick.
@@ -87,6 +93,7 @@ pub fn bench_realtime(
             .with_context(|| format!("profile report lacks the {name} row"))
     };
     let jitter = row("servo_tick_jitter")?;
+    let publish_jitter = row("servo_state_publish_jitter")?;
     let period = row("servo_tick_period")?;
     let late = row("servo_commands_late")?;
     let reaction = row("servo_state_to_command")?;
@@ -99,6 +106,9 @@ pub fn bench_realtime(
         tick_jitter_p50_us: us(jitter.p50_ms),
         tick_jitter_p99_us: us(jitter.p99_ms),
         tick_jitter_max_us: us(jitter.max_ms),
+        state_publish_jitter_p50_us: us(publish_jitter.p50_ms),
+        state_publish_jitter_p99_us: us(publish_jitter.p99_ms),
+        state_publish_jitter_max_us: us(publish_jitter.max_ms),
         missed_ticks: period.dropped,
         commands: late.count,
         late_commands: late.late,
@@ -156,6 +166,7 @@ pub fn format_report(r: &RealtimeBenchReport) -> String {
     format!(
         "realtime servo at {:.0} Hz for {:.0} s while training ({} iterations), {}\n\
          robot tick jitter        p50 {:.1} us   p99 {:.1} us   max {:.1} us\n\
+         state publish jitter     p50 {:.1} us   p99 {:.1} us   max {:.1} us\n\
          state -> command (ctrl)  p50 {:.1} us   p99 {:.1} us   max {:.1} us\n\
          missed ticks  {}\n\
          late commands {} of {} ({:.3} %)\n",
@@ -166,6 +177,9 @@ pub fn format_report(r: &RealtimeBenchReport) -> String {
         r.tick_jitter_p50_us,
         r.tick_jitter_p99_us,
         r.tick_jitter_max_us,
+        r.state_publish_jitter_p50_us,
+        r.state_publish_jitter_p99_us,
+        r.state_publish_jitter_max_us,
         r.state_to_command_p50_us,
         r.state_to_command_p99_us,
         r.state_to_command_max_us,

@@ -42,6 +42,10 @@ pub struct RobotState {
     pub tick: u64,
     /// When the state was published (monotonic ns).
     pub stamp_ns: u64,
+    /// When the robot's clock started this tick and latched its set-point (monotonic ns):
+    /// the tick's own time, before the tick's work (on the simulator, physics) delays the
+    /// publication. 0 where the robot does not report it.
+    pub tick_started_ns: u64,
     /// Simulated time (ns since start); 0 on real hardware.
     pub sim_time_ns: u64,
     /// Tick of the last servo command applied (0: none yet).
