@@ -157,18 +157,14 @@ pub fn check_limits(
 /// [`check_limits`] after the three set-points actually sent before `samples` (oldest
 /// first): the finite differences the robot takes across a handover between two motions.
 pub fn check_limits_after(
-    mut prev: [Joints; 3],
+    prev: [Joints; 3],
     samples: &[JointSample],
     dt: f64,
     limits: &JointLimits,
 ) -> Result<(), PlanError> {
     let tol = 1e-6;
-    for s in samples {
-        for i in 0..6 {
-            let (q0, q1, q2, q3) = (prev[0][i], prev[1][i], prev[2][i], s.q[i]);
-            let v = (q3 - q2) / dt;
-            let a = (q3 - 2.0 * q2 + q1) / (dt * dt);
-            let j = (q3 - 3.0 * q2 + 3.0 * q1 - q0) / (dt * dt * dt);
+    for d in finite_differences(prev, samples, dt) {
+        for (i, [v, a, j]) in d.into_iter().enumerate() {
             for (kind, value, limit) in [
                 ("velocity", v, limits.velocity),
                 ("acceleration", a, limits.acceleration),
@@ -184,11 +180,45 @@ pub fn check_limits_after(
                 }
             }
         }
-        prev[0] = prev[1];
-        prev[1] = prev[2];
-        prev[2] = s.q;
     }
     Ok(())
+}
+
+/// The largest |velocity|, |acceleration| and |jerk| of a sampled joint motion after the
+/// set-points `prev`, each over its limit.
+fn worst_ratios(
+    prev: [Joints; 3],
+    samples: &[JointSample],
+    dt: f64,
+    limits: &JointLimits,
+) -> [f64; 3] {
+    let lim = [limits.velocity, limits.acceleration, limits.jerk];
+    finite_differences(prev, samples, dt)
+        .flatten()
+        .fold([0.0f64; 3], |w, d| {
+            std::array::from_fn(|k| w[k].max(d[k].abs() / lim[k]))
+        })
+}
+
+/// Per sample, each joint's (velocity, acceleration, jerk) by finite differences over the
+/// servo period, from the three set-points `prev` (oldest first) on.
+fn finite_differences(
+    prev: [Joints; 3],
+    samples: &[JointSample],
+    dt: f64,
+) -> impl Iterator<Item = [[f64; 3]; 6]> + '_ {
+    samples.iter().scan(prev, move |prev, s| {
+        let d = std::array::from_fn(|i| {
+            let (q0, q1, q2, q3) = (prev[0][i], prev[1][i], prev[2][i], s.q[i]);
+            [
+                (q3 - q2) / dt,
+                (q3 - 2.0 * q2 + q1) / (dt * dt),
+                (q3 - 3.0 * q2 + 3.0 * q1 - q0) / (dt * dt * dt),
+            ]
+        });
+        *prev = [prev[1], prev[2], s.q];
+        Some(d)
+    })
 }
 
 /// Plans joint and straight-line motions at a fixed servo period.
@@ -464,41 +494,17 @@ impl Planner {
             ratio * c.acceleration_m_s2 / c.speed_m_s,
             ratio * c.jerk_m_s3 / c.speed_m_s,
         );
-        // Slowed-down profiles, quickest first: each derivative's limit on u reduced on its
-        // own, so that a jerk-bound descent keeps its speed (the uniform time-scaling used
-        // before, v·s, a·s², j·s³, is among them). Best-first over the steps of slow-down per
-        // derivative: a profile's duration only grows with its steps, so the frontier's
-        // quickest is the quickest not yet checked.
-        let limits = |k: [i32; 3]| {
-            let f = k.map(|k| SLOW_DOWN.powi(k));
-            (v * f[0], a * f[1], j * f[2])
-        };
-        let mut frontier: Vec<(f64, [i32; 3])> = Vec::new();
-        let mut seen = vec![[0; 3]];
-        if let Ok(d) = self.plan_path_from(u0, v, a, j) {
-            frontier.push((d, [0; 3]));
-        }
+        // Each check measures the sampled motion's worst velocity, acceleration and jerk
+        // against their limits and lowers only the path limits that bind, by the measured
+        // ratio (a fixed step of 0.7 on all three before: a descent bound by its acceleration
+        // and jerk lost 30 % of its speed too). Where that does not bring a ratio down (a
+        // velocity-borne acceleration), the whole profile is time-scaled: v·s, a·s², j·s³
+        // slows the same path, and s is taken from the worst ratio.
+        let (mut v, mut a, mut j) = (v, a, j);
+        let mut previous_worst: Option<[f64; 3]> = None;
         let moving = u0.0 != 0.0 || u0.1 != 0.0;
         let mut last_err = None;
         for _ in 0..MAX_PROFILES_CHECKED {
-            let Some(best) =
-                (0..frontier.len()).min_by(|&x, &y| frontier[x].0.total_cmp(&frontier[y].0))
-            else {
-                break;
-            };
-            let (_, steps) = frontier.swap_remove(best);
-            for axis in 0..3 {
-                let mut next = steps;
-                next[axis] += 1;
-                if next[axis] <= MAX_SLOW_DOWN_STEPS && !seen.contains(&next) {
-                    seen.push(next);
-                    let (v, a, j) = limits(next);
-                    if let Ok(d) = self.plan_path_from(u0, v, a, j) {
-                        frontier.push((d, next));
-                    }
-                }
-            }
-            let (v, a, j) = limits(steps);
             let duration = self.plan_path_from(u0, v, a, j)?;
             let n = ((duration / self.dt_s) - 1e-9).ceil().max(1.0) as usize;
             // From rest, stretch the profile to a whole number of ticks, so the last tick is
@@ -553,18 +559,49 @@ impl Planner {
                 }
                 Err(e) => last_err = Some(e),
             }
+            let worst = worst_ratios(sent, &samples, self.dt_s, &self.joint);
+            if !worst.iter().all(|r| r.is_finite()) {
+                break;
+            }
+            let stuck = previous_worst
+                .is_some_and(|p| (0..3).any(|k| worst[k] > 1.0 && worst[k] > 0.95 * p[k]));
+            if stuck && previous_worst.is_some_and(|p| (0..3).all(|k| worst[k] >= 0.99 * p[k])) {
+                // Nothing the profile does changes it (a handover that does not match): refuse.
+                break;
+            }
+            if stuck {
+                let s = (1.0 / worst[0])
+                    .min((1.0 / worst[1]).sqrt())
+                    .min((1.0 / worst[2]).cbrt())
+                    .clamp(0.3, 1.0)
+                    * TIME_SCALE_MARGIN;
+                (v, a, j) = (v * s, a * s * s, j * s * s * s);
+            } else {
+                let lower = |r: f64| {
+                    if r > 1.0 {
+                        TIME_SCALE_MARGIN / r.min(3.0)
+                    } else {
+                        1.0
+                    }
+                };
+                (v, a, j) = (
+                    v * lower(worst[0]),
+                    a * lower(worst[1]),
+                    j * lower(worst[2]),
+                );
+            }
+            previous_worst = Some(worst);
         }
         Err(last_err.unwrap_or(PlanError::NotAtRest))
     }
 }
 
-/// The factor each slow-down step applies to one derivative's limit of a straight line.
-const SLOW_DOWN: f64 = 0.7;
-/// The most slow-down steps of one derivative (0.7^10 ≈ 3 %).
-const MAX_SLOW_DOWN_STEPS: i32 = 10;
-/// How many slowed-down profiles of a straight line are sampled and checked, quickest first,
-/// before it is refused (each is ~100 IK solutions).
-const MAX_PROFILES_CHECKED: usize = 48;
+/// Each slow-down of a straight line aims this far inside the limits (the motion is sampled
+/// at ticks, so a slowed one is not exactly the same samples stretched).
+const TIME_SCALE_MARGIN: f64 = 0.97;
+/// How many slow-downs of a straight line are sampled and checked before it is refused (each
+/// is one IK solution per tick).
+const MAX_PROFILES_CHECKED: usize = 8;
 
 /// The duration of the profile that ruckig computed into `traj`, or why it refused.
 fn planned_duration(result: ruckig::Result, traj: &Trajectory) -> Result<f64, PlanError> {
