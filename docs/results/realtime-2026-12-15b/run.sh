@@ -7,8 +7,10 @@
 set -eu
 D=docs/results/realtime-2026-12-15b
 Q=./target/release/qpick
-sed 's/^priority = 70$/priority = 90/' configs/experiments/realtime-125hz.toml > $D/trial-125hz-sim90.toml
-cp configs/experiments/realtime-125hz.toml $D/trial-125hz-sim70.toml
+# The simulator's priority in [realtime.sim] set to P (the controller's stays 80).
+sim_at() { awk -v p="$1" '/^\[/{s=($0=="[realtime.sim]")} s&&/^priority = /{$0="priority = " p} {print}' "$2"; }
+sim_at 90 configs/experiments/realtime-125hz.toml > $D/trial-125hz-sim90.toml
+sim_at 70 configs/experiments/realtime-125hz.toml > $D/trial-125hz-sim70.toml
 for v in sim70 sim90; do
   # Kept when already run (the trials ran before the tick-start stamp: their jitter is the
   # state-publication interval's).
@@ -21,7 +23,7 @@ print('sim70' if a['tick_jitter_p99_us'] <= b['tick_jitter_p99_us'] else 'sim90'
 echo "lower p99 jitter: $best"
 sim_priority=70; [ "$best" = sim90 ] && sim_priority=90
 for hz in 125 500; do
-  sed "s/^priority = 70\$/priority = $sim_priority/" configs/experiments/realtime-${hz}hz.toml > $D/${hz}hz-fifo-same-cpu-$best.toml
+  sim_at $sim_priority configs/experiments/realtime-${hz}hz.toml > $D/${hz}hz-fifo-same-cpu-$best.toml
   $Q bench-realtime --config $D/${hz}hz-fifo-same-cpu-$best.toml --duration 10m --json > $D/${hz}hz-fifo-same-cpu-$best.json
 done
 python3 docs/results/realtime-2026-12-15/table.py $D
