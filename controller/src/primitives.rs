@@ -406,15 +406,7 @@ impl<L: RobotLink> Arm<L> {
             .ok()?;
         let clear = self.cfg.table_height_m + APPROACH_CLEARANCE_M;
         self.planner.check_clearance(&to_above, clear).ok()?;
-        let n = to_above.samples.len();
-        if n < 3 {
-            return None;
-        }
-        let sent = [
-            to_above.samples[n - 3].q,
-            to_above.samples[n - 2].q,
-            to_above.samples[n - 1].q,
-        ];
+        let sent = to_above.sent_through(to_above.samples.len().checked_sub(1)?)?;
         let descend = self.planner.cartesian_move_after(sent, grasp).ok()?;
         Some((to_above, descend))
     }
@@ -492,14 +484,10 @@ impl<L: RobotLink> Arm<L> {
             .samples
             .iter()
             .position(|s| self.planner.kin.fk(&s.q).translation.vector.z >= blend_z)?;
-        if k < 2 || k + 1 >= lift.samples.len() {
+        if k + 1 >= lift.samples.len() {
             return None;
         }
-        let sent = [
-            lift.samples[k - 2].q,
-            lift.samples[k - 1].q,
-            lift.samples[k].q,
-        ];
+        let sent = lift.sent_through(k)?;
         let dt = lift.dt_s;
         let from = JointSample::continuing([&sent[0], &sent[1], &sent[2]], dt);
         let target = self.bin_joints(self.drop_index, &from)?;

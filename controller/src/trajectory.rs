@@ -91,6 +91,13 @@ impl Segment {
         self.samples.len() as f64 * self.dt_s
     }
 
+    /// The set-points `k − 2`, `k − 1` and `k`, oldest first: what the robot was sent up to
+    /// `k`, for a motion that continues from there. `None` before the third.
+    pub fn sent_through(&self, k: usize) -> Option<[Joints; 3]> {
+        let s = self.samples.get(k.checked_sub(2)?..=k)?;
+        Some([s[0].q, s[1].q, s[2].q])
+    }
+
     /// The last set-point, or `None` for an empty segment.
     pub fn end(&self) -> Option<JointSample> {
         self.samples.last().copied()
@@ -121,6 +128,10 @@ pub enum PlanError {
     },
     #[error("a straight-line move must start at rest")]
     NotAtRest,
+    #[error(
+        "a blended straight-line move starts too fast to stop at its target (u reaches {u:.3})"
+    )]
+    Overshoot { u: f64 },
     #[error("a blended straight-line move must start moving along its line: the set-points before it are {off_line_m:.4} m off it")]
     OffLine { off_line_m: f64 },
     #[error("the move sweeps the {part} down to z = {z_m:.3} m, below the clearance {min_z_m:.3} m over the table, {at_s:.2} s in")]
@@ -489,7 +500,7 @@ impl Planner {
                 dt_s: self.dt_s,
             });
         }
-        let (v, a, j) = (
+        let (mut v, mut a, mut j) = (
             ratio,
             ratio * c.acceleration_m_s2 / c.speed_m_s,
             ratio * c.jerk_m_s3 / c.speed_m_s,
@@ -500,7 +511,6 @@ impl Planner {
         // and jerk lost 30 % of its speed too). Where that does not bring a ratio down (a
         // velocity-borne acceleration), the whole profile is time-scaled: v·s, a·s², j·s³
         // slows the same path, and s is taken from the worst ratio.
-        let (mut v, mut a, mut j) = (v, a, j);
         let mut previous_worst: Option<[f64; 3]> = None;
         let moving = u0.0 != 0.0 || u0.1 != 0.0;
         let mut last_err = None;
@@ -525,9 +535,10 @@ impl Planner {
                     }
                 })
                 .collect();
-            // A fast start that cannot stop in time overshoots the target and comes back.
-            if us.iter().any(|u| !(-1e-9..=1.0 + 1e-9).contains(u)) {
-                continue;
+            // A fast start that cannot stop in time overshoots the target and comes back;
+            // slower limits only make it worse.
+            if let Some(&u) = us.iter().find(|u| !(-1e-9..=1.0 + 1e-9).contains(*u)) {
+                return Err(PlanError::Overshoot { u });
             }
             let mut samples = Vec::with_capacity(n);
             let mut prev = JointSample::at_rest(start_q);
@@ -710,6 +721,19 @@ mod tests {
         // Ends where it was sent.
         assert_eq!(segments[4].end().unwrap().q, q_bin);
         assert!(segments[4].end().unwrap().is_at_rest(0.0));
+    }
+
+    #[test]
+    fn the_set_points_sent_through_a_sample_are_the_three_up_to_it() {
+        let q = |x: f64| [x, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let seg = Segment {
+            samples: (0..4).map(|k| JointSample::at_rest(q(k as f64))).collect(),
+            dt_s: 0.008,
+        };
+        assert_eq!(seg.sent_through(3), Some([q(1.0), q(2.0), q(3.0)]));
+        assert_eq!(seg.sent_through(2), Some([q(0.0), q(1.0), q(2.0)]));
+        assert_eq!(seg.sent_through(1), None, "fewer than three before it");
+        assert_eq!(seg.sent_through(4), None, "past the end");
     }
 
     #[test]

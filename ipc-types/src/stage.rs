@@ -185,11 +185,7 @@ impl<'b> StageRunner<'b> {
                 // the sleep would otherwise make the tick late: the robot's clock does not
                 // wait). A tick handler that needs the newest message reads its inbox.
                 deadlines.sleep_to_next();
-                for (due, (_, handler)) in deadlines.take_due().zip(&mut inputs.ticks) {
-                    if due {
-                        handler(state, self)?;
-                    }
-                }
+                run_due_ticks(&mut deadlines, &mut inputs.ticks, state, self)?;
                 woke_messages.fill(true);
             } else {
                 let run = ws
@@ -221,11 +217,7 @@ impl<'b> StageRunner<'b> {
                 }
             }
             if !at_tick {
-                for (due, (_, handler)) in deadlines.take_due().zip(&mut inputs.ticks) {
-                    if due {
-                        handler(state, self)?;
-                    }
-                }
+                run_due_ticks(&mut deadlines, &mut inputs.ticks, state, self)?;
             }
             if let Some(work) = &mut inputs.between {
                 while !stopping() && work(state, self)? {
@@ -239,6 +231,21 @@ impl<'b> StageRunner<'b> {
         tracing::info!(process = self.kind.name(), "stopping");
         Ok(())
     }
+}
+
+/// Runs the handler of every tick that is due now, in declaration order.
+fn run_due_ticks<S>(
+    deadlines: &mut Deadlines,
+    ticks: &mut [(Duration, Handler<'_, S>)],
+    state: &mut S,
+    runner: &StageRunner<'_>,
+) -> anyhow::Result<()> {
+    for (due, (_, handler)) in deadlines.take_due().zip(ticks) {
+        if due {
+            handler(state, runner)?;
+        }
+    }
+    Ok(())
 }
 
 /// The WaitSet's timeouts have millisecond resolution (epoll): a tick is waited for by the
