@@ -11,7 +11,7 @@ use ipc_types::messages::{outcome, Action, ObjectTruth};
 use ipc_types::{pixel_to_world, rotation_to_yaw, world_to_pixel};
 
 use crate::policy::{self, Policy};
-use crate::primitives::{Arm, GraspOutcome};
+use crate::primitives::{Arm, GraspOutcome, InvalidAction};
 use crate::servo::{MotionTag, RobotLink, ServoError};
 
 pub use crate::observation::{Heightmap, Observation};
@@ -434,20 +434,20 @@ impl Episode {
             heightmap: obs.heightmap.depth.clone(),
             discard: false,
         };
-        let Some((x, y, z, yaw)) = target else {
-            pending.rec.outcome |= outcome::INVALID;
-            self.stats.invalid += 1;
-            return Ok(pending);
-        };
-        rec.target = Some([x, y, z, yaw]);
-        arm.servo.tag_next_motion(Some(MotionTag {
-            source_frame_id: obs.frame_id,
-            stamps: obs.stamps,
-        }));
         let t0 = arm.motion_time_s;
         let resyncs = arm.servo.stats().resyncs;
-        arm.drop_index = self.place_index;
-        let g = arm.grasp(x, y, z, yaw)?;
+        let g = match target {
+            None => GraspOutcome::Invalid(InvalidAction::OffHeightmap),
+            Some((x, y, z, yaw)) => {
+                rec.target = Some([x, y, z, yaw]);
+                arm.servo.tag_next_motion(Some(MotionTag {
+                    source_frame_id: obs.frame_id,
+                    stamps: obs.stamps,
+                }));
+                arm.drop_index = self.place_index;
+                arm.grasp(x, y, z, yaw)?
+            }
+        };
         let mut stop = false;
         match g {
             GraspOutcome::Invalid(why) => {
@@ -455,6 +455,13 @@ impl Episode {
                 rec.outcome |= outcome::INVALID;
                 self.stats.invalid += 1;
                 arm.servo.tag_next_motion(None);
+                // An invalid action moves nothing. An arm left low over the table (by a
+                // stop it did not get out of) has every approach refused from there, until
+                // the failure limit resets the scene: lift it out first.
+                if arm.low_over_workspace()? {
+                    tracing::warn!("the arm is low over the workspace: retreating");
+                    stop |= !arm.retreat()?;
+                }
             }
             GraspOutcome::Done {
                 contact,
@@ -515,9 +522,14 @@ impl Episode {
             self.stats.protective_stops += 1;
             tracing::warn!("protective stop: clearing it and returning home");
             if env.clear_protective_stop()? {
-                arm.servo.forget_commanded();
-                if arm.retreat().is_err() {
-                    tracing::warn!("could not return home after a protective stop");
+                arm.servo.protective_stop_cleared();
+                match arm.retreat() {
+                    Err(ServoError::Terminated) => return Err(ServoError::Terminated),
+                    Ok(true) => {}
+                    Ok(false) => {
+                        tracing::warn!("stopped again on the way back after a protective stop")
+                    }
+                    Err(e) => tracing::warn!("could not return after a protective stop: {e}"),
                 }
             }
         }
@@ -919,5 +931,40 @@ mod policy_tests {
         assert!(p[0].outcome & outcome::CONTACT == 0);
         // The paper: 0.5 only for a failed grasp that touched an object (was 0.5 here).
         assert_eq!(p[0].reward, 0.0);
+    }
+
+    #[test]
+    fn an_invalid_action_with_the_arm_low_over_the_table_lifts_it_out_first() {
+        let mut config = Config::default();
+        config.controller.policy = ControllerPolicy::Scripted;
+        config.controller.scripted_actions = vec![[0.8, 0.0, 0.0]];
+        // Left 2 cm over the table by a stop: from here every approach is refused.
+        let kin = crate::kinematics::Kinematics::from_config(&config.robot);
+        let low = crate::kinematics::GraspPose::new(0.5, 0.05, 0.02, 0.3).isometry();
+        let q = kin
+            .ik_nearest(&low, &config.robot.home_joint_positions_rad)
+            .unwrap();
+        let robot = FakeRobot::new(
+            q,
+            config.clock.servo_period_s(),
+            config.robot.joint_velocity_limit_rad_s,
+            config.robot.joint_acceleration_limit_rad_s2,
+        );
+        let mut arm = Arm::new(robot, &config);
+        assert!(arm.low_over_workspace().unwrap());
+        let approach = arm.grasp(0.45, -0.05, 0.03, 0.0).unwrap();
+        assert!(matches!(approach, GraspOutcome::Invalid(_)), "{approach:?}");
+        let mut env = OneBlock::default();
+        let (mut ep, _) = Episode::new(&config).unwrap();
+        let obs = env.observe().unwrap();
+        let p = ep.act(&mut arm, &mut env, &obs).unwrap();
+        assert!(
+            p.rec.outcome & outcome::INVALID != 0,
+            "outside the workspace"
+        );
+        assert!(p.rec.outcome & outcome::PROTECTIVE_STOP == 0);
+        assert!(!arm.low_over_workspace().unwrap(), "lifted out");
+        let next = arm.grasp(0.45, -0.05, 0.03, 0.0).unwrap();
+        assert!(matches!(next, GraspOutcome::Done { .. }), "{next:?}");
     }
 }

@@ -66,6 +66,8 @@ pub enum InvalidAction {
     OutsideWorkspace(f64, f64),
     #[error("target is not finite")]
     NotFinite,
+    #[error("the action is not on the heightmap (pixel or rotation out of range, or a world target off the workspace)")]
+    OffHeightmap,
     #[error("{what} pose unreachable: {source}")]
     Unreachable { what: &'static str, source: IkError },
     #[error("{what} motion cannot be planned: {source}")]
@@ -77,6 +79,10 @@ pub enum InvalidAction {
 
 /// How high over the table the joint-space approach keeps the tool and the joint origins (m).
 pub const APPROACH_CLEARANCE_M: f64 = 0.05;
+
+/// A retreat from low over the workspace first lifts the tool straight up to this height over
+/// the table (m), clear of the objects.
+pub const RETREAT_HEIGHT_M: f64 = 0.12;
 
 /// What a grasp attempt did.
 #[derive(Debug, Clone, PartialEq)]
@@ -621,6 +627,15 @@ impl<L: RobotLink> Arm<L> {
         Ok(out)
     }
 
+    /// Whether the tool is over the workspace below the height a retreat lifts it to: where
+    /// a grasp's approach is refused for passing too near the table.
+    pub fn low_over_workspace(&mut self) -> Result<bool, ServoError> {
+        let start = self.servo.start_sample()?;
+        let p = self.planner.kin.fk(&start.q).translation.vector;
+        Ok(p.z < self.cfg.table_height_m + RETREAT_HEIGHT_M
+            && self.cfg.workspace.contains_xy(p.x, p.y))
+    }
+
     /// Opens and goes where the arm waits for the next frame (after a failed grasp or a
     /// cleared protective stop): over the bin in the fast cycle, home in the classic one.
     pub fn retreat(&mut self) -> Result<bool, ServoError> {
@@ -634,11 +649,11 @@ impl<L: RobotLink> Arm<L> {
             return Ok(false);
         }
         // Straight up first when low over the table, so the fingers clear the objects.
-        let start = self.servo.start_sample()?;
-        let here = self.planner.kin.fk(&start.q);
-        let p = here.translation.vector;
-        let clear_z = self.cfg.table_height_m + 0.12;
-        if p.z < clear_z && self.cfg.workspace.contains_xy(p.x, p.y) {
+        if self.low_over_workspace()? {
+            let start = self.servo.start_sample()?;
+            let here = self.planner.kin.fk(&start.q);
+            let p = here.translation.vector;
+            let clear_z = self.cfg.table_height_m + RETREAT_HEIGHT_M;
             let up = GraspPose::new(p.x, p.y, clear_z, GraspPose::yaw_of(&here));
             if let Ok(seg) = self.planner.cartesian_move(&start, &up) {
                 if self.play(&seg, |_| {})?.stopped() {

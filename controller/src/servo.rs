@@ -160,6 +160,18 @@ impl<L: RobotLink> Servo<L> {
         self.commanded = None;
     }
 
+    /// The robot confirmed that its protective stop is cleared (the dashboard's answer). The
+    /// newest state is from before the clear and still says stopped: taken as it is, the
+    /// next motion would end at once and the arm could not leave (the state after the first
+    /// set-point tells the truth again). The motion starts from the measured position.
+    pub fn protective_stop_cleared(&mut self) {
+        self.commanded = None;
+        if let Some(s) = self.state.as_mut() {
+            s.protective_stop = 0;
+            s.protective_stop_reason = ProtectiveStopReason::None as u32;
+        }
+    }
+
     /// How long a wait for a robot state may last before the robot counts as silent.
     pub fn set_state_timeout(&mut self, timeout: Duration) {
         self.state_timeout = timeout;

@@ -13,6 +13,17 @@ pub const ACCELERATION_MARGIN: f64 = 1.10;
 /// jerk, so within the limit; the margin covers rounding and the set-point quantisation.
 pub const JERK_MARGIN: f64 = 1.10;
 
+/// How long a cleared collision stop leaves the arm in recovery (s): like a UR's recovery
+/// mode, the contact that stopped it may go on while the arm moves out of it. Long enough
+/// to open the gripper (0.85 s at the finger speed) and lift clear.
+pub const RECOVERY_WINDOW_S: f64 = 2.0;
+/// Recovery ends once the arm has been out of contact this long (s): the measured contact
+/// force flickers under the limit now and then while parts are still pressed together.
+pub const RECOVERY_CLEAR_S: f64 = 0.1;
+/// In recovery the tool may not go down by more than this per tick (m): away from a press
+/// on the table or an object, never further into it.
+pub const RECOVERY_DESCENT_TOL_M: f64 = 1e-5;
+
 /// A limit violation found in a command.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Violation {
@@ -34,6 +45,10 @@ pub struct Robot {
     last_velocity: [f64; 6],
     /// Commanded joint acceleration of the last applied tick (for the jerk check).
     last_acceleration: [f64; 6],
+    /// Ticks of recovery left after a cleared collision stop (0: not recovering).
+    recovery_ticks_left: u64,
+    /// Consecutive ticks without contact in recovery.
+    recovery_clear_ticks: u64,
 }
 
 impl Robot {
@@ -48,6 +63,8 @@ impl Robot {
             late_commands: 0,
             last_velocity: [0.0; 6],
             last_acceleration: [0.0; 6],
+            recovery_ticks_left: 0,
+            recovery_clear_ticks: 0,
         }
     }
 
@@ -173,7 +190,10 @@ impl Robot {
             }
         }
         let q0 = self.world.joint_positions();
+        let tool_z0_m = self.world.tool_pose().translation.vector.z;
         let collision = self.world.step_tick(target);
+        let tool_z1_m = self.world.tool_pose().translation.vector.z;
+        let collision = self.outside_recovery(collision, tool_z1_m - tool_z0_m);
         let dt = self.world.config().clock.servo_period_s();
         if moved && self.stop.is_none() {
             let v: [f64; 6] = std::array::from_fn(|i| (target[i] - q0[i]) / dt);
@@ -195,17 +215,59 @@ impl Robot {
     }
 
     /// Robot-side "clear protective stop" (the UR dashboard's `unlock protective stop`).
+    /// After a collision stop the parts are still pressed together, so the next tick would
+    /// stop the arm again and it could never leave: the arm enters recovery (see
+    /// [`RECOVERY_WINDOW_S`]).
     pub fn clear_protective_stop(&mut self) -> Result<(), String> {
-        if self.stop.take().is_none() {
+        let Some(stop) = self.stop.take() else {
             return Err("not in protective stop".into());
+        };
+        if stop.reason == ProtectiveStopReason::Collision {
+            let dt = self.world.config().clock.servo_period_s();
+            self.recovery_ticks_left = (RECOVERY_WINDOW_S / dt).ceil() as u64;
+            self.recovery_clear_ticks = 0;
         }
         self.forget_motion();
         Ok(())
     }
 
+    /// The collision a tick counts, given how far the tool rose in it (m): in recovery, none
+    /// while the tool does not go down. Recovery ends when its window runs out, when the
+    /// tool goes down into a contact, or after [`RECOVERY_CLEAR_S`] without contact.
+    fn outside_recovery(
+        &mut self,
+        collision: Option<crate::world::Collision>,
+        tool_rise_m: f64,
+    ) -> Option<crate::world::Collision> {
+        if self.recovery_ticks_left == 0 {
+            return collision;
+        }
+        self.recovery_ticks_left -= 1;
+        let Some(c) = collision else {
+            self.recovery_clear_ticks += 1;
+            let dt = self.world.config().clock.servo_period_s();
+            if self.recovery_clear_ticks as f64 * dt >= RECOVERY_CLEAR_S {
+                self.recovery_ticks_left = 0;
+            }
+            return None;
+        };
+        self.recovery_clear_ticks = 0;
+        if tool_rise_m < -RECOVERY_DESCENT_TOL_M {
+            self.recovery_ticks_left = 0;
+            return Some(c);
+        }
+        None
+    }
+
+    /// Whether the arm is in recovery after a cleared collision stop.
+    pub fn recovering(&self) -> bool {
+        self.recovery_ticks_left > 0
+    }
+
     /// After a scene reset (the arm is home, at rest): forget the motion history.
     pub fn after_reset(&mut self) {
         self.forget_motion();
+        self.recovery_ticks_left = 0;
     }
 
     /// The current state, stamped now.
@@ -389,5 +451,80 @@ mod tests {
         assert_eq!(s.tick, 1);
         let s = r.servo(None, false);
         assert_eq!(s.late_commands, 1);
+    }
+
+    /// A joint-space move from where the arm is to `to`, as servo commands on a quintic in
+    /// time over `duration_s` (starts and ends at rest: within every limit for small moves).
+    fn quintic_commands(r: &Robot, to: [f64; 6], duration_s: f64) -> Vec<ServoCommand> {
+        let from = r.world.joint_positions();
+        let dt = r.world.config().clock.servo_period_s();
+        let n = (duration_s / dt).ceil() as u64;
+        (1..=n)
+            .map(|k| {
+                let t = k as f64 / n as f64;
+                let f = t * t * t * (10.0 - 15.0 * t + 6.0 * t * t);
+                ServoCommand {
+                    tick: r.tick() + k,
+                    joint_positions_rad: std::array::from_fn(|i| from[i] + (to[i] - from[i]) * f),
+                    gripper_target_width_m: 0.0,
+                    gripper_force_n: 20.0,
+                    ..Default::default()
+                }
+            })
+            .collect()
+    }
+
+    fn joints_for_tool_at(
+        r: &Robot,
+        kin: &controller::kinematics::Kinematics,
+        z_m: f64,
+    ) -> [f64; 6] {
+        let pose = controller::kinematics::GraspPose::new(0.5, 0.0, z_m, 0.0).isometry();
+        kin.ik_nearest(&pose, &r.world.joint_positions())
+            .expect("reachable")
+    }
+
+    /// Moves to `to` in `duration_s` (see `quintic_commands`); the first protective stop's
+    /// detail, if any.
+    fn move_to(r: &mut Robot, to: [f64; 6], duration_s: f64) -> Option<String> {
+        for c in &quintic_commands(r, to, duration_s) {
+            if r.servo(Some(c), false).protective_stop != 0 {
+                return r.protective_stop().map(|v| v.detail.clone());
+            }
+        }
+        None
+    }
+
+    #[test]
+    fn after_a_cleared_collision_stop_the_arm_can_lift_out_of_the_contact_but_not_press_on() {
+        let config = Config::default();
+        let kin = controller::kinematics::Kinematics::from_config(&config.robot);
+        let mut r = robot();
+        r.world.set_gripper(0.0, 20.0);
+        let above = joints_for_tool_at(&r, &kin, 0.05);
+        assert_eq!(move_to(&mut r, above, 3.0), None);
+        // Fingertips 5 mm into the table.
+        let into = joints_for_tool_at(&r, &kin, -0.005);
+        let stop = move_to(&mut r, into, 1.0).expect("a protective stop");
+        assert!(stop.contains("finger pressed on the table"), "{stop}");
+        let pressed = r.world.joint_positions();
+        r.clear_protective_stop().unwrap();
+        assert!(r.recovering());
+        // Holding still in the contact (opening the gripper, say) does not stop it again:
+        // before recovery the very next tick did, so the arm could never leave.
+        assert_eq!(move_to(&mut r, pressed, 0.3), None);
+        // Going further down does.
+        let deeper = joints_for_tool_at(&r, &kin, -0.012);
+        let again = move_to(&mut r, deeper, 0.5);
+        assert!(again.is_some_and(|d| d.contains("pressed")));
+        r.clear_protective_stop().unwrap();
+        // Straight up, out of the contact: no stop, and recovery ends once clear.
+        let up = joints_for_tool_at(&r, &kin, 0.05);
+        assert_eq!(move_to(&mut r, up, 1.0), None);
+        assert_eq!(move_to(&mut r, up, 0.2), None);
+        assert!(!r.recovering());
+        // A new press stops the arm as before.
+        let into = joints_for_tool_at(&r, &kin, -0.005);
+        assert!(move_to(&mut r, into, 1.0).is_some());
     }
 }

@@ -65,6 +65,16 @@ struct Outcome {
 /// Starts a deployment on `scene_file` whose controller executes `actions` ([x, y, yaw]),
 /// waits for their transitions, and reads the ground truth.
 fn run_grasps(test: &str, scene_file: &str, actions: &[[f64; 3]]) -> Outcome {
+    run_grasps_with(test, scene_file, actions, "")
+}
+
+/// [`run_grasps`] with more `[controller]` settings (TOML lines).
+fn run_grasps_with(
+    test: &str,
+    scene_file: &str,
+    actions: &[[f64; 3]],
+    controller_settings: &str,
+) -> Outcome {
     // `Deployment::start` uses this directory for the test (recreated there).
     let dir = std::env::temp_dir()
         .join("qpick-tests")
@@ -86,6 +96,7 @@ policy = "scripted"
 scripted_actions = [{actions}]
 transitions_log = "{log}"
 idle_when_done = true
+{controller_settings}
 "#,
         scene = scene(scene_file).display(),
         actions = list.join(", "),
@@ -199,4 +210,32 @@ fn a_grasp_on_the_edge_of_a_prism_touches_but_cannot_hold_and_gives_one_half() {
         "{r}"
     );
     assert_ends_with(&o, 0, 1);
+}
+
+#[test]
+fn after_a_protective_stop_in_the_table_the_arm_lifts_out_and_the_next_grasp_places() {
+    // A controller that believes the table 15 mm lower than it is (a miscalibrated cell)
+    // drives the fingers into it at an empty spot: the robot stops. It must get out of
+    // that contact; before the simulator's recovery mode the stop came back on every tick,
+    // the arm stayed on the table and every later approach was refused.
+    let o = run_grasps_with(
+        "ctlstop",
+        "one-cube.toml",
+        &[[0.4, 0.15, 0.7], [0.5, -0.05, 0.0]],
+        "table_height_m = -0.015",
+    );
+    let first = flags(&o.records[0]);
+    assert!(
+        first.contains(&"protective_stop".to_string()),
+        "{}",
+        o.records[0]
+    );
+    assert!(
+        o.sim_log.contains("finger pressed on the table"),
+        "{}",
+        o.sim_log
+    );
+    let second = flags(&o.records[1]);
+    assert!(second.contains(&"placed".to_string()), "{}", o.records[1]);
+    assert_eq!(o.truth.objects_in_bin, 1, "{:?}", o.truth);
 }
