@@ -26,17 +26,14 @@ pub struct Cli {
 pub enum Cmd {
     /// Start every process of a deployment and watch it until Ctrl-C.
     Run {
-        #[arg(long, default_value = "configs/sim.toml")]
-        config: PathBuf,
+        #[command(flatten)]
+        deployment: DeploymentArgs,
         /// Leave this process out so that an external driver takes its place (repeatable).
         #[arg(long, value_name = "PROCESS")]
         external: Vec<String>,
         /// Start only these processes (repeatable), e.g. `--only sim-server`.
         #[arg(long, value_name = "PROCESS")]
         only: Vec<String>,
-        /// Override `deployment.prefix`.
-        #[arg(long)]
-        prefix: Option<String>,
         /// Directory of the per-process logs (default runs/logs/<prefix>).
         #[arg(long)]
         log_dir: Option<PathBuf>,
@@ -82,11 +79,8 @@ pub enum Cmd {
     /// Attach the viewer to a running deployment (`qpick run`) until Ctrl-C or --duration:
     /// live to the Foxglove app and/or recorded to MCAP.
     View {
-        #[arg(long, default_value = "configs/sim.toml")]
-        config: PathBuf,
-        /// Override `deployment.prefix` (the deployment to attach to).
-        #[arg(long)]
-        prefix: Option<String>,
+        #[command(flatten)]
+        deployment: DeploymentArgs,
         /// Stop after this long (e.g. 60s, 2m); default: until Ctrl-C.
         #[arg(long, value_parser = crate::profile::parse_duration)]
         duration: Option<std::time::Duration>,
@@ -94,11 +88,8 @@ pub enum Cmd {
         view: ViewerArgs,
     },
     Profile {
-        #[arg(long, default_value = "configs/sim.toml")]
-        config: PathBuf,
-        /// Override `deployment.prefix` (the deployment to attach to).
-        #[arg(long)]
-        prefix: Option<String>,
+        #[command(flatten)]
+        deployment: DeploymentArgs,
         /// How long to listen, e.g. 60s, 500ms, 2m.
         #[arg(long, default_value = "60s", value_parser = crate::profile::parse_duration)]
         duration: std::time::Duration,
@@ -114,19 +105,15 @@ pub enum Cmd {
     /// Check an implementation of the robot and camera services (the hardware seam).
     /// Nothing else may command the robot meanwhile: start it with `qpick run --only sim-server`.
     Conformance {
-        #[arg(long, default_value = "configs/sim.toml")]
-        config: PathBuf,
-        #[arg(long)]
-        prefix: Option<String>,
+        #[command(flatten)]
+        deployment: DeploymentArgs,
         #[arg(long)]
         json: bool,
     },
     /// Record camera frames from a running deployment (for the replay driver).
     RecordFrames {
-        #[arg(long, default_value = "configs/sim.toml")]
-        config: PathBuf,
-        #[arg(long)]
-        prefix: Option<String>,
+        #[command(flatten)]
+        deployment: DeploymentArgs,
         #[arg(long, default_value_t = 5)]
         count: usize,
         #[arg(long)]
@@ -138,37 +125,7 @@ pub enum Cmd {
         driver: DriverCmd,
     },
     /// Train the grasp Q-network by self-supervised trial and error through the real processes.
-    Train {
-        /// Session directory: holds config, transitions, heightmaps, checkpoints, metrics, logs.
-        #[arg(long)]
-        session: PathBuf,
-        /// Base config of a new session (a resumed session keeps its own).
-        #[arg(long, default_value = "configs/sim.toml")]
-        config: PathBuf,
-        /// Total iterations of the session (on --resume: the new total).
-        #[arg(long, default_value_t = 3000)]
-        iterations: u64,
-        /// Continue the session exactly where it stopped.
-        #[arg(long)]
-        resume: bool,
-        /// Ablation: colour only.
-        #[arg(long)]
-        no_depth: bool,
-        /// Ablation: no experience replay.
-        #[arg(long)]
-        no_replay: bool,
-        /// Ablation: densenet121 backbone from fresh weights.
-        #[arg(long)]
-        no_pretrain: bool,
-        /// densenet121 with ImageNet weights (model.pretrained_weights must exist).
-        #[arg(long, conflicts_with = "no_pretrain")]
-        pretrained: bool,
-        /// No progress bar (logs only).
-        #[arg(long)]
-        quiet: bool,
-        #[command(flatten)]
-        view: ViewerArgs,
-    },
+    Train(TrainArgs),
     /// Plot a training session: grasp success over iterations (PNG in <session>/plots).
     Plot {
         /// A training session (its curve and Q-map overlay into SESSION/plots/).
@@ -238,13 +195,8 @@ pub enum Cmd {
         policy: String,
         #[arg(long)]
         json: bool,
-        #[arg(long, default_value = "configs/sim.toml")]
-        config: PathBuf,
-        /// Where results and logs go (default runs/eval/<policy>-<pid>).
-        #[arg(long)]
-        out: Option<PathBuf>,
         #[command(flatten)]
-        view: ViewerArgs,
+        run: EvalRunArgs,
     },
     /// Start everything, load the shipped model, clear a medium scene, print the metrics and
     /// write an animated GIF of the episode (each grasp marked in its outcome's colour).
@@ -253,13 +205,8 @@ pub enum Cmd {
         model: PathBuf,
         #[arg(long, default_value = "scenes/paper/medium-01.toml")]
         scene: PathBuf,
-        #[arg(long, default_value = "configs/sim.toml")]
-        config: PathBuf,
-        /// Where the GIF, results and logs go (default runs/demo-<pid>).
-        #[arg(long)]
-        out: Option<PathBuf>,
         #[command(flatten)]
-        view: ViewerArgs,
+        run: EvalRunArgs,
     },
     /// Internal: the echo process of the IPC benchmark.
     #[command(name = "__bench-echo", hide = true)]
@@ -267,6 +214,87 @@ pub enum Cmd {
         #[arg(long)]
         prefix: String,
     },
+}
+
+/// `qpick train`'s flags.
+#[derive(clap::Args, Debug, Clone)]
+pub struct TrainArgs {
+    /// Session directory: holds config, transitions, heightmaps, checkpoints, metrics, logs.
+    #[arg(long)]
+    pub session: PathBuf,
+    /// Base config of a new session (a resumed session keeps its own).
+    #[arg(long, default_value = "configs/sim.toml")]
+    pub config: PathBuf,
+    /// Total iterations of the session (on --resume: the new total).
+    #[arg(long, default_value_t = 3000)]
+    pub iterations: u64,
+    /// Continue the session exactly where it stopped.
+    #[arg(long)]
+    pub resume: bool,
+    /// Ablation: colour only.
+    #[arg(long)]
+    pub no_depth: bool,
+    /// Ablation: no experience replay.
+    #[arg(long)]
+    pub no_replay: bool,
+    /// Ablation: densenet121 backbone from fresh weights.
+    #[arg(long)]
+    pub no_pretrain: bool,
+    /// densenet121 with ImageNet weights (model.pretrained_weights must exist).
+    #[arg(long, conflicts_with = "no_pretrain")]
+    pub pretrained: bool,
+    /// No progress bar (logs only).
+    #[arg(long)]
+    pub quiet: bool,
+    #[command(flatten)]
+    pub view: ViewerArgs,
+}
+
+impl TrainArgs {
+    fn options(self) -> Result<crate::train::TrainOptions> {
+        Ok(crate::train::TrainOptions {
+            viewer: self.view.options(None)?,
+            session: self.session,
+            base_config: self.config,
+            iterations: self.iterations,
+            resume: self.resume,
+            no_depth: self.no_depth,
+            no_replay: self.no_replay,
+            no_pretrain: self.no_pretrain,
+            pretrained: self.pretrained,
+            progress: !self.quiet,
+        })
+    }
+}
+
+/// The config file and the deployment to start or attach to.
+#[derive(clap::Args, Debug, Clone)]
+pub struct DeploymentArgs {
+    #[arg(long, default_value = "configs/sim.toml")]
+    pub config: PathBuf,
+    /// Override `deployment.prefix` (the deployment to start or attach to).
+    #[arg(long)]
+    pub prefix: Option<String>,
+}
+
+impl DeploymentArgs {
+    /// The config, with `--prefix` applied.
+    pub fn load(&self) -> Result<Config> {
+        load_config(&self.config, self.prefix.as_deref())
+    }
+}
+
+/// What `eval` and `demo` run with and where they write.
+#[derive(clap::Args, Debug, Clone)]
+pub struct EvalRunArgs {
+    #[arg(long, default_value = "configs/sim.toml")]
+    pub config: PathBuf,
+    /// Where results and logs go (`demo`: the GIF too). Default runs/eval/<policy>-<pid>
+    /// (eval), runs/demo-<pid> (demo).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub view: ViewerArgs,
 }
 
 /// The viewer's flags, shared by `train`, `eval` and `demo`.
@@ -320,10 +348,8 @@ impl ViewerArgs {
 pub enum DriverCmd {
     /// Recorded frames + a kinematic arm emulator with latency, jitter and dropped frames.
     Replay {
-        #[arg(long, default_value = "configs/sim.toml")]
-        config: PathBuf,
-        #[arg(long)]
-        prefix: Option<String>,
+        #[command(flatten)]
+        deployment: DeploymentArgs,
         /// A recording made by `qpick record-frames`.
         #[arg(long)]
         frames: PathBuf,
@@ -412,17 +438,16 @@ pub fn load_config(path: &Path, prefix: Option<&str>) -> Result<Config> {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Cmd::Run {
-            config,
+            deployment,
             external,
             only,
-            prefix,
             log_dir,
         } => {
-            let cfg = load_config(&config, prefix.as_deref())?;
+            let cfg = deployment.load()?;
             let log_dir =
                 log_dir.unwrap_or_else(|| PathBuf::from("runs/logs").join(&cfg.deployment.prefix));
             let opts = SupervisorOptions {
-                config_path: config,
+                config_path: deployment.config,
                 external: parse_processes(&external, "external")?,
                 only: parse_processes(&only, "only")?,
                 bin_dir: supervisor::default_bin_dir()?,
@@ -464,12 +489,11 @@ pub fn run(cli: Cli) -> Result<()> {
             emit(json, &report, crate::realtime_bench::format_report)
         }
         Cmd::View {
-            config,
-            prefix,
+            deployment,
             duration,
             view,
         } => {
-            let cfg = load_config(&config, prefix.as_deref())?;
+            let cfg = deployment.load()?;
             let options = view.options(None)?;
             anyhow::ensure!(
                 options.wanted(),
@@ -486,14 +510,13 @@ pub fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Profile {
-            config,
-            prefix,
+            deployment,
             duration,
             json,
             csv,
             trace,
         } => {
-            let cfg = load_config(&config, prefix.as_deref())?;
+            let cfg = deployment.load()?;
             let report =
                 crate::profile::profile(&cfg.deployment.prefix, duration, trace.as_deref())?;
             if let Some(path) = csv {
@@ -501,12 +524,8 @@ pub fn run(cli: Cli) -> Result<()> {
             }
             emit(json, &report, crate::profile::format_report)
         }
-        Cmd::Conformance {
-            config,
-            prefix,
-            json,
-        } => {
-            let cfg = load_config(&config, prefix.as_deref())?;
+        Cmd::Conformance { deployment, json } => {
+            let cfg = deployment.load()?;
             let results = crate::conformance::run(&cfg)?;
             emit(json, results.as_slice(), crate::conformance::format_results)?;
             let failed = results.iter().filter(|r| !r.passed).count();
@@ -516,12 +535,11 @@ pub fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::RecordFrames {
-            config,
-            prefix,
+            deployment,
             count,
             out,
         } => {
-            let cfg = load_config(&config, prefix.as_deref())?;
+            let cfg = deployment.load()?;
             crate::replay_driver::record_frames(&cfg, count, &out)?;
             println!("recorded {count} frames in {}", out.display());
             Ok(())
@@ -529,8 +547,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Cmd::Driver {
             driver:
                 DriverCmd::Replay {
-                    config,
-                    prefix,
+                    deployment,
                     frames,
                     latency_ticks,
                     jitter_ms,
@@ -538,7 +555,7 @@ pub fn run(cli: Cli) -> Result<()> {
                     seed,
                 },
         } => {
-            let cfg = load_config(&config, prefix.as_deref())?;
+            let cfg = deployment.load()?;
             if !(0.0..=1.0).contains(&drop_frames) {
                 anyhow::bail!("--drop-frames {drop_frames}: expected a probability in [0, 1]");
             }
@@ -553,29 +570,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 },
             )
         }
-        Cmd::Train {
-            session,
-            config,
-            iterations,
-            resume,
-            no_depth,
-            no_replay,
-            no_pretrain,
-            pretrained,
-            quiet,
-            view,
-        } => crate::train::train(&crate::train::TrainOptions {
-            session,
-            base_config: config,
-            iterations,
-            resume,
-            no_depth,
-            no_replay,
-            no_pretrain,
-            pretrained,
-            progress: !quiet,
-            viewer: view.options(None)?,
-        }),
+        Cmd::Train(args) => crate::train::train(&args.options()?),
         Cmd::Report {
             eval,
             seeds,
@@ -708,9 +703,7 @@ pub fn run(cli: Cli) -> Result<()> {
             runs,
             policy,
             json,
-            config,
-            out,
-            view,
+            run: EvalRunArgs { config, out, view },
         } => {
             let out_dir = out.unwrap_or_else(|| {
                 PathBuf::from(format!("runs/eval/{policy}-{}", std::process::id()))
@@ -729,9 +722,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Cmd::Demo {
             model,
             scene,
-            config,
-            out,
-            view,
+            run: EvalRunArgs { config, out, view },
         } => {
             let out_dir =
                 out.unwrap_or_else(|| PathBuf::from(format!("runs/demo-{}", std::process::id())));
