@@ -15,6 +15,7 @@ fn cpu_ms() -> f64 {
 }
 
 fn main() -> anyhow::Result<()> {
+    ipc_types::heap::keep_freed_memory();
     let model = QModel::new(&ModelConfig::default(), 224, 224)?;
     let mut best = f64::MAX;
     let hm = inference::HeightmapData {

@@ -10,6 +10,8 @@
 //!
 //! [`conv2d`] takes a `candle_nn::Conv2d` so checkpoints and variable names are unchanged.
 
+use std::ops::Range;
+
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, DType, Layout, Result, Shape, Tensor};
 use candle_nn::{BatchNorm, Conv2d};
 
@@ -128,14 +130,23 @@ fn matmul(
 
 /// im2col of one image `(C, H, W)` into `col` `(C·k·k, OH·OW)`.
 fn im2col(g: &Geometry, x: &[f32], col: &mut [f32]) {
-    let (oh, ow) = (g.out_h(), g.out_w());
+    im2col_rows(g, x, col, 0..g.out_h());
+}
+
+/// im2col of the output rows `rows` of one image into `col` `(C·k·k, rows·OW)`.
+fn im2col_rows(g: &Geometry, x: &[f32], col: &mut [f32], rows: Range<usize>) {
+    let ow = g.out_w();
+    let band = rows.len() * ow;
+    if g.stride == g.k && g.pad == 0 {
+        return patches_rows(g, x, col, rows);
+    }
     for c in 0..g.c_in {
         let plane = &x[c * g.h * g.w..(c + 1) * g.h * g.w];
         for ky in 0..g.k {
             for kx in 0..g.k {
-                let row = ((c * g.k + ky) * g.k + kx) * oh * ow;
-                for oy in 0..oh {
-                    let dst = &mut col[row + oy * ow..row + (oy + 1) * ow];
+                let row = ((c * g.k + ky) * g.k + kx) * band;
+                for (i, oy) in rows.clone().enumerate() {
+                    let dst = &mut col[row + i * ow..row + (i + 1) * ow];
                     let iy = (oy * g.stride + ky) as isize - g.pad as isize;
                     if iy < 0 || iy >= g.h as isize {
                         dst.fill(0.0);
@@ -149,49 +160,22 @@ fn im2col(g: &Geometry, x: &[f32], col: &mut [f32]) {
     }
 }
 
-/// `dst[ox] = src[ox·stride + kx − pad]`, zero outside `src`.
-fn copy_row(dst: &mut [f32], src: &[f32], kx: usize, stride: usize, pad: usize) {
-    let w = src.len() as isize;
-    let ow = dst.len();
-    // The first and one-past-last ox whose source column is inside the row.
-    let first = (pad as isize - kx as isize).max(0) as usize;
-    let first = first.div_ceil(stride).min(ow);
-    // One past the last ox with ox·stride + kx − pad < w.
-    let end = (w + pad as isize - kx as isize).max(0) as usize;
-    let last = end.div_ceil(stride).clamp(first, ow);
-    dst[..first].fill(0.0);
-    dst[last..].fill(0.0);
-    let start = (first * stride + kx) as isize - pad as isize;
-    if stride == 1 {
-        let s = start as usize;
-        dst[first..last].copy_from_slice(&src[s..s + (last - first)]);
-    } else {
-        for (j, d) in dst[first..last].iter_mut().enumerate() {
-            *d = src[start as usize + j * stride];
-        }
-    }
-}
-
-/// col2im: adds `col` `(C·k·k, OH·OW)` back into one image gradient `(C, H, W)`.
-fn col2im(g: &Geometry, col: &[f32], dx: &mut [f32]) {
-    let (oh, ow) = (g.out_h(), g.out_w());
+/// [`im2col_rows`] of a convolution whose kernel tiles the input (stride = k, no padding: the
+/// stem's 4×4 patches): each input row is read once and dealt out to its `k` im2col rows,
+/// instead of `k` strided passes over it.
+fn patches_rows(g: &Geometry, x: &[f32], col: &mut [f32], rows: Range<usize>) {
+    let (ow, k) = (g.out_w(), g.k);
+    let band = rows.len() * ow;
     for c in 0..g.c_in {
-        let plane = &mut dx[c * g.h * g.w..(c + 1) * g.h * g.w];
-        for ky in 0..g.k {
-            for kx in 0..g.k {
-                let row = ((c * g.k + ky) * g.k + kx) * oh * ow;
-                for oy in 0..oh {
-                    let iy = (oy * g.stride + ky) as isize - g.pad as isize;
-                    if iy < 0 || iy >= g.h as isize {
-                        continue;
-                    }
-                    let src = &col[row + oy * ow..row + (oy + 1) * ow];
-                    let dst = &mut plane[iy as usize * g.w..(iy as usize + 1) * g.w];
-                    for (ox, v) in src.iter().enumerate() {
-                        let ix = (ox * g.stride + kx) as isize - g.pad as isize;
-                        if ix >= 0 && ix < g.w as isize {
-                            dst[ix as usize] += v;
-                        }
+        let plane = &x[c * g.h * g.w..(c + 1) * g.h * g.w];
+        for ky in 0..k {
+            for (i, oy) in rows.clone().enumerate() {
+                let iy = oy * k + ky;
+                let src = &plane[iy * g.w..][..ow * k];
+                let first = ((c * k + ky) * k) * band + i * ow;
+                for (ox, patch) in src.chunks_exact(k).enumerate() {
+                    for (kx, &v) in patch.iter().enumerate() {
+                        col[first + kx * band + ox] = v;
                     }
                 }
             }
@@ -199,13 +183,222 @@ fn col2im(g: &Geometry, col: &[f32], dx: &mut [f32]) {
     }
 }
 
+/// `dst[ox] = src[ox·stride + kx − pad]`, zero outside `src`.
+fn copy_row(dst: &mut [f32], src: &[f32], kx: usize, stride: usize, pad: usize) {
+    let (first, last, start) = row_span(src.len(), dst.len(), kx, stride, pad);
+    dst[..first].fill(0.0);
+    dst[last..].fill(0.0);
+    if first == last {
+        return;
+    }
+    if stride == 1 {
+        dst[first..last].copy_from_slice(&src[start..start + (last - first)]);
+    } else {
+        let taps = src[start..].iter().step_by(stride);
+        dst[first..last]
+            .iter_mut()
+            .zip(taps)
+            .for_each(|(d, s)| *d = *s);
+    }
+}
+
+/// The inverse of [`copy_row`]: `dst[ox·stride + kx − pad] += src[ox]` where that is inside
+/// `dst`.
+fn add_row(dst: &mut [f32], src: &[f32], kx: usize, stride: usize, pad: usize) {
+    let (first, last, start) = row_span(dst.len(), src.len(), kx, stride, pad);
+    if first == last {
+        return;
+    }
+    if stride == 1 {
+        let d = &mut dst[start..start + (last - first)];
+        d.iter_mut()
+            .zip(&src[first..last])
+            .for_each(|(a, b)| *a += b);
+    } else {
+        let taps = dst[start..].iter_mut().step_by(stride);
+        taps.zip(&src[first..last]).for_each(|(d, v)| *d += v);
+    }
+}
+
+/// For a row of `w` input columns and `ow` output columns at kernel column `kx`: the first
+/// and one-past-last output column whose input column is inside the row, and that first
+/// input column.
+fn row_span(w: usize, ow: usize, kx: usize, stride: usize, pad: usize) -> (usize, usize, usize) {
+    let first = (pad as isize - kx as isize).max(0) as usize;
+    let first = first.div_ceil(stride).min(ow);
+    let end = (w as isize + pad as isize - kx as isize).max(0) as usize;
+    let last = end.div_ceil(stride).clamp(first, ow);
+    let start = ((first * stride + kx) as isize - pad as isize).max(0) as usize;
+    (first, last, start)
+}
+
+/// col2im: adds `col` `(C·k·k, OH·OW)` back into one image gradient `(C, H, W)`.
+fn col2im(g: &Geometry, col: &[f32], dx: &mut [f32]) {
+    col2im_rows(g, col, dx, 0..g.out_h());
+}
+
+/// col2im of the output rows `rows`: adds `col` `(C·k·k, rows·OW)` into `dx` `(C, H, W)`.
+fn col2im_rows(g: &Geometry, col: &[f32], dx: &mut [f32], rows: Range<usize>) {
+    let ow = g.out_w();
+    let band = rows.len() * ow;
+    for c in 0..g.c_in {
+        let plane = &mut dx[c * g.h * g.w..(c + 1) * g.h * g.w];
+        for ky in 0..g.k {
+            for kx in 0..g.k {
+                let row = ((c * g.k + ky) * g.k + kx) * band;
+                for (i, oy) in rows.clone().enumerate() {
+                    let iy = (oy * g.stride + ky) as isize - g.pad as isize;
+                    if iy < 0 || iy >= g.h as isize {
+                        continue;
+                    }
+                    let src = &col[row + i * ow..row + (i + 1) * ow];
+                    let dst = &mut plane[iy as usize * g.w..(iy as usize + 1) * g.w];
+                    add_row(dst, src, kx, g.stride, g.pad);
+                }
+            }
+        }
+    }
+}
+
+/// The threads of rayon's pool: the machine's cores unless `RAYON_NUM_THREADS` says otherwise.
+fn cores() -> usize {
+    rayon::current_num_threads().max(1)
+}
+
 /// Worker threads for a batch: the machine's cores, never more than the images.
 fn workers(batch: usize) -> usize {
-    std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
-        .min(batch)
-        .max(1)
+    cores().min(batch).max(1)
+}
+
+/// Whether one image's work is split by output rows over the cores: when the batch alone
+/// would leave cores idle (a training step's single view on a 2-core machine ran on one).
+fn banded(g: &Geometry) -> bool {
+    let macs = g.c_out * g.col_rows() * g.out_pixels();
+    g.batch < cores() && g.out_h() >= 2 * cores() && macs >= MIN_BANDED_MACS
+}
+
+/// Below this many multiply-adds per image, waking the pool's threads costs more than the
+/// split saves (the light network's 1×1 heads: 0.8 M; its 3×3 convolutions: 3.2–7.2 M).
+const MIN_BANDED_MACS: usize = 2_000_000;
+
+/// Output-row bands that split one image over the cores.
+fn row_bands(oh: usize) -> Vec<Range<usize>> {
+    let per = oh.div_ceil(cores().clamp(1, oh.max(1)));
+    (0..oh)
+        .step_by(per.max(1))
+        .map(|a| a..(a + per).min(oh))
+        .collect()
+}
+
+/// The columns `rows·OW` of a `(n, OH·OW)` per-channel image, contiguous `(n, rows·OW)`.
+fn gather_rows(src: &[f32], n: usize, p: usize, ow: usize, rows: &Range<usize>) -> Vec<f32> {
+    let band = rows.len() * ow;
+    let mut out = Vec::with_capacity(n * band);
+    for c in 0..n {
+        out.extend_from_slice(&src[c * p + rows.start * ow..][..band]);
+    }
+    out
+}
+
+/// Runs `f(rows, part)` for every band and its part: the first band on this thread, each
+/// other on a thread of its own.
+fn for_bands<T: Send>(
+    bands: &[Range<usize>],
+    parts: &mut [T],
+    f: impl Fn(&Range<usize>, &mut T) + Sync,
+) {
+    // rayon's pool: its threads stay up between calls (a training step makes some 30 of
+    // these calls; spawning threads for each showed as kernel time).
+    rayon::scope(|s| {
+        let mut jobs = bands.iter().zip(parts.iter_mut());
+        let first = jobs.next();
+        for (rows, part) in jobs {
+            let f = &f;
+            s.spawn(move |_| f(rows, part));
+        }
+        if let Some((rows, part)) = first {
+            f(rows, part);
+        }
+    });
+}
+
+/// Adds each of `parts` into `dst` (per-thread partial sums).
+fn sum_into(dst: &mut [f32], parts: &[Vec<f32>]) {
+    for part in parts {
+        for (a, b) in dst.iter_mut().zip(part) {
+            *a += b;
+        }
+    }
+}
+
+/// One image's forward over row bands, one thread each: `dst` `(O, OH·OW)`.
+fn forward_image_banded(
+    g: &Geometry,
+    img: &[f32],
+    w: &[f32],
+    bias: &[f32],
+    relu: bool,
+    dst: &mut [f32],
+) {
+    let (kk, p, ow) = (g.col_rows(), g.out_pixels(), g.out_w());
+    let bands = row_bands(g.out_h());
+    let mut tiles: Vec<Vec<f32>> = bands
+        .iter()
+        .map(|r| vec![0f32; g.c_out * r.len() * ow])
+        .collect();
+    for_bands(&bands, &mut tiles, |rows, tile| {
+        let np = rows.len() * ow;
+        let mut col = vec![0f32; kk * np];
+        im2col_rows(g, img, &mut col, rows.clone());
+        matmul(tile, w, false, &col, false, g.c_out, kk, np, false);
+        bias_relu(tile, bias, np, relu);
+    });
+    for (rows, tile) in bands.iter().zip(&tiles) {
+        let np = rows.len() * ow;
+        for co in 0..g.c_out {
+            dst[co * p + rows.start * ow..][..np].copy_from_slice(&tile[co * np..][..np]);
+        }
+    }
+}
+
+/// Adds the bias per output plane of `out` (planes of `p` values) and applies the ReLU.
+fn bias_relu(out: &mut [f32], bias: &[f32], p: usize, relu: bool) {
+    for (plane, b) in out.chunks_mut(p).zip(bias) {
+        match relu {
+            true => plane.iter_mut().for_each(|v| *v = (*v + b).max(0.0)),
+            false => plane.iter_mut().for_each(|v| *v += b),
+        }
+    }
+}
+
+/// One image's input gradient over row bands: `dx` `(C, H, W)` from `dy` `(O, OH·OW)`.
+fn input_grad_image_banded(g: &Geometry, dy: &[f32], w: &[f32], dx: &mut [f32]) {
+    let (kk, p, ow) = (g.col_rows(), g.out_pixels(), g.out_w());
+    let bands = row_bands(g.out_h());
+    let mut parts: Vec<Vec<f32>> = bands.iter().map(|_| vec![0f32; dx.len()]).collect();
+    for_bands(&bands, &mut parts, |rows, part| {
+        let np = rows.len() * ow;
+        let dy_band = gather_rows(dy, g.c_out, p, ow, rows);
+        let mut col = vec![0f32; kk * np];
+        matmul(&mut col, w, true, &dy_band, false, kk, g.c_out, np, false);
+        col2im_rows(g, &col, part, rows.clone());
+    });
+    sum_into(dx, &parts);
+}
+
+/// One image's weight gradient over row bands, added into `dw` `(O, C·k·k)`.
+fn weight_grad_image_banded(g: &Geometry, img: &[f32], dy: &[f32], dw: &mut [f32]) {
+    let (kk, p, ow) = (g.col_rows(), g.out_pixels(), g.out_w());
+    let bands = row_bands(g.out_h());
+    let mut parts: Vec<Vec<f32>> = bands.iter().map(|_| vec![0f32; dw.len()]).collect();
+    for_bands(&bands, &mut parts, |rows, part| {
+        let np = rows.len() * ow;
+        let dy_band = gather_rows(dy, g.c_out, p, ow, rows);
+        let mut col = vec![0f32; kk * np];
+        im2col_rows(g, img, &mut col, rows.clone());
+        matmul(part, &dy_band, false, &col, true, g.c_out, np, kk, false);
+    });
+    sum_into(dw, &parts);
 }
 
 /// Runs `f(first_image, images_of_this_chunk, out_chunk)` over the batch split into contiguous
@@ -220,10 +413,10 @@ where
         f(0, batch, out);
         return;
     }
-    std::thread::scope(|s| {
+    rayon::scope(|s| {
         for (i, part) in out.chunks_mut(chunk * per_image).enumerate() {
             let f = &f;
-            s.spawn(move || f(i * chunk, part.len() / per_image.max(1), part));
+            s.spawn(move |_| f(i * chunk, part.len() / per_image.max(1), part));
         }
     });
 }
@@ -270,23 +463,33 @@ impl CustomOp3 for Conv2dOp {
                 g.c_out
             );
         }
-        let (kk, p) = (g.col_rows(), g.out_pixels());
+        let (kk, p, img_len) = (g.col_rows(), g.out_pixels(), g.c_in * g.h * g.w);
         let mut out = vec![0f32; g.batch * g.c_out * p];
-        for_batch_chunks(g.batch, g.c_out * p, &mut out, |first, n, part| {
-            let mut col = vec![0f32; kk * p];
-            for j in 0..n {
-                let img = &x[(first + j) * g.c_in * g.h * g.w..][..g.c_in * g.h * g.w];
-                im2col(&g, img, &mut col);
-                let dst = &mut part[j * g.c_out * p..(j + 1) * g.c_out * p];
-                matmul(dst, w, false, &col, false, g.c_out, kk, p, false);
-                for (plane, b) in dst.chunks_mut(p).zip(bias) {
-                    match self.relu {
-                        true => plane.iter_mut().for_each(|v| *v = (*v + b).max(0.0)),
-                        false => plane.iter_mut().for_each(|v| *v += b),
-                    }
-                }
+        if banded(&g) {
+            for (n, dst) in out.chunks_mut(g.c_out * p).enumerate() {
+                let img = &x[n * img_len..][..img_len];
+                forward_image_banded(&g, img, w, bias, self.relu, dst);
             }
-        });
+        } else {
+            for_batch_chunks(g.batch, g.c_out * p, &mut out, |first, n, part| {
+                // A 1×1 convolution's im2col is the image itself.
+                let pointwise = g.k == 1 && g.stride == 1 && g.pad == 0;
+                let mut col = vec![0f32; if pointwise { 0 } else { kk * p }];
+                for j in 0..n {
+                    let img = &x[(first + j) * img_len..][..img_len];
+                    let b = match pointwise {
+                        true => img,
+                        false => {
+                            im2col(&g, img, &mut col);
+                            &col
+                        }
+                    };
+                    let dst = &mut part[j * g.c_out * p..(j + 1) * g.c_out * p];
+                    matmul(dst, w, false, b, false, g.c_out, kk, p, false);
+                    bias_relu(dst, bias, p, self.relu);
+                }
+            });
+        }
         let shape = Shape::from((g.batch, g.c_out, g.out_h(), g.out_w()));
         Ok((CpuStorage::F32(out), shape))
     }
@@ -327,8 +530,33 @@ impl CustomOp3 for Conv2dOp {
                 k: w.dim(2)?,
             },
         )?;
-        let db = grad.sum((0, 2, 3))?;
+        let db = grad.apply_op1_no_bwd(&BiasGradOp)?;
         Ok((dx, Some(dw), Some(db)))
+    }
+}
+
+/// Bias gradient: `dY (B, O, OH, OW)` → `Σ dY (O)` over the batch and the pixels, one pass
+/// over contiguous planes (candle's `sum((0, 2, 3))` walks it element by element with index
+/// arithmetic: 17 % of a training step of the light network, by `perf`).
+struct BiasGradOp;
+
+impl candle_core::CustomOp1 for BiasGradOp {
+    fn name(&self) -> &'static str {
+        "qpick-conv2d-bias-grad"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let &[batch, c_out, oh, ow] = l.dims() else {
+            candle_core::bail!("conv2d backward: bias gradient of {:?}", l.dims());
+        };
+        let dy = contiguous(s, l, "gradient")?;
+        let p = oh * ow;
+        let mut db = vec![0f64; c_out];
+        for (i, plane) in dy.chunks(p.max(1)).take(batch * c_out).enumerate() {
+            db[i % c_out] += plane.iter().map(|&v| v as f64).sum::<f64>();
+        }
+        let db: Vec<f32> = db.into_iter().map(|v| v as f32).collect();
+        Ok((CpuStorage::F32(db), Shape::from(c_out)))
     }
 }
 
@@ -366,6 +594,15 @@ impl CustomOp2 for InputGradOp {
         );
         let (kk, p, img) = (g.col_rows(), g.out_pixels(), g.c_in * g.h * g.w);
         let mut dx = vec![0f32; batch * img];
+        if banded(&g) {
+            for (n, dxn) in dx.chunks_mut(img).enumerate() {
+                input_grad_image_banded(&g, &dy[n * g.c_out * p..][..g.c_out * p], w, dxn);
+            }
+            return Ok((
+                CpuStorage::F32(dx),
+                Shape::from((batch, c_in, self.h, self.w)),
+            ));
+        }
         for_batch_chunks(batch, img, &mut dx, |first, n, part| {
             let mut col = vec![0f32; kk * p];
             for j in 0..n {
@@ -413,13 +650,25 @@ impl CustomOp2 for WeightGradOp {
             contiguous(sg, lg, "gradient")?,
         );
         let (kk, p) = (g.col_rows(), g.out_pixels());
+        if banded(&g) {
+            let img = g.c_in * g.h * g.w;
+            let mut dw = vec![0f32; c_out * kk];
+            for n in 0..g.batch {
+                let dyn_ = &dy[n * c_out * p..][..c_out * p];
+                weight_grad_image_banded(&g, &x[n * img..][..img], dyn_, &mut dw);
+            }
+            return Ok((
+                CpuStorage::F32(dw),
+                Shape::from((c_out, c_in, self.k, self.k)),
+            ));
+        }
         let threads = workers(g.batch);
         // One partial dW per thread, summed at the end.
         let mut partial = vec![0f32; threads * c_out * kk];
         let chunk = g.batch.div_ceil(threads);
-        std::thread::scope(|s| {
+        rayon::scope(|s| {
             for (t, dw) in partial.chunks_mut(c_out * kk).enumerate() {
-                s.spawn(move || {
+                s.spawn(move |_| {
                     let mut col = vec![0f32; kk * p];
                     let end = ((t + 1) * chunk).min(g.batch);
                     for n in t * chunk..end {
@@ -663,6 +912,63 @@ mod tests {
                 let tw = theirs.get(wt.as_tensor()).unwrap();
                 proptest::prop_assert!(max_rel_err(gw, tw) <= 1e-4);
             }
+        }
+    }
+
+    #[test]
+    fn a_single_image_split_by_output_rows_over_the_cores_matches_the_definition() {
+        let dev = Device::Cpu;
+        // The light network's stem, its strided convolution and a 3×3 block, one image each
+        // (a training step), and an odd-sized strided one.
+        for (c, o, h, w, k, stride, pad) in [
+            (4, 16, 224, 224, 4, 4, 0),
+            (16, 32, 56, 56, 3, 2, 1),
+            (32, 32, 28, 28, 3, 1, 1),
+            (16, 40, 57, 45, 3, 2, 1),
+        ] {
+            let g = Geometry::new(&[1, c, h, w], &[o, c, k, k], stride, pad).unwrap();
+            assert_eq!(banded(&g), cores() > 1, "{g:?}");
+            let x =
+                Var::from_tensor(&Tensor::randn(0f32, 1.0, (1, c, h, w), &dev).unwrap()).unwrap();
+            let wt =
+                Var::from_tensor(&Tensor::randn(0f32, 1.0, (o, c, k, k), &dev).unwrap()).unwrap();
+            let cfg = Conv2dConfig {
+                padding: pad,
+                stride,
+                ..Default::default()
+            };
+            let layer = Conv2d::new(wt.as_tensor().clone(), None, cfg);
+            let ours = conv2d(x.as_tensor(), &layer).unwrap();
+            let probe = Tensor::randn(0f32, 1.0, ours.dims(), &dev).unwrap();
+            let (reference, dx, dw) = naive(x.as_tensor(), wt.as_tensor(), &probe, stride, pad);
+            assert!(max_rel_err(&ours, &reference) <= 1e-4);
+            let grads = (&ours * &probe)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            assert!(
+                max_rel_err(grads.get(x.as_tensor()).unwrap(), &dx) <= 1e-4,
+                "input gradient"
+            );
+            assert!(
+                max_rel_err(grads.get(wt.as_tensor()).unwrap(), &dw) <= 1e-4,
+                "weight gradient"
+            );
+        }
+    }
+
+    #[test]
+    fn row_bands_cover_every_output_row_once() {
+        for oh in [1, 2, 3, 7, 28, 56] {
+            let bands = row_bands(oh);
+            assert_eq!(bands.first().map(|r| r.start), Some(0));
+            assert_eq!(bands.last().map(|r| r.end), Some(oh));
+            assert!(bands
+                .windows(2)
+                .all(|p| p[0].end == p[1].start && !p[0].is_empty()));
+            assert!(bands.len() <= cores());
         }
     }
 

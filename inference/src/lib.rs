@@ -1,6 +1,7 @@
 //! The inference process: the fully convolutional Q-network over rotated heightmaps and the learner.
 
 pub mod backbone;
+mod batch_norm;
 pub mod checkpoint;
 pub mod conv;
 pub mod densenet;

@@ -13,7 +13,9 @@
 //! candle's own im2col made the stem alone cost more than the rest of the network, and a
 //! space-to-depth permute in its place still took a third of a padded forward pass.
 
-use candle_core::{ModuleT, Result, Tensor};
+use candle_core::{Result, Tensor};
+
+use crate::batch_norm::batch_norm_train;
 use candle_nn::{batch_norm, conv2d, BatchNorm, BatchNormConfig, Conv2d, Conv2dConfig, VarBuilder};
 
 use crate::backbone::QNetwork;
@@ -93,9 +95,7 @@ impl ConvBn {
     /// `bn(conv(x))`; in inference the batch norm is folded into the convolution.
     pub(crate) fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         match train {
-            true => self
-                .bn
-                .forward_t(&crate::conv::conv2d(x, &self.conv)?, true),
+            true => batch_norm_train(&crate::conv::conv2d(x, &self.conv)?, &self.bn, false),
             false => conv_bn_relu_inference(x, &self.conv, &self.bn, false),
         }
     }
@@ -103,7 +103,7 @@ impl ConvBn {
     /// `relu(bn(conv(x)))`, fused into the convolution's output pass in inference.
     pub(crate) fn forward_relu(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         match train {
-            true => self.forward(x, true)?.relu(),
+            true => batch_norm_train(&crate::conv::conv2d(x, &self.conv)?, &self.bn, true),
             false => conv_bn_relu_inference(x, &self.conv, &self.bn, true),
         }
     }

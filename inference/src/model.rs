@@ -11,6 +11,8 @@ use crate::backbone::{normalise_color, normalise_depth, QNetwork};
 use crate::light::{LightQNet, LightSize};
 use crate::ops::{huber_loss, sample_taps, to_vec_f32};
 use crate::optim::SgdMomentum;
+use rayon::prelude::*;
+
 use crate::rotation::{Rotations, INVALID_Q};
 use crate::unet::{UnetQNet, UnetSize};
 
@@ -232,17 +234,10 @@ impl QModel {
         let mut data = vec![0f32; indices.len() * per];
         let fill = self.fill_values();
         let rot = &self.rotations;
-        // Two threads (this machine's cores) over the rotations; pure gathers, no contention.
-        let half = indices.len().div_ceil(2).max(1);
-        std::thread::scope(|s| {
-            for (chunk_idx, chunk) in indices.chunks(half).zip(data.chunks_mut(half * per)) {
-                s.spawn(move || {
-                    for (&i, out) in chunk_idx.iter().zip(chunk.chunks_mut(per)) {
-                        rot.rotate_input(i, planes, 4, &fill, out);
-                    }
-                });
-            }
-        });
+        // The rotations over rayon's pool (the machine's cores); pure gathers, no contention.
+        data.par_chunks_mut(per)
+            .zip(indices.par_iter())
+            .for_each(|(out, &i)| rot.rotate_input(i, planes, 4, &fill, out));
         Tensor::from_vec(data, (indices.len(), 4, rows, cols), &Device::Cpu)
     }
 
@@ -276,18 +271,10 @@ impl QModel {
         let v = self.rotations.view_rows * self.rotations.view_cols;
         let mut values = vec![0f32; r * n];
         let rot = &self.rotations;
-        let half = r.div_ceil(2).max(1);
-        std::thread::scope(|s| {
-            for (k, chunk) in values.chunks_mut(half * n).enumerate() {
-                let out = &out;
-                s.spawn(move || {
-                    for (j, dst) in chunk.chunks_mut(n).enumerate() {
-                        let i = k * half + j;
-                        rot.unrotate_map(i, &out[i * v..(i + 1) * v], dst);
-                    }
-                });
-            }
-        });
+        values
+            .par_chunks_mut(n)
+            .enumerate()
+            .for_each(|(i, dst)| rot.unrotate_map(i, &out[i * v..(i + 1) * v], dst));
         Ok(QMaps {
             num_rotations: r,
             rows: hm.rows,

@@ -107,7 +107,10 @@ impl Up {
     pub(crate) fn forward(&self, coarse: &Tensor, skip: &Tensor, train: bool) -> Result<Tensor> {
         let up = depth_to_space2(&pointwise(coarse, &self.unpatch)?)?;
         let y = (up + pointwise(skip, &self.skip)?)?;
-        self.bn.forward_t(&y, train)?.relu()
+        match train {
+            true => crate::batch_norm::batch_norm_train(&y, &self.bn, true),
+            false => self.bn.forward_t(&y, false)?.relu(),
+        }
     }
 }
 

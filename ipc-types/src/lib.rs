@@ -8,6 +8,7 @@
 
 pub mod config;
 pub mod conventions;
+pub mod heap;
 pub mod messages;
 pub mod process;
 pub mod realtime;

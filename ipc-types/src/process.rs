@@ -52,6 +52,7 @@ impl ProcessArgs {
 
 /// Runs a process binary: logging, arguments, config, then `run`; errors exit 1 with a line.
 pub fn main(name: &str, run: impl FnOnce(Config) -> anyhow::Result<()>) -> ExitCode {
+    crate::heap::keep_freed_memory();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()

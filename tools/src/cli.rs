@@ -754,6 +754,7 @@ pub fn run(cli: Cli) -> Result<()> {
 }
 
 pub fn main() -> ExitCode {
+    ipc_types::heap::keep_freed_memory();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()

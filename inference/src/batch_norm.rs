@@ -1,0 +1,398 @@
+//! Batch norm in training mode as one candle custom op, forward and backward, with the ReLU
+//! that follows it fused in.
+//!
+//! candle-nn's `BatchNorm::forward_train` is about a dozen tensor ops (a transposed copy, two
+//! means, broadcasts, a square root, the affine) and as many again backward, each allocating;
+//! a training step runs it on seven small maps, where those ops cost more than the
+//! convolutions around them. Here the statistics, the normalisation, the affine and the ReLU are
+//! one pass over the map, and the backward is one more. The running statistics are updated
+//! as candle-nn updates them (momentum, unbiased variance), in place.
+
+use candle_core::{
+    CpuStorage, CustomOp1, CustomOp3, DType, InplaceOp1, Layout, Result, Shape, Tensor,
+};
+use candle_nn::BatchNorm;
+
+/// Per-channel mean and biased variance of a contiguous `(B, C, H·W)` map, accumulated in f64.
+fn channel_stats(x: &[f32], batch: usize, channels: usize, hw: usize) -> (Vec<f64>, Vec<f64>) {
+    let n = (batch * hw) as f64;
+    let plane = |b: usize, c: usize| &x[(b * channels + c) * hw..][..hw];
+    let mean: Vec<f64> = (0..channels)
+        .map(|c| {
+            let s: f64 = (0..batch)
+                .map(|b| plane(b, c).iter().map(|&v| v as f64).sum::<f64>())
+                .sum();
+            s / n
+        })
+        .collect();
+    let var = (0..channels)
+        .map(|c| {
+            let m = mean[c];
+            let s: f64 = (0..batch)
+                .map(|b| {
+                    plane(b, c)
+                        .iter()
+                        .map(|&v| (v as f64 - m) * (v as f64 - m))
+                        .sum::<f64>()
+                })
+                .sum();
+            s / n
+        })
+        .collect();
+    (mean, var)
+}
+
+fn f32_slice<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]> {
+    let CpuStorage::F32(data) = s else {
+        candle_core::bail!("batch norm: {what} must be f32");
+    };
+    match l.contiguous_offsets() {
+        Some((a, b)) => Ok(&data[a..b]),
+        None => candle_core::bail!("batch norm: {what} must be contiguous"),
+    }
+}
+
+/// `(B, C, H, W)` of a map with `C` channels, or an error naming what does not fit.
+fn map_dims(x: &[usize], gamma: &[usize], beta: &[usize]) -> Result<(usize, usize, usize)> {
+    let (&[b, c, h, w], &[cg], &[cb]) = (x, gamma, beta) else {
+        candle_core::bail!(
+            "batch norm: expected (B,C,H,W), (C), (C); got {x:?}, {gamma:?}, {beta:?}"
+        );
+    };
+    if cg != c || cb != c || b * h * w == 0 {
+        candle_core::bail!("batch norm: input {x:?} has {c} channels, γ {gamma:?} and β {beta:?}");
+    }
+    Ok((b, c, h * w))
+}
+
+/// Forward: `relu?(γ·(x − μ)/√(σ² + ε) + β)` with the batch's own μ and σ² per channel.
+struct BatchNormTrainOp {
+    eps: f64,
+    relu: bool,
+}
+
+impl CustomOp3 for BatchNormTrainOp {
+    fn name(&self) -> &'static str {
+        "qpick-batch-norm-train"
+    }
+
+    fn cpu_fwd(
+        &self,
+        sx: &CpuStorage,
+        lx: &Layout,
+        sg: &CpuStorage,
+        lg: &Layout,
+        sb: &CpuStorage,
+        lb: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (batch, channels, hw) = map_dims(lx.dims(), lg.dims(), lb.dims())?;
+        let x = f32_slice(sx, lx, "input")?;
+        let (gamma, beta) = (f32_slice(sg, lg, "γ")?, f32_slice(sb, lb, "β")?);
+        let (mean, var) = channel_stats(x, batch, channels, hw);
+        let mut y = vec![0f32; x.len()];
+        for c in 0..channels {
+            let scale = gamma[c] as f64 / (var[c] + self.eps).sqrt();
+            let (scale, shift) = (scale as f32, (beta[c] as f64 - mean[c] * scale) as f32);
+            for b in 0..batch {
+                let at = (b * channels + c) * hw;
+                let (src, dst) = (&x[at..][..hw], &mut y[at..][..hw]);
+                match self.relu {
+                    true => dst
+                        .iter_mut()
+                        .zip(src)
+                        .for_each(|(d, &v)| *d = (v * scale + shift).max(0.0)),
+                    false => dst
+                        .iter_mut()
+                        .zip(src)
+                        .for_each(|(d, &v)| *d = v * scale + shift),
+                }
+            }
+        }
+        Ok((CpuStorage::F32(y), lx.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        gamma: &Tensor,
+        _beta: &Tensor,
+        res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let grad = match self.relu {
+            true => (grad * res.gt(0f32)?.to_dtype(grad.dtype())?)?,
+            false => grad.clone(),
+        }
+        .contiguous()?;
+        let packed = x.contiguous()?.apply_op3_no_bwd(
+            &gamma.contiguous()?,
+            &grad,
+            &BatchNormTrainGradOp { eps: self.eps },
+        )?;
+        let (n, c) = (x.elem_count(), gamma.elem_count());
+        let dx = packed.narrow(0, 0, n)?.reshape(x.dims())?;
+        let dgamma = packed.narrow(0, n, c)?;
+        let dbeta = packed.narrow(0, n + c, c)?;
+        Ok((Some(dx), Some(dgamma), Some(dbeta)))
+    }
+}
+
+/// Backward of [`BatchNormTrainOp`] before its ReLU: `x`, `γ`, `dy` → `[dx | dγ | dβ]` flat.
+/// Per channel, with x̂ = (x − μ)/√(σ² + ε) over its N values: dβ = Σ dy, dγ = Σ dy·x̂,
+/// dx = γ/√(σ² + ε) · (dy − dβ/N − x̂·dγ/N).
+struct BatchNormTrainGradOp {
+    eps: f64,
+}
+
+impl CustomOp3 for BatchNormTrainGradOp {
+    fn name(&self) -> &'static str {
+        "qpick-batch-norm-train-grad"
+    }
+
+    fn cpu_fwd(
+        &self,
+        sx: &CpuStorage,
+        lx: &Layout,
+        sg: &CpuStorage,
+        lg: &Layout,
+        sd: &CpuStorage,
+        ld: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (batch, channels, hw) = map_dims(lx.dims(), lg.dims(), lg.dims())?;
+        if ld.dims() != lx.dims() {
+            candle_core::bail!(
+                "batch norm backward: gradient {:?} for input {:?}",
+                ld.dims(),
+                lx.dims()
+            );
+        }
+        let (x, gamma, dy) = (
+            f32_slice(sx, lx, "input")?,
+            f32_slice(sg, lg, "γ")?,
+            f32_slice(sd, ld, "gradient")?,
+        );
+        let (mean, var) = channel_stats(x, batch, channels, hw);
+        let n = (batch * hw) as f64;
+        let len = x.len();
+        let mut out = vec![0f32; len + 2 * channels];
+        for c in 0..channels {
+            let inv_std = 1.0 / (var[c] + self.eps).sqrt();
+            let (mut dbeta, mut dgamma) = (0f64, 0f64);
+            for b in 0..batch {
+                let at = (b * channels + c) * hw;
+                for (&v, &g) in x[at..][..hw].iter().zip(&dy[at..][..hw]) {
+                    dbeta += g as f64;
+                    dgamma += g as f64 * (v as f64 - mean[c]) * inv_std;
+                }
+            }
+            let k = gamma[c] as f64 * inv_std;
+            for b in 0..batch {
+                let at = (b * channels + c) * hw;
+                let (xs, gs) = (&x[at..][..hw], &dy[at..][..hw]);
+                for ((d, &v), &g) in out[at..][..hw].iter_mut().zip(xs).zip(gs) {
+                    let xhat = (v as f64 - mean[c]) * inv_std;
+                    *d = (k * (g as f64 - dbeta / n - xhat * dgamma / n)) as f32;
+                }
+            }
+            out[len + c] = dgamma as f32;
+            out[len + channels + c] = dbeta as f32;
+        }
+        Ok((CpuStorage::F32(out), Shape::from(len + 2 * channels)))
+    }
+}
+
+/// The batch's per-channel `[mean | biased variance]` (2·C), for the running statistics.
+struct ChannelStatsOp;
+
+impl CustomOp1 for ChannelStatsOp {
+    fn name(&self) -> &'static str {
+        "qpick-batch-norm-stats"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let &[batch, channels, h, w] = l.dims() else {
+            candle_core::bail!("batch norm: expected (B,C,H,W), got {:?}", l.dims());
+        };
+        let (mean, var) = channel_stats(f32_slice(s, l, "input")?, batch, channels, h * w);
+        let out: Vec<f32> = mean.iter().chain(&var).map(|&v| v as f32).collect();
+        Ok((CpuStorage::F32(out), Shape::from(2 * channels)))
+    }
+}
+
+/// `running ← (1 − momentum)·running + momentum·batch`, in place (a running statistic).
+struct MovingAverage {
+    batch: Vec<f32>,
+    momentum: f32,
+}
+
+impl InplaceOp1 for MovingAverage {
+    fn name(&self) -> &'static str {
+        "qpick-batch-norm-moving-average"
+    }
+
+    fn cpu_fwd(&self, s: &mut CpuStorage, l: &Layout) -> Result<()> {
+        let CpuStorage::F32(data) = s else {
+            candle_core::bail!("batch norm: running statistics must be f32");
+        };
+        let Some((a, b)) = l.contiguous_offsets() else {
+            candle_core::bail!("batch norm: running statistics must be contiguous");
+        };
+        if b - a != self.batch.len() {
+            candle_core::bail!(
+                "batch norm: {} running values for {} channels",
+                b - a,
+                self.batch.len()
+            );
+        }
+        for (r, &v) in data[a..b].iter_mut().zip(&self.batch) {
+            *r = (1.0 - self.momentum) * *r + self.momentum * v;
+        }
+        Ok(())
+    }
+}
+
+/// `bn.forward_t(x, true)` (then the ReLU when `relu`) through the ops above: the same
+/// values, gradients and running statistics as candle-nn's (tested against it). A batch norm
+/// without γ and β, or a map that is not f32, goes through candle-nn.
+pub(crate) fn batch_norm_train(x: &Tensor, bn: &BatchNorm, relu: bool) -> Result<Tensor> {
+    let Some((gamma, beta)) = bn.weight_and_bias().filter(|_| x.dtype() == DType::F32) else {
+        let y = candle_core::ModuleT::forward_t(bn, x, true)?;
+        return if relu { y.relu() } else { Ok(y) };
+    };
+    let x = x.contiguous()?;
+    let (b, c, h, w) = x.dims4()?;
+    // Checked before the running statistics change: a refused map leaves them as they were.
+    map_dims(x.dims(), gamma.dims(), beta.dims())?;
+    let stats = x.apply_op1_no_bwd(&ChannelStatsOp)?.to_vec1::<f32>()?;
+    let n = (b * h * w) as f32;
+    // candle-nn: the running variance takes the unbiased estimate.
+    let unbiased = n / (n - 1.0).max(1.0);
+    let momentum = bn.momentum() as f32;
+    bn.running_mean().inplace_op1(&MovingAverage {
+        batch: stats[..c].to_vec(),
+        momentum,
+    })?;
+    bn.running_var().inplace_op1(&MovingAverage {
+        batch: stats[c..].iter().map(|v| v * unbiased).collect(),
+        momentum,
+    })?;
+    x.apply_op3(
+        &gamma.contiguous()?,
+        &beta.contiguous()?,
+        BatchNormTrainOp {
+            eps: bn.eps(),
+            relu,
+        },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{Device, Var};
+
+    fn max_abs(a: &Tensor, b: &Tensor) -> f32 {
+        (a - b)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap()
+    }
+
+    fn layer(c: usize, dev: &Device) -> (BatchNorm, Var, Var) {
+        let gamma = Var::from_tensor(&Tensor::randn(1f32, 0.3, c, dev).unwrap()).unwrap();
+        let beta = Var::from_tensor(&Tensor::randn(0f32, 0.3, c, dev).unwrap()).unwrap();
+        let mean = Tensor::randn(0f32, 0.1, c, dev).unwrap();
+        let var = Tensor::randn(1f32, 0.1, c, dev).unwrap().abs().unwrap();
+        let bn = BatchNorm::new_with_momentum(
+            c,
+            mean,
+            var,
+            gamma.as_tensor().clone(),
+            beta.as_tensor().clone(),
+            1e-5,
+            0.1,
+        )
+        .unwrap();
+        (bn, gamma, beta)
+    }
+
+    /// Two layers with the same parameters and running statistics (separate storage).
+    fn twin(bn: &BatchNorm, gamma: &Var, beta: &Var) -> BatchNorm {
+        BatchNorm::new_with_momentum(
+            gamma.as_tensor().elem_count(),
+            bn.running_mean().copy().unwrap(),
+            bn.running_var().copy().unwrap(),
+            gamma.as_tensor().clone(),
+            beta.as_tensor().clone(),
+            bn.eps(),
+            bn.momentum(),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn values_gradients_and_running_statistics_match_candle_nn() {
+        let dev = Device::Cpu;
+        for (b, c, h, w, relu) in [
+            (1, 3, 5, 7, false),
+            (1, 32, 28, 28, true),
+            (3, 4, 6, 2, true),
+            (2, 16, 9, 11, false),
+        ] {
+            let (ours_bn, gamma, beta) = layer(c, &dev);
+            let theirs_bn = twin(&ours_bn, &gamma, &beta);
+            let x =
+                Var::from_tensor(&Tensor::randn(0.5f32, 2.0, (b, c, h, w), &dev).unwrap()).unwrap();
+            let probe = Tensor::randn(0f32, 1.0, (b, c, h, w), &dev).unwrap();
+            let ours = batch_norm_train(x.as_tensor(), &ours_bn, relu).unwrap();
+            let theirs = candle_core::ModuleT::forward_t(&theirs_bn, x.as_tensor(), true).unwrap();
+            let theirs = if relu { theirs.relu().unwrap() } else { theirs };
+            assert!(max_abs(&ours, &theirs) <= 1e-4, "values {:?}", (b, c, h, w));
+            let g_ours = (&ours * &probe)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            let g_theirs = (&theirs * &probe)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            for (v, what) in [(&x, "input"), (&gamma, "γ"), (&beta, "β")] {
+                let (a, t) = (g_ours.get(v.as_tensor()), g_theirs.get(v.as_tensor()));
+                let (a, t) = (a.expect(what), t.expect(what));
+                let scale = t
+                    .abs()
+                    .unwrap()
+                    .max_all()
+                    .unwrap()
+                    .to_scalar::<f32>()
+                    .unwrap();
+                assert!(
+                    max_abs(a, t) <= 1e-4 * scale.max(1.0),
+                    "{what} gradient {:?}",
+                    (b, c, h, w)
+                );
+            }
+            assert!(max_abs(ours_bn.running_mean(), theirs_bn.running_mean()) <= 1e-6);
+            assert!(max_abs(ours_bn.running_var(), theirs_bn.running_var()) <= 1e-5);
+        }
+    }
+
+    #[test]
+    fn a_map_that_does_not_fit_its_channels_is_an_error() {
+        let dev = Device::Cpu;
+        let (bn, _, _) = layer(3, &dev);
+        let before = bn.running_mean().to_vec1::<f32>().unwrap();
+        let x = Tensor::ones((1, 4, 2, 2), DType::F32, &dev).unwrap();
+        let err = batch_norm_train(&x, &bn, false).unwrap_err().to_string();
+        assert!(err.contains("has 4 channels, γ [3]"), "{err}");
+        assert_eq!(bn.running_mean().to_vec1::<f32>().unwrap(), before);
+    }
+}
