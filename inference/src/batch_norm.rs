@@ -9,7 +9,7 @@
 //! as candle-nn updates them (momentum, unbiased variance), in place.
 
 use candle_core::{
-    CpuStorage, CustomOp1, CustomOp3, DType, InplaceOp1, Layout, Result, Shape, Tensor,
+    CpuStorage, CustomOp1, CustomOp2, CustomOp3, DType, InplaceOp1, Layout, Result, Shape, Tensor,
 };
 use candle_nn::BatchNorm;
 
@@ -43,13 +43,7 @@ fn channel_stats(x: &[f32], batch: usize, channels: usize, hw: usize) -> (Vec<f6
 }
 
 fn f32_slice<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]> {
-    let CpuStorage::F32(data) = s else {
-        candle_core::bail!("batch norm: {what} must be f32");
-    };
-    match l.contiguous_offsets() {
-        Some((a, b)) => Ok(&data[a..b]),
-        None => candle_core::bail!("batch norm: {what} must be contiguous"),
-    }
+    crate::ops::contiguous_f32(s, l, "batch norm", what)
 }
 
 /// `(B, C, H, W)` of a map with `C` channels, or an error naming what does not fit.
@@ -80,14 +74,17 @@ impl CustomOp3 for BatchNormTrainOp {
         &self,
         sx: &CpuStorage,
         lx: &Layout,
-        sg: &CpuStorage,
-        lg: &Layout,
-        sb: &CpuStorage,
-        lb: &Layout,
+        s_gamma: &CpuStorage,
+        l_gamma: &Layout,
+        s_beta: &CpuStorage,
+        l_beta: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
-        let (batch, channels, hw) = map_dims(lx.dims(), lg.dims(), lb.dims())?;
+        let (batch, channels, hw) = map_dims(lx.dims(), l_gamma.dims(), l_beta.dims())?;
         let x = f32_slice(sx, lx, "input")?;
-        let (gamma, beta) = (f32_slice(sg, lg, "γ")?, f32_slice(sb, lb, "β")?);
+        let (gamma, beta) = (
+            f32_slice(s_gamma, l_gamma, "γ")?,
+            f32_slice(s_beta, l_beta, "β")?,
+        );
         let (mean, var) = channel_stats(x, batch, channels, hw);
         let mut y = vec![0f32; x.len()];
         for c in 0..channels {
@@ -119,15 +116,13 @@ impl CustomOp3 for BatchNormTrainOp {
         res: &Tensor,
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let grad = match self.relu {
-            true => (grad * res.gt(0f32)?.to_dtype(grad.dtype())?)?,
-            false => grad.clone(),
-        }
-        .contiguous()?;
-        let packed = x.contiguous()?.apply_op3_no_bwd(
-            &gamma.contiguous()?,
+        let grad = crate::ops::through_relu(grad, res, self.relu)?;
+        let packed = x.contiguous()?.apply_op2_no_bwd(
             &grad,
-            &BatchNormTrainGradOp { eps: self.eps },
+            &BatchNormTrainGradOp {
+                eps: self.eps,
+                gamma: gamma.to_vec1::<f32>()?,
+            },
         )?;
         let (n, c) = (x.elem_count(), gamma.elem_count());
         let dx = packed.narrow(0, 0, n)?.reshape(x.dims())?;
@@ -137,14 +132,16 @@ impl CustomOp3 for BatchNormTrainOp {
     }
 }
 
-/// Backward of [`BatchNormTrainOp`] before its ReLU: `x`, `γ`, `dy` → `[dx | dγ | dβ]` flat.
+/// Backward of [`BatchNormTrainOp`] before its ReLU: `x`, `dy` → `[dx | dγ | dβ]` flat.
 /// Per channel, with x̂ = (x − μ)/√(σ² + ε) over its N values: dβ = Σ dy, dγ = Σ dy·x̂,
 /// dx = γ/√(σ² + ε) · (dy − dβ/N − x̂·dγ/N).
 struct BatchNormTrainGradOp {
     eps: f64,
+    /// γ, one per channel.
+    gamma: Vec<f32>,
 }
 
-impl CustomOp3 for BatchNormTrainGradOp {
+impl CustomOp2 for BatchNormTrainGradOp {
     fn name(&self) -> &'static str {
         "qpick-batch-norm-train-grad"
     }
@@ -153,12 +150,11 @@ impl CustomOp3 for BatchNormTrainGradOp {
         &self,
         sx: &CpuStorage,
         lx: &Layout,
-        sg: &CpuStorage,
-        lg: &Layout,
         sd: &CpuStorage,
         ld: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
-        let (batch, channels, hw) = map_dims(lx.dims(), lg.dims(), lg.dims())?;
+        let c = [self.gamma.len()];
+        let (batch, channels, hw) = map_dims(lx.dims(), &c, &c)?;
         if ld.dims() != lx.dims() {
             candle_core::bail!(
                 "batch norm backward: gradient {:?} for input {:?}",
@@ -166,11 +162,8 @@ impl CustomOp3 for BatchNormTrainGradOp {
                 lx.dims()
             );
         }
-        let (x, gamma, dy) = (
-            f32_slice(sx, lx, "input")?,
-            f32_slice(sg, lg, "γ")?,
-            f32_slice(sd, ld, "gradient")?,
-        );
+        let gamma = &self.gamma;
+        let (x, dy) = (f32_slice(sx, lx, "input")?, f32_slice(sd, ld, "gradient")?);
         let (mean, var) = channel_stats(x, batch, channels, hw);
         let n = (batch * hw) as f64;
         let len = x.len();
@@ -289,36 +282,8 @@ pub(crate) fn batch_norm_train(x: &Tensor, bn: &BatchNorm, relu: bool) -> Result
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ops::{max_abs_diff as max_abs, random_batch_norm};
     use candle_core::{Device, Var};
-
-    fn max_abs(a: &Tensor, b: &Tensor) -> f32 {
-        (a - b)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap()
-    }
-
-    fn layer(c: usize, dev: &Device) -> (BatchNorm, Var, Var) {
-        let gamma = Var::from_tensor(&Tensor::randn(1f32, 0.3, c, dev).unwrap()).unwrap();
-        let beta = Var::from_tensor(&Tensor::randn(0f32, 0.3, c, dev).unwrap()).unwrap();
-        let mean = Tensor::randn(0f32, 0.1, c, dev).unwrap();
-        let var = Tensor::randn(1f32, 0.1, c, dev).unwrap().abs().unwrap();
-        let bn = BatchNorm::new_with_momentum(
-            c,
-            mean,
-            var,
-            gamma.as_tensor().clone(),
-            beta.as_tensor().clone(),
-            1e-5,
-            0.1,
-        )
-        .unwrap();
-        (bn, gamma, beta)
-    }
 
     /// Two layers with the same parameters and running statistics (separate storage).
     fn twin(bn: &BatchNorm, gamma: &Var, beta: &Var) -> BatchNorm {
@@ -343,7 +308,7 @@ mod tests {
             (3, 4, 6, 2, true),
             (2, 16, 9, 11, false),
         ] {
-            let (ours_bn, gamma, beta) = layer(c, &dev);
+            let (ours_bn, gamma, beta) = random_batch_norm(c, &dev);
             let theirs_bn = twin(&ours_bn, &gamma, &beta);
             let x =
                 Var::from_tensor(&Tensor::randn(0.5f32, 2.0, (b, c, h, w), &dev).unwrap()).unwrap();
@@ -367,13 +332,7 @@ mod tests {
             for (v, what) in [(&x, "input"), (&gamma, "γ"), (&beta, "β")] {
                 let (a, t) = (g_ours.get(v.as_tensor()), g_theirs.get(v.as_tensor()));
                 let (a, t) = (a.expect(what), t.expect(what));
-                let scale = t
-                    .abs()
-                    .unwrap()
-                    .max_all()
-                    .unwrap()
-                    .to_scalar::<f32>()
-                    .unwrap();
+                let scale = max_abs(t, &t.zeros_like().unwrap());
                 assert!(
                     max_abs(a, t) <= 1e-4 * scale.max(1.0),
                     "{what} gradient {:?}",
@@ -388,7 +347,7 @@ mod tests {
     #[test]
     fn a_map_that_does_not_fit_its_channels_is_an_error() {
         let dev = Device::Cpu;
-        let (bn, _, _) = layer(3, &dev);
+        let (bn, _, _) = random_batch_norm(3, &dev);
         let before = bn.running_mean().to_vec1::<f32>().unwrap();
         let x = Tensor::ones((1, 4, 2, 2), DType::F32, &dev).unwrap();
         let err = batch_norm_train(&x, &bn, false).unwrap_err().to_string();

@@ -373,32 +373,41 @@ fn bias_relu(out: &mut [f32], bias: &[f32], p: usize, relu: bool) {
 
 /// One image's input gradient over row bands: `dx` `(C, H, W)` from `dy` `(O, OH·OW)`.
 fn input_grad_image_banded(g: &Geometry, dy: &[f32], w: &[f32], dx: &mut [f32]) {
-    let (kk, p, ow) = (g.col_rows(), g.out_pixels(), g.out_w());
-    let bands = row_bands(g.out_h());
-    let mut parts: Vec<Vec<f32>> = bands.iter().map(|_| vec![0f32; dx.len()]).collect();
-    for_bands(&bands, &mut parts, |rows, part| {
-        let np = rows.len() * ow;
-        let dy_band = gather_rows(dy, g.c_out, p, ow, rows);
+    let kk = g.col_rows();
+    sum_over_bands(g, dy, dx, |rows, dy_band, np, part| {
         let mut col = vec![0f32; kk * np];
-        matmul(&mut col, w, true, &dy_band, false, kk, g.c_out, np, false);
+        matmul(&mut col, w, true, dy_band, false, kk, g.c_out, np, false);
         col2im_rows(g, &col, part, rows.clone());
     });
-    sum_into(dx, &parts);
 }
 
 /// One image's weight gradient over row bands, added into `dw` `(O, C·k·k)`.
 fn weight_grad_image_banded(g: &Geometry, img: &[f32], dy: &[f32], dw: &mut [f32]) {
-    let (kk, p, ow) = (g.col_rows(), g.out_pixels(), g.out_w());
-    let bands = row_bands(g.out_h());
-    let mut parts: Vec<Vec<f32>> = bands.iter().map(|_| vec![0f32; dw.len()]).collect();
-    for_bands(&bands, &mut parts, |rows, part| {
-        let np = rows.len() * ow;
-        let dy_band = gather_rows(dy, g.c_out, p, ow, rows);
+    let kk = g.col_rows();
+    sum_over_bands(g, dy, dw, |rows, dy_band, np, part| {
         let mut col = vec![0f32; kk * np];
         im2col_rows(g, img, &mut col, rows.clone());
-        matmul(part, &dy_band, false, &col, true, g.c_out, np, kk, false);
+        matmul(part, dy_band, false, &col, true, g.c_out, np, kk, false);
     });
-    sum_into(dw, &parts);
+}
+
+/// Adds into `dst` the sum over row bands of `f(rows, dy_band, band_pixels, part)`, each band
+/// on its own thread writing a zeroed part of `dst`'s size; `dy_band` is the band's columns
+/// of the output gradient `dy` `(O, OH·OW)`, contiguous.
+fn sum_over_bands(
+    g: &Geometry,
+    dy: &[f32],
+    dst: &mut [f32],
+    f: impl Fn(&Range<usize>, &[f32], usize, &mut Vec<f32>) + Sync,
+) {
+    let (p, ow) = (g.out_pixels(), g.out_w());
+    let bands = row_bands(g.out_h());
+    let mut parts: Vec<Vec<f32>> = bands.iter().map(|_| vec![0f32; dst.len()]).collect();
+    for_bands(&bands, &mut parts, |rows, part| {
+        let dy_band = gather_rows(dy, g.c_out, p, ow, rows);
+        f(rows, &dy_band, rows.len() * ow, part);
+    });
+    sum_into(dst, &parts);
 }
 
 /// Runs `f(first_image, images_of_this_chunk, out_chunk)` over the batch split into contiguous
@@ -422,13 +431,7 @@ where
 }
 
 fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]> {
-    let CpuStorage::F32(data) = s else {
-        candle_core::bail!("conv2d: {what} must be f32");
-    };
-    match l.contiguous_offsets() {
-        Some((a, b)) => Ok(&data[a..b]),
-        None => candle_core::bail!("conv2d: {what} must be contiguous"),
-    }
+    crate::ops::contiguous_f32(s, l, "conv2d", what)
 }
 
 /// Forward: `relu?((B, C, H, W) ⋆ (O, C, k, k) + bias (O)) → (B, O, OH, OW)`, the bias and
@@ -502,12 +505,7 @@ impl CustomOp3 for Conv2dOp {
         res: &Tensor,
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        // Through the ReLU: the gradient only where the output is positive.
-        let grad = match self.relu {
-            true => (grad * res.gt(0f32)?.to_dtype(grad.dtype())?)?,
-            false => grad.clone(),
-        }
-        .contiguous()?;
+        let grad = crate::ops::through_relu(grad, res, self.relu)?;
         // No input gradient for an input nothing upstream learns from (the network's input):
         // it would be computed and thrown away.
         let dx = match x.track_op() {
@@ -978,19 +976,7 @@ mod tests {
         let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, 3, 9, 8), &dev).unwrap()).unwrap();
         let w = Var::from_tensor(&Tensor::randn(0f32, 1.0, (5, 3, 3, 3), &dev).unwrap()).unwrap();
         let cb = Tensor::randn(0f32, 1.0, 5, &dev).unwrap();
-        let gamma = Var::from_tensor(&Tensor::randn(0f32, 1.0, 5, &dev).unwrap()).unwrap();
-        let beta = Var::from_tensor(&Tensor::randn(0f32, 1.0, 5, &dev).unwrap()).unwrap();
-        let mean = Tensor::randn(0f32, 1.0, 5, &dev).unwrap();
-        let var = (Tensor::rand(0f32, 1.0, 5, &dev).unwrap() + 0.5).unwrap();
-        let bn = BatchNorm::new(
-            5,
-            mean,
-            var,
-            gamma.as_tensor().clone(),
-            beta.as_tensor().clone(),
-            1e-5,
-        )
-        .unwrap();
+        let (bn, gamma, beta) = crate::ops::random_batch_norm(5, &dev);
         let cfg = Conv2dConfig {
             padding: 1,
             stride: 1,

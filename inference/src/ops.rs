@@ -36,6 +36,33 @@ pub fn upsample_bilinear(x: &Tensor, out_h: usize, out_w: usize) -> Result<Tenso
     a_h.contiguous()?.matmul(&xw)?.reshape((b, c, out_h, out_w))
 }
 
+/// A custom op's f32 operand as one contiguous slice, or an error naming the op (`op`) and the
+/// operand (`what`).
+pub(crate) fn contiguous_f32<'a>(
+    s: &'a candle_core::CpuStorage,
+    l: &candle_core::Layout,
+    op: &str,
+    what: &str,
+) -> Result<&'a [f32]> {
+    let candle_core::CpuStorage::F32(data) = s else {
+        candle_core::bail!("{op}: {what} must be f32");
+    };
+    match l.contiguous_offsets() {
+        Some((a, b)) => Ok(&data[a..b]),
+        None => candle_core::bail!("{op}: {what} must be contiguous"),
+    }
+}
+
+/// An op's output gradient taken back through the ReLU it ended with (when `relu`): kept only
+/// where the output `res` is positive. Contiguous.
+pub(crate) fn through_relu(grad: &Tensor, res: &Tensor, relu: bool) -> Result<Tensor> {
+    match relu {
+        true => (grad * res.gt(0f32)?.to_dtype(grad.dtype())?)?,
+        false => grad.clone(),
+    }
+    .contiguous()
+}
+
 /// Zero-pads the last two axes of `(B, C, H, W)` up to multiples of `stride` (a backbone's
 /// input, so every halving divides evenly); [`crop_to`] undoes it on the output.
 pub fn pad_to_multiple(x: &Tensor, stride: usize) -> Result<Tensor> {
@@ -83,6 +110,31 @@ pub(crate) fn cpu_vars() -> (candle_nn::VarMap, candle_nn::VarBuilder<'static>) 
     let vm = candle_nn::VarMap::new();
     let vb = candle_nn::VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
     (vm, vb)
+}
+
+/// A batch norm over `c` channels with random γ, β and running statistics (variances
+/// 0.5–1.5), and its γ and β as variables (tests).
+#[cfg(test)]
+pub(crate) fn random_batch_norm(
+    c: usize,
+    dev: &Device,
+) -> (candle_nn::BatchNorm, candle_core::Var, candle_core::Var) {
+    let var = |t: Tensor| candle_core::Var::from_tensor(&t).unwrap();
+    let gamma = var(Tensor::randn(1f32, 0.3, c, dev).unwrap());
+    let beta = var(Tensor::randn(0f32, 0.3, c, dev).unwrap());
+    let mean = Tensor::randn(0f32, 0.1, c, dev).unwrap();
+    let variance = (Tensor::rand(0f32, 1.0, c, dev).unwrap() + 0.5).unwrap();
+    let bn = candle_nn::BatchNorm::new_with_momentum(
+        c,
+        mean,
+        variance,
+        gamma.as_tensor().clone(),
+        beta.as_tensor().clone(),
+        1e-5,
+        0.1,
+    )
+    .unwrap();
+    (bn, gamma, beta)
 }
 
 /// Largest absolute difference of two tensors (tests).

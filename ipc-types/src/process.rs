@@ -50,16 +50,22 @@ impl ProcessArgs {
     }
 }
 
-/// Runs a process binary: logging, arguments, config, then `run`; errors exit 1 with a line.
-pub fn main(name: &str, run: impl FnOnce(Config) -> anyhow::Result<()>) -> ExitCode {
+/// What every qpick binary does first: the heap keeps freed memory ([`crate::heap`]) and
+/// logs go to stderr, filtered by `RUST_LOG` or else at `default_level`.
+pub fn start(default_level: &str) {
     crate::heap::keep_freed_memory();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_level)),
         )
         .with_writer(std::io::stderr)
         .init();
+}
+
+/// Runs a process binary: logging, arguments, config, then `run`; errors exit 1 with a line.
+pub fn main(name: &str, run: impl FnOnce(Config) -> anyhow::Result<()>) -> ExitCode {
+    start("info");
     let result = ProcessArgs::parse(name, std::env::args().skip(1)).and_then(|args| {
         if args.help {
             println!("usage: {name} --config <path> [--prefix <p>]");
