@@ -1,6 +1,8 @@
 #!/bin/bash
 # The #14 before/after bench, second sitting (2026-12-15, later; BENCHMARKS.md "Stage runner and typed contract").
-# BEFORE: a checkout of 12aae4c built with `cargo build --release -p tools`; AFTER: this checkout, built.
+# BEFORE: a checkout of 12aae4c with its whole workspace built there (`cargo build --release --workspace`;
+# a target/ copied from another tree must have its sources touched first, or cargo keeps the copied
+# process binaries); AFTER: this checkout, built.
 # Alternating rounds on a quiet machine: full-suite rounds (`full`), then network-only rounds (`fcn`,
 # `qpick bench --only fcn`). The after rounds run the classic cycle (as before: the fast cycle
 # came later) so that the training rows drive the same motions.
