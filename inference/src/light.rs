@@ -125,7 +125,7 @@ impl Residual {
     pub(crate) fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         let y = self.a.forward_relu(x, train)?;
         let y = self.b.forward(&y, train)?;
-        (y + x)?.relu()
+        crate::ops::add_relu(&y, x)
     }
 }
 

@@ -63,6 +63,60 @@ pub(crate) fn through_relu(grad: &Tensor, res: &Tensor, relu: bool) -> Result<Te
     .contiguous()
 }
 
+/// `relu(a + b)` of two tensors of one shape in one pass (a residual block's join), and its
+/// backward: the gradient, where the output is positive, to both. candle's add then ReLU is
+/// two passes and two buffers, each op through candle's own thread pool.
+pub(crate) fn add_relu(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    if a.dtype() != DType::F32 || a.dims() != b.dims() {
+        return (a + b)?.relu();
+    }
+    a.contiguous()?.apply_op2(&b.contiguous()?, AddReluOp)
+}
+
+struct AddReluOp;
+
+impl candle_core::CustomOp2 for AddReluOp {
+    fn name(&self) -> &'static str {
+        "qpick-add-relu"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s_a: &candle_core::CpuStorage,
+        l_a: &candle_core::Layout,
+        s_b: &candle_core::CpuStorage,
+        l_b: &candle_core::Layout,
+    ) -> Result<(candle_core::CpuStorage, candle_core::Shape)> {
+        use rayon::prelude::*;
+        let a = contiguous_f32(s_a, l_a, "add_relu", "left operand")?;
+        let b = contiguous_f32(s_b, l_b, "add_relu", "right operand")?;
+        if a.len() != b.len() {
+            candle_core::bail!("add_relu: {:?} and {:?}", l_a.dims(), l_b.dims());
+        }
+        let mut out = vec![0f32; a.len()];
+        const CHUNK: usize = 1 << 15;
+        out.par_chunks_mut(CHUNK)
+            .zip(a.par_chunks(CHUNK).zip(b.par_chunks(CHUNK)))
+            .for_each(|(o, (a, b))| {
+                for ((o, a), b) in o.iter_mut().zip(a).zip(b) {
+                    *o = (a + b).max(0.0);
+                }
+            });
+        Ok((candle_core::CpuStorage::F32(out), l_a.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        _a: &Tensor,
+        _b: &Tensor,
+        res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let g = through_relu(grad, res, true)?;
+        Ok((Some(g.clone()), Some(g)))
+    }
+}
+
 /// Zero-pads the last two axes of `(B, C, H, W)` up to multiples of `stride` (a backbone's
 /// input, so every halving divides evenly); [`crop_to`] undoes it on the output.
 pub fn pad_to_multiple(x: &Tensor, stride: usize) -> Result<Tensor> {
@@ -302,6 +356,41 @@ mod tests {
         check_grad(|x| sample_taps(x, &taps), &[1, 1, 5, 6]);
         assert!(bilinear_taps(5, 6, 4.1, 1.0).is_none());
         assert!(bilinear_taps(5, 6, 4.0, 5.0).is_some());
+    }
+
+    #[test]
+    fn add_relu_matches_candles_add_then_relu_in_values_and_gradients() {
+        let dev = Device::Cpu;
+        // Larger than one work chunk, and a small one.
+        for shape in [(2usize, 32usize, 28usize, 28usize), (1, 3, 5, 7)] {
+            let a = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, shape, &dev).unwrap())
+                .unwrap();
+            let b = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, shape, &dev).unwrap())
+                .unwrap();
+            let ours = add_relu(a.as_tensor(), b.as_tensor()).unwrap();
+            let theirs = (a.as_tensor() + b.as_tensor()).unwrap().relu().unwrap();
+            assert!(max_abs_diff(&ours, &theirs) <= 1e-6);
+            let probe = Tensor::randn(0f32, 1.0, shape, &dev).unwrap();
+            let g1 = (&ours * &probe)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            let g2 = (&theirs * &probe)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            for v in [&a, &b] {
+                let (x, y) = (
+                    g1.get(v.as_tensor()).unwrap(),
+                    g2.get(v.as_tensor()).unwrap(),
+                );
+                assert!(max_abs_diff(x, y) <= 1e-6);
+            }
+        }
     }
 
     #[test]
