@@ -630,10 +630,21 @@ impl<L: RobotLink> Arm<L> {
     /// Whether the tool is over the workspace below the height a retreat lifts it to: where
     /// a grasp's approach is refused for passing too near the table.
     pub fn low_over_workspace(&mut self) -> Result<bool, ServoError> {
+        Ok(self.straight_up_from_low()?.is_some())
+    }
+
+    /// When [`Self::low_over_workspace`]: the start of the next motion and the pose straight
+    /// above the tool at the retreat height.
+    fn straight_up_from_low(&mut self) -> Result<Option<(JointSample, GraspPose)>, ServoError> {
         let start = self.servo.start_sample()?;
-        let p = self.planner.kin.fk(&start.q).translation.vector;
-        Ok(p.z < self.cfg.table_height_m + RETREAT_HEIGHT_M
-            && self.cfg.workspace.contains_xy(p.x, p.y))
+        let here = self.planner.kin.fk(&start.q);
+        let p = here.translation.vector;
+        let clear_z = self.cfg.table_height_m + RETREAT_HEIGHT_M;
+        if p.z >= clear_z || !self.cfg.workspace.contains_xy(p.x, p.y) {
+            return Ok(None);
+        }
+        let up = GraspPose::new(p.x, p.y, clear_z, GraspPose::yaw_of(&here));
+        Ok(Some((start, up)))
     }
 
     /// Opens and goes where the arm waits for the next frame (after a failed grasp or a
@@ -649,12 +660,7 @@ impl<L: RobotLink> Arm<L> {
             return Ok(false);
         }
         // Straight up first when low over the table, so the fingers clear the objects.
-        if self.low_over_workspace()? {
-            let start = self.servo.start_sample()?;
-            let here = self.planner.kin.fk(&start.q);
-            let p = here.translation.vector;
-            let clear_z = self.cfg.table_height_m + RETREAT_HEIGHT_M;
-            let up = GraspPose::new(p.x, p.y, clear_z, GraspPose::yaw_of(&here));
+        if let Some((start, up)) = self.straight_up_from_low()? {
             if let Ok(seg) = self.planner.cartesian_move(&start, &up) {
                 if self.play(&seg, |_| {})?.stopped() {
                     return Ok(false);

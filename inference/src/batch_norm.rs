@@ -59,10 +59,19 @@ fn map_dims(x: &[usize], gamma: &[usize], beta: &[usize]) -> Result<(usize, usiz
     Ok((b, c, h * w))
 }
 
-/// Forward: `relu?(γ·(x − μ)/√(σ² + ε) + β)` with the batch's own μ and σ² per channel.
+/// Forward: `relu?(γ·(x − μ)/√(σ² + ε) + β)` with the batch's own μ and σ² per channel,
+/// computed once by [`ChannelStatsOp`] and kept for the backward.
 struct BatchNormTrainOp {
     eps: f64,
     relu: bool,
+    stats: BatchStats,
+}
+
+/// A batch's per-channel mean and biased variance.
+#[derive(Clone)]
+struct BatchStats {
+    mean: Vec<f64>,
+    var: Vec<f64>,
 }
 
 impl CustomOp3 for BatchNormTrainOp {
@@ -85,7 +94,13 @@ impl CustomOp3 for BatchNormTrainOp {
             f32_slice(s_gamma, l_gamma, "γ")?,
             f32_slice(s_beta, l_beta, "β")?,
         );
-        let (mean, var) = channel_stats(x, batch, channels, hw);
+        let BatchStats { mean, var } = &self.stats;
+        if mean.len() != channels {
+            candle_core::bail!(
+                "batch norm: {} statistics for {channels} channels",
+                mean.len()
+            );
+        }
         let mut y = vec![0f32; x.len()];
         for c in 0..channels {
             let scale = gamma[c] as f64 / (var[c] + self.eps).sqrt();
@@ -122,6 +137,7 @@ impl CustomOp3 for BatchNormTrainOp {
             &BatchNormTrainGradOp {
                 eps: self.eps,
                 gamma: gamma.to_vec1::<f32>()?,
+                stats: self.stats.clone(),
             },
         )?;
         let (n, c) = (x.elem_count(), gamma.elem_count());
@@ -139,6 +155,8 @@ struct BatchNormTrainGradOp {
     eps: f64,
     /// γ, one per channel.
     gamma: Vec<f32>,
+    /// The forward's batch statistics.
+    stats: BatchStats,
 }
 
 impl CustomOp2 for BatchNormTrainGradOp {
@@ -164,7 +182,7 @@ impl CustomOp2 for BatchNormTrainGradOp {
         }
         let gamma = &self.gamma;
         let (x, dy) = (f32_slice(sx, lx, "input")?, f32_slice(sd, ld, "gradient")?);
-        let (mean, var) = channel_stats(x, batch, channels, hw);
+        let BatchStats { mean, var } = &self.stats;
         let n = (batch * hw) as f64;
         let len = x.len();
         let mut out = vec![0f32; len + 2 * channels];
@@ -194,7 +212,8 @@ impl CustomOp2 for BatchNormTrainGradOp {
     }
 }
 
-/// The batch's per-channel `[mean | biased variance]` (2·C), for the running statistics.
+/// The batch's per-channel `[mean | biased variance]` (2·C, f64): the forward, its backward and
+/// the running statistics all use these.
 struct ChannelStatsOp;
 
 impl CustomOp1 for ChannelStatsOp {
@@ -207,8 +226,10 @@ impl CustomOp1 for ChannelStatsOp {
             candle_core::bail!("batch norm: expected (B,C,H,W), got {:?}", l.dims());
         };
         let (mean, var) = channel_stats(f32_slice(s, l, "input")?, batch, channels, h * w);
-        let out: Vec<f32> = mean.iter().chain(&var).map(|&v| v as f32).collect();
-        Ok((CpuStorage::F32(out), Shape::from(2 * channels)))
+        Ok((
+            CpuStorage::F64([mean, var].concat()),
+            Shape::from(2 * channels),
+        ))
     }
 }
 
@@ -256,17 +277,19 @@ pub(crate) fn batch_norm_train(x: &Tensor, bn: &BatchNorm, relu: bool) -> Result
     let (b, c, h, w) = x.dims4()?;
     // Checked before the running statistics change: a refused map leaves them as they were.
     map_dims(x.dims(), gamma.dims(), beta.dims())?;
-    let stats = x.apply_op1_no_bwd(&ChannelStatsOp)?.to_vec1::<f32>()?;
-    let n = (b * h * w) as f32;
+    let mut stats = x.apply_op1_no_bwd(&ChannelStatsOp)?.to_vec1::<f64>()?;
+    let var = stats.split_off(c);
+    let stats = BatchStats { mean: stats, var };
+    let n = (b * h * w) as f64;
     // candle-nn: the running variance takes the unbiased estimate.
     let unbiased = n / (n - 1.0).max(1.0);
     let momentum = bn.momentum() as f32;
     bn.running_mean().inplace_op1(&MovingAverage {
-        batch: stats[..c].to_vec(),
+        batch: stats.mean.iter().map(|&v| v as f32).collect(),
         momentum,
     })?;
     bn.running_var().inplace_op1(&MovingAverage {
-        batch: stats[c..].iter().map(|v| v * unbiased).collect(),
+        batch: stats.var.iter().map(|&v| (v * unbiased) as f32).collect(),
         momentum,
     })?;
     x.apply_op3(
@@ -275,6 +298,7 @@ pub(crate) fn batch_norm_train(x: &Tensor, bn: &BatchNorm, relu: bool) -> Result
         BatchNormTrainOp {
             eps: bn.eps(),
             relu,
+            stats,
         },
     )
 }

@@ -190,10 +190,16 @@ impl Robot {
             }
         }
         let q0 = self.world.joint_positions();
-        let tool_z0_m = self.world.tool_pose().translation.vector.z;
-        let collision = self.world.step_tick(target);
-        let tool_z1_m = self.world.tool_pose().translation.vector.z;
-        let collision = self.outside_recovery(collision, tool_z1_m - tool_z0_m);
+        let collision = match self.recovering() {
+            // The tool's rise only matters in recovery: no forward kinematics on other ticks.
+            true => {
+                let tool_z0_m = self.world.tool_pose().translation.vector.z;
+                let collision = self.world.step_tick(target);
+                let tool_z1_m = self.world.tool_pose().translation.vector.z;
+                self.outside_recovery(collision, tool_z1_m - tool_z0_m)
+            }
+            false => self.world.step_tick(target),
+        };
         let dt = self.world.config().clock.servo_period_s();
         if moved && self.stop.is_none() {
             let v: [f64; 6] = std::array::from_fn(|i| (target[i] - q0[i]) / dt);
@@ -231,7 +237,7 @@ impl Robot {
         Ok(())
     }
 
-    /// The collision a tick counts, given how far the tool rose in it (m): in recovery, none
+    /// The collision a recovery tick counts, given how far the tool rose in it (m): none
     /// while the tool does not go down. Recovery ends when its window runs out, when the
     /// tool goes down into a contact, or after [`RECOVERY_CLEAR_S`] without contact.
     fn outside_recovery(
@@ -239,10 +245,7 @@ impl Robot {
         collision: Option<crate::world::Collision>,
         tool_rise_m: f64,
     ) -> Option<crate::world::Collision> {
-        if self.recovery_ticks_left == 0 {
-            return collision;
-        }
-        self.recovery_ticks_left -= 1;
+        self.recovery_ticks_left = self.recovery_ticks_left.saturating_sub(1);
         let Some(c) = collision else {
             self.recovery_clear_ticks += 1;
             let dt = self.world.config().clock.servo_period_s();
