@@ -351,12 +351,20 @@ impl Episode {
         }
     }
 
-    /// Sim-only, evaluation only: objects resting in the bin now (scoring, never a decision).
-    fn in_bin_sim_truth<E: Environment>(&self, env: &mut E) -> Result<Option<u32>, ServoError> {
+    /// Sim-only, evaluation only: where the objects are now (scoring, never a decision).
+    fn truth_for_scoring<E: Environment>(
+        &self,
+        env: &mut E,
+    ) -> Result<Option<GroundTruth>, ServoError> {
         if self.config.controller.mode != ControllerMode::Eval {
             return Ok(None);
         }
-        Ok(env.ground_truth()?.ok().map(|gt| gt.in_bin))
+        Ok(env.ground_truth()?.ok())
+    }
+
+    /// Sim-only, evaluation only: objects resting in the bin now (scoring, never a decision).
+    fn in_bin_sim_truth<E: Environment>(&self, env: &mut E) -> Result<Option<u32>, ServoError> {
+        Ok(self.truth_for_scoring(env)?.map(|gt| gt.in_bin))
     }
 
     fn act<L: RobotLink, E: Environment>(
@@ -418,6 +426,7 @@ impl Episode {
             target: None,
             motion_time_s: 0.0,
             stamp_ns: 0,
+            knocked_out_sim_truth: None,
         };
         let hm = &obs.heightmap;
         let table_z = c.controller.table_height_m;
@@ -434,6 +443,7 @@ impl Episode {
             heightmap: obs.heightmap.depth.clone(),
             discard: false,
         };
+        let truth_before = self.truth_for_scoring(env)?;
         let t0 = arm.motion_time_s;
         let resyncs = arm.servo.stats().resyncs;
         let g = match target {
@@ -531,6 +541,19 @@ impl Episode {
                     }
                     Err(e) => tracing::warn!("could not return after a protective stop: {e}"),
                 }
+            }
+        }
+        if let (Some(before), Some(after)) = (truth_before, self.truth_for_scoring(env)?) {
+            let out = after.elsewhere.saturating_sub(before.elsewhere);
+            rec.knocked_out_sim_truth = Some(out);
+            if out > 0 {
+                tracing::info!(
+                    objects = out,
+                    outcome = rec.outcome,
+                    before = ?before,
+                    after = ?after,
+                    "objects left the workspace during this action (sim truth, scoring only)"
+                );
             }
         }
         rec.motion_time_s = arm.motion_time_s - t0;

@@ -127,6 +127,11 @@ pub struct Arm<L: RobotLink> {
     pub over_bin: bool,
 }
 
+/// How high over the bin's walls the fingertips carry and release: a bin holding a dense
+/// scene's 20 objects piles ~10 cm over its walls, and at 12 cm the departing fingers dragged
+/// objects off the pile and out of the bin (`scenes/flat`, 2026-12-18).
+const BIN_DROP_CLEARANCE_M: f64 = 0.17;
+
 /// After a fast release: the time a released object takes to fall clear of the fingertips
 /// (free fall of 5 cm ≈ 0.1 s, with a margin).
 const RELEASE_FALL_S: f64 = 0.15;
@@ -427,8 +432,8 @@ impl<L: RobotLink> Arm<L> {
         yaw: f64,
     ) -> Result<GraspOutcome, ServoError> {
         let start = self.servo.start_sample()?;
-        let (pose, [to_above, descend, lift]) = match self.plan_grasp(&start, x, y, surface_z, yaw)
-        {
+        let planned = self.plan_grasp(&start, x, y, surface_z, yaw);
+        let (pose, [to_above, descend, lift]) = match planned {
             Ok(p) => p,
             Err(e) => return Ok(GraspOutcome::Invalid(e)),
         };
@@ -472,7 +477,25 @@ impl<L: RobotLink> Arm<L> {
             if !held {
                 self.servo.set_gripper_target(self.cfg.open_width_m);
             }
-            if stopped(self.play(&carry, |_| {})?) {
+            let (mut ticks, mut lost_at) = (0usize, None);
+            let kin = self.planner.kin.clone();
+            let ended = self.play(&carry, |s| {
+                ticks += 1;
+                if held && lost_at.is_none() && s.gripper_object_detected == 0 {
+                    lost_at = Some((ticks, kin.fk(&s.joint_positions_rad).translation.vector));
+                }
+            })?;
+            if let Some((tick, p)) = lost_at {
+                tracing::info!(
+                    tick,
+                    of = carry.samples.len(),
+                    x = p.x,
+                    y = p.y,
+                    z = p.z,
+                    "held object lost in the carry"
+                );
+            }
+            if stopped(ended) {
                 return Ok(done(contact, held, width, true));
             }
             self.over_bin = true;
@@ -521,13 +544,13 @@ impl<L: RobotLink> Arm<L> {
     }
 
     /// The joint configuration over the bin's `index`-th drop point, near `from`: at least
-    /// 12 cm over the bin's walls, the wrist turned with the base (so it does not spin).
+    /// [`BIN_DROP_CLEARANCE_M`] over the bin's walls, the wrist turned with the base (so it does not spin).
     pub fn bin_joints(&self, index: u64, from: &JointSample) -> Option<Joints> {
         let here = self.planner.kin.fk(&from.q);
         let (dx, dy) = self.drop_point(index);
         let p = here.translation.vector;
         let carry_z =
-            p.z.max(self.cfg.table_height_m + self.cfg.bin_wall_height_m + 0.12);
+            p.z.max(self.cfg.table_height_m + self.cfg.bin_wall_height_m + BIN_DROP_CLEARANCE_M);
         // Keep the wrist still relative to the base: the yaw turns with the base angle.
         let yaw = GraspPose::yaw_of(&here) + dy.atan2(dx) - p.y.atan2(p.x);
         let pose = GraspPose::new(dx, dy, carry_z, yaw);

@@ -918,7 +918,18 @@ impl SimWorld {
         self.gripper.stall_ticks = 0;
     }
 
-    /// Where the blocks are: inside the workspace volume, inside the bin, or elsewhere.
+    /// Whether block `o` touches a finger (held, or pressed by one).
+    fn touches_fingers(&self, o: &Object) -> bool {
+        self.finger_colliders.iter().any(|&f| {
+            self.contacts_of(f)
+                .any(|(pair, other)| other == o.collider && pair.has_any_active_contact())
+        })
+    }
+
+    /// Where the blocks are: inside the workspace volume, inside the bin, or elsewhere. In
+    /// the bin: over its floor, inside its walls, and not in the fingers, however high the
+    /// pile it rests on (a top that only counted up to 5 cm over the walls scored a block on a
+    /// full bin's pile as lost: measured on `scenes/flat` dense-04, 2026-12-18).
     pub fn ground_truth(&self) -> GroundTruth {
         let ws = self.config.workspace.bounds;
         let w = &self.config.workspace;
@@ -932,7 +943,8 @@ impl SimWorld {
             gt.total += 1;
             let in_bin = (x - w.bin_center_m[0]).abs() < w.bin_inner_size_m[0] / 2.0
                 && (y - w.bin_center_m[1]).abs() < w.bin_inner_size_m[1] / 2.0
-                && (-0.01..w.bin_wall_height_m + 0.05).contains(&z);
+                && z >= -0.01
+                && !self.touches_fingers(o);
             if in_bin {
                 gt.in_bin += 1;
             } else if ws.contains_xy(x, y) && z >= ws.z_min_m && z <= ws.z_max_m {

@@ -159,3 +159,38 @@ fn fingers_driven_into_the_table_trigger_a_collision() {
     assert!(z < 0.0 && z > -0.01, "fingertips at {z}");
     assert!(c.detail.contains("table"), "{c:?}");
 }
+
+#[test]
+fn a_block_resting_on_a_full_bins_pile_is_in_the_bin() {
+    let config = Config::default();
+    let mut w = SimWorld::new(&config).unwrap();
+    let [cx, cy] = config.workspace.bin_center_m;
+    // A column of four cubes in the bin: the top one's centre is 17.5 cm up, well over the
+    // 8 cm walls.
+    for k in 0..4 {
+        w.add_object(&SceneObject {
+            shape: ShapeKind::Cube,
+            position_m: [cx, cy, 0.025 + 0.05 * k as f64 + 0.001 * k as f64],
+            orientation_rpy: [0.0, 0.0, 0.0],
+            color: COLORS[0],
+            scale: 1.0,
+        });
+    }
+    // And one on the table beside the bin: not in it.
+    w.add_object(&SceneObject {
+        shape: ShapeKind::Cube,
+        position_m: [cx + 0.3, cy, 0.025],
+        orientation_rpy: [0.0, 0.0, 0.0],
+        color: COLORS[1],
+        scale: 1.0,
+    });
+    w.run_for(0.5);
+    let top = w.object_pose(3).unwrap().translation;
+    assert!(top.z > 0.15, "the column fell: top at z = {}", top.z);
+    let gt = w.ground_truth();
+    assert_eq!(
+        (gt.in_bin, gt.elsewhere, gt.in_workspace),
+        (4, 1, 0),
+        "{gt:?}"
+    );
+}

@@ -137,6 +137,7 @@ mod tests {
             target: None,
             motion_time_s,
             stamp_ns: 0,
+            knocked_out_sim_truth: None,
         }
     }
 

@@ -40,6 +40,11 @@ pub struct TransitionRecord {
     /// Simulated/robot time of the grasp and place (s).
     pub motion_time_s: f64,
     pub stamp_ns: u64,
+    /// Sim-only, evaluation scoring only: objects that left the workspace and the bin during
+    /// this action (the simulator's ground truth). Absent in training and on a real robot;
+    /// never part of the published transition, so no learner or policy can read it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub knocked_out_sim_truth: Option<u32>,
 }
 
 /// Names of the outcome bits, in bit order.
@@ -113,6 +118,7 @@ pub(crate) fn sample_record() -> TransitionRecord {
         target: Some([0.5, 0.0, 0.02, 0.0]),
         motion_time_s: 3.0,
         stamp_ns: 9,
+        knocked_out_sim_truth: None,
     }
 }
 
