@@ -8,7 +8,7 @@
 # The 3,000-iteration training run (train-3000-fast-s1.*) was `qpick train --session runs/fast-s1 --iterations 3000`.
 set -eu
 C=docs/results/cycle-2026-12-15b
-./target/release/qpick eval --model models/qpick.safetensors --suite scenes/flat --runs 2 --out $C/eval-flat-fast-blended > /dev/null
+./target/release/qpick eval --model models/experiments/qpick-refine-bounded-seed3.safetensors --suite scenes/flat --runs 2 --out $C/eval-flat-fast-blended > /dev/null
 cp configs/sim.toml /tmp/sim.toml.orig
 trap 'cp /tmp/sim.toml.orig configs/sim.toml' EXIT
 for r in 1 2; do
