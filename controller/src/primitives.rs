@@ -432,8 +432,8 @@ impl<L: RobotLink> Arm<L> {
         yaw: f64,
     ) -> Result<GraspOutcome, ServoError> {
         let start = self.servo.start_sample()?;
-        let planned = self.plan_grasp(&start, x, y, surface_z, yaw);
-        let (pose, [to_above, descend, lift]) = match planned {
+        let (pose, [to_above, descend, lift]) = match self.plan_grasp(&start, x, y, surface_z, yaw)
+        {
             Ok(p) => p,
             Err(e) => return Ok(GraspOutcome::Invalid(e)),
         };
@@ -477,15 +477,17 @@ impl<L: RobotLink> Arm<L> {
             if !held {
                 self.servo.set_gripper_target(self.cfg.open_width_m);
             }
+            // Where a held object is lost: the joints of the first state without it (the
+            // pose is computed once, after the motion, not in the servo loop).
             let (mut ticks, mut lost_at) = (0usize, None);
-            let kin = self.planner.kin.clone();
             let ended = self.play(&carry, |s| {
                 ticks += 1;
                 if held && lost_at.is_none() && s.gripper_object_detected == 0 {
-                    lost_at = Some((ticks, kin.fk(&s.joint_positions_rad).translation.vector));
+                    lost_at = Some((ticks, s.joint_positions_rad));
                 }
             })?;
-            if let Some((tick, p)) = lost_at {
+            if let Some((tick, q)) = lost_at {
+                let p = self.planner.kin.fk(&q).translation.vector;
                 tracing::info!(
                     tick,
                     of = carry.samples.len(),
@@ -544,7 +546,8 @@ impl<L: RobotLink> Arm<L> {
     }
 
     /// The joint configuration over the bin's `index`-th drop point, near `from`: at least
-    /// [`BIN_DROP_CLEARANCE_M`] over the bin's walls, the wrist turned with the base (so it does not spin).
+    /// [`BIN_DROP_CLEARANCE_M`] over the bin's walls, the wrist turned with the base (so it
+    /// does not spin).
     pub fn bin_joints(&self, index: u64, from: &JointSample) -> Option<Joints> {
         let here = self.planner.kin.fk(&from.q);
         let (dx, dy) = self.drop_point(index);
