@@ -1,7 +1,10 @@
 //! The episode loop: observe → choose → grasp (and place) → reward once s′ is seen → log and
 //! publish the transition → reset when the workspace looks empty or after repeated failures.
 //! The loop is generic over its environment so that it runs in-process in tests; what it is
-//! built from lives beside it (observation types, policies, reward, the transitions log).
+//! built from lives beside it (observation types, policies, reward, the transitions log);
+//! executing one grasp or push is `episode/actions.rs`.
+
+mod actions;
 
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -11,11 +14,11 @@ use ipc_types::messages::{outcome, Action, ObjectTruth};
 use ipc_types::{pixel_to_world, rotation_to_yaw, world_to_pixel};
 
 use crate::policy::{self, Policy};
-use crate::primitives::{Arm, GraspOutcome, InvalidAction};
-use crate::servo::{MotionTag, RobotLink, ServoError};
+use crate::primitives::Arm;
+use crate::servo::{RobotLink, ServoError};
 
 pub use crate::observation::{Heightmap, Observation};
-pub use crate::reward::{heightmap_changed, reward, workspace_empty};
+pub use crate::reward::{area_lost, heightmap_changed, push_reward, reward, workspace_empty};
 use crate::transition_log::append_record;
 use ipc_types::records::transition::read_transitions;
 /// The record the episode logs and publishes (the [`Environment`] speaks it).
@@ -54,6 +57,37 @@ pub fn grasp_target(
         span_deg,
     );
     Some((x, y, surface_z(hm, r, c, table_z), yaw))
+}
+
+/// Half the closed fingers' footprint (m) over which a push takes its height, as VPG's
+/// "safe z" (the highest cell within half a 2 cm finger width of the start).
+pub const PUSH_FOOTPRINT_HALF_M: f64 = 0.01;
+
+/// World push start (x, y, surface z under the closed fingers, push direction yaw) of a push
+/// action: the highest heightmap cell within [`PUSH_FOOTPRINT_HALF_M`] of the start, so the
+/// fingers descend beside an object, never into it.
+pub fn push_target(
+    hm: &Heightmap,
+    action: &Action,
+    num_rotations: u32,
+    span_deg: f64,
+    table_z: f64,
+) -> Option<(f64, f64, f64, f64)> {
+    let (x, y, _, yaw) = grasp_target(hm, action, num_rotations, span_deg, table_z)?;
+    let k = (PUSH_FOOTPRINT_HALF_M / hm.cell_m).round() as usize;
+    let (r, c) = (action.row as usize, action.col as usize);
+    let mut z = table_z;
+    for rr in r.saturating_sub(k)..=(r + k).min(hm.rows - 1) {
+        for cc in c.saturating_sub(k)..=(c + k).min(hm.cols - 1) {
+            z = z.max(surface_z(hm, rr, cc, table_z));
+        }
+    }
+    Some((
+        x,
+        y,
+        z,
+        ipc_types::messages::primitive::push_direction_rad(action.primitive, yaw),
+    ))
 }
 
 /// The table height plus the heightmap's (finite, non-negative) height at a cell.
@@ -123,9 +157,11 @@ struct Pending {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct EpisodeStats {
     pub transitions: u64,
-    /// Grasp attempts: every transition, an unexecutable (invalid) action included, which
-    /// counts as a failed attempt.
+    /// Grasp attempts: every grasp transition, an unexecutable (invalid) action included,
+    /// which counts as a failed attempt. Pushes are not grasp attempts.
     pub attempts: u64,
+    /// Push actions (every push transition, an unexecutable one included).
+    pub pushes: u64,
     pub grasps_held: u64,
     /// Places the robot judged done (the object still held above the bin when released).
     pub places: u64,
@@ -277,17 +313,25 @@ impl Episode {
                     rec.outcome |= outcome::SCENE_CHANGED;
                     self.failed_here.clear();
                 }
-                rec.reward = reward(p.contact, p.placed);
+                rec.reward = if rec.is_push() {
+                    let lost = area_lost(
+                        &p.heightmap,
+                        &obs.heightmap.depth,
+                        c.change_height_m,
+                        c.push_loss_cells,
+                    );
+                    if lost {
+                        rec.outcome |= outcome::AREA_LOST;
+                    }
+                    push_reward(changed, lost)
+                } else {
+                    reward(p.contact, p.placed)
+                };
                 if p.placed {
                     self.consecutive_failures = 0;
                 } else {
                     self.consecutive_failures += 1;
-                    let action = Action {
-                        rotation_index: rec.rotation_index,
-                        row: rec.row,
-                        col: rec.col,
-                        _pad: 0,
-                    };
+                    let action = rec.action();
                     match policy::Exclusion::after_failure(action, rec.outcome, changed) {
                         policy::AfterFailure::ForTheRun(e) => self.unplannable.push(e),
                         policy::AfterFailure::UntilSceneChanges(e) => self.failed_here.push(e),
@@ -312,7 +356,11 @@ impl Episode {
                     "transition"
                 );
                 self.stats.transitions += 1;
-                self.stats.attempts += 1;
+                if rec.is_push() {
+                    self.stats.pushes += 1;
+                } else {
+                    self.stats.attempts += 1;
+                }
                 published += 1;
                 self.iteration += 1;
                 if limit > 0 && published >= limit {
@@ -427,6 +475,7 @@ impl Episode {
             motion_time_s: 0.0,
             stamp_ns: 0,
             knocked_out_sim_truth: None,
+            primitive: choice.action.primitive,
         };
         let hm = &obs.heightmap;
         let table_z = c.controller.table_height_m;
@@ -446,73 +495,11 @@ impl Episode {
         let truth_before = self.truth_for_scoring(env)?;
         let t0 = arm.motion_time_s;
         let resyncs = arm.servo.stats().resyncs;
-        let g = match target {
-            None => GraspOutcome::Invalid(InvalidAction::OffHeightmap),
-            Some((x, y, z, yaw)) => {
-                rec.target = Some([x, y, z, yaw]);
-                arm.servo.tag_next_motion(Some(MotionTag {
-                    source_frame_id: obs.frame_id,
-                    stamps: obs.stamps,
-                }));
-                arm.drop_index = self.place_index;
-                arm.grasp(x, y, z, yaw)?
-            }
+        let stop = if choice.action.is_push() {
+            self.execute_push(arm, obs, &choice.action, rotations, span, &mut rec)?
+        } else {
+            self.execute_grasp(arm, env, obs, target, &mut rec, &mut pending)?
         };
-        let mut stop = false;
-        match g {
-            GraspOutcome::Invalid(why) => {
-                tracing::info!("action invalid: {why}");
-                rec.outcome |= outcome::INVALID;
-                self.stats.invalid += 1;
-                arm.servo.tag_next_motion(None);
-                // An invalid action moves nothing. An arm left low over the table (by a
-                // stop it did not get out of) has every approach refused from there, until
-                // the failure limit resets the scene: lift it out first.
-                if arm.low_over_workspace()? {
-                    tracing::warn!("the arm is low over the workspace: retreating");
-                    stop |= !arm.retreat()?;
-                }
-            }
-            GraspOutcome::Done {
-                contact,
-                held,
-                protective_stop,
-                ..
-            } => {
-                pending.contact = contact;
-                if contact {
-                    rec.outcome |= outcome::CONTACT;
-                }
-                stop |= protective_stop;
-                if held && !protective_stop {
-                    rec.outcome |= outcome::HELD;
-                    self.stats.grasps_held += 1;
-                    let in_bin_before = self.in_bin_sim_truth(env)?;
-                    let p = arm.place(self.place_index)?;
-                    self.place_index += 1;
-                    stop |= p.protective_stop;
-                    if p.slipped {
-                        rec.outcome |= outcome::SLIPPED;
-                    }
-                    if p.placed {
-                        rec.outcome |= outcome::PLACED;
-                        pending.placed = true;
-                        self.stats.places += 1;
-                    } else if !p.protective_stop && !arm.retreat()? {
-                        stop = true;
-                    }
-                    if let (Some(before), Some(after)) =
-                        (in_bin_before, self.in_bin_sim_truth(env)?)
-                    {
-                        if after > before {
-                            self.stats.places_in_bin_sim_truth += 1;
-                        }
-                    }
-                } else if !protective_stop && !arm.retreat()? {
-                    stop = true;
-                }
-            }
-        }
         arm.servo.clear_tag();
         if arm.servo.stats().resyncs != resyncs {
             // The robot restarted (sim-server restart) or was reset under the action: start
@@ -582,13 +569,43 @@ mod tests {
     }
 
     #[test]
+    fn a_push_starts_at_its_cell_at_the_highest_surface_under_the_fingers_along_its_direction() {
+        // A 4 cm block whose edge is 3 cells (6 mm) from the start cell: inside the fingers'
+        // 1 cm half-footprint, so the push goes over it; 8 cells away it goes down to the table.
+        let hm = hm_with_block(100, 120, 8, 0.04);
+        let near = Action {
+            rotation_index: 4,
+            row: 100,
+            col: 131,
+            primitive: ipc_types::messages::primitive::PUSH,
+        };
+        let (x, y, z, d) = push_target(&hm, &near, 16, 180.0, 0.0).unwrap();
+        assert!((x - (0.276 + 131.5 * 0.002)).abs() < 1e-12);
+        assert!((y - (-0.224 + 100.5 * 0.002)).abs() < 1e-12);
+        assert!((z - 0.04).abs() < 1e-6, "{z}");
+        assert!((d - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+        let far = Action {
+            col: 136,
+            primitive: ipc_types::messages::primitive::PUSH_BACK,
+            ..near
+        };
+        let (_, _, z, d) = push_target(&hm, &far, 16, 180.0, 0.0).unwrap();
+        assert_eq!(z, 0.0, "beside the block: the table");
+        assert!(
+            (d - 5.0 * std::f64::consts::FRAC_PI_4).abs() < 1e-12,
+            "push back: yaw + π"
+        );
+        assert!(push_target(&hm, &Action { row: 224, ..near }, 16, 180.0, 0.0).is_none());
+    }
+
+    #[test]
     fn pixel_and_rotation_map_to_a_grasp_target() {
         let hm = hm_with_block(100, 120, 8, 0.04);
         let a = Action {
             rotation_index: 4,
             row: 100,
             col: 120,
-            _pad: 0,
+            primitive: 0,
         };
         let (x, y, z, yaw) = grasp_target(&hm, &a, 16, 180.0, 0.0).unwrap();
         assert!((x - (0.276 + 120.5 * 0.002)).abs() < 1e-12);
@@ -758,6 +775,7 @@ mod tests {
 #[cfg(test)]
 mod policy_tests {
     use super::*;
+    use crate::primitives::GraspOutcome;
     use crate::servo::fake::FakeRobot;
     use ipc_types::{yaw_to_rotation, WorkspaceBounds};
 

@@ -7,7 +7,9 @@
 //! Scoring (sim-only ground truth, named as such): completion counts the objects that were
 //! in the workspace when the run began; a place counts when one more object rests in the bin
 //! afterwards (`places_in_bin_sim_truth`), not when the gripper merely opened over it; every
-//! action is an attempt, an unexecutable one included.
+//! grasp action is a grasp attempt, an unexecutable one included; pushes are counted apart
+//! (`pushes`), and every action, pushes included, is in `transitions` (action efficiency's
+//! denominator).
 //!
 //! Results file: JSON lines, one [`RunResult`] per run ([`ipc_types::records::eval_result`]),
 //! appended and synced as each run ends. Runs already in the file (same scene path and run
@@ -119,6 +121,7 @@ pub fn run_eval<L: RobotLink, E: Environment>(
                     result.places_ok = stats.places;
                     result.places_in_bin_sim_truth = stats.places_in_bin_sim_truth;
                     result.transitions = stats.transitions;
+                    result.pushes = stats.pushes;
                     result.invalid = stats.invalid;
                     result.protective_stops = stats.protective_stops;
                     result.sim_time_s = (t1 - t0).max(0.0);
@@ -131,6 +134,7 @@ pub fn run_eval<L: RobotLink, E: Environment>(
                 objects = result.objects_total,
                 in_bin = result.objects_in_bin,
                 attempts = result.attempts,
+                pushes = result.pushes,
                 held = result.grasps_held,
                 placed = result.places_ok,
                 "evaluation run done"
@@ -309,6 +313,11 @@ mod tests {
             assert_eq!(r.policy, "model");
             assert_eq!((r.objects_total, r.objects_in_bin), (2, 2), "{r:?}");
             assert_eq!((r.attempts, r.grasps_held, r.places_ok), (2, 2, 2), "{r:?}");
+            assert_eq!(
+                (r.transitions, r.pushes),
+                (2, 0),
+                "a grasp-only agent: {r:?}"
+            );
             assert_eq!(r.places_in_bin_sim_truth, 2, "{r:?}");
             assert_eq!(r.objects_at_start_in_workspace, 2);
             assert!(r.error.is_none());

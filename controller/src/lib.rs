@@ -14,6 +14,7 @@ pub mod learner_link;
 pub mod observation;
 pub mod policy;
 pub mod primitives;
+pub mod push;
 pub mod reward;
 pub mod servo;
 pub mod stage;

@@ -1,7 +1,7 @@
 //! What one camera trigger gives the robot program: the depth heightmap and the proposal
 //! (with its Q-maps) that answer it.
 
-use ipc_types::messages::{ProposalHeader, StageStamps};
+use ipc_types::messages::{Action, ProposalHeader, StageStamps};
 use ipc_types::WorkspaceBounds;
 
 /// A depth heightmap (m above the table, row-major, row 0 at y_min).
@@ -38,7 +38,8 @@ pub struct Observation {
     pub frame_id: u64,
     pub heightmap: Heightmap,
     pub proposal: ProposalHeader,
-    /// `num_rotations × rows × cols` Q values (may be empty when the proposer sent none).
+    /// `num_primitives × num_rotations × rows × cols` Q values (may be empty when the
+    /// proposer sent none).
     pub qmaps: Vec<f32>,
     /// Stage stamps with `proposal_received_ns` set.
     pub stamps: StageStamps,
@@ -46,13 +47,20 @@ pub struct Observation {
 
 impl Observation {
     /// Q of the proposal's maps at an action; NaN where there are no maps or it is outside.
-    pub fn q_at(&self, rotation_index: u32, row: u32, col: u32) -> f32 {
+    pub fn q_of(&self, a: &Action) -> f32 {
         let hm = &self.heightmap;
-        if row as usize >= hm.rows || col as usize >= hm.cols {
+        let rotations = self.proposal.num_rotations.max(1);
+        if a.row as usize >= hm.rows || a.col as usize >= hm.cols || a.rotation_index >= rotations {
             return f32::NAN;
         }
-        let idx = (rotation_index as usize * hm.rows + row as usize) * hm.cols + col as usize;
+        let map = (a.primitive * rotations + a.rotation_index) as usize;
+        let idx = (map * hm.rows + a.row as usize) * hm.cols + a.col as usize;
         self.qmaps.get(idx).copied().unwrap_or(f32::NAN)
+    }
+
+    /// Q-map channels the proposal carries (1: grasp only; 3: grasp, push, push back).
+    pub fn num_primitives(&self) -> u32 {
+        self.proposal.primitives() as u32
     }
 }
 

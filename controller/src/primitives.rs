@@ -32,6 +32,8 @@ pub struct PrimitiveConfig {
     pub cycle: CycleKind,
     pub lift_blend_height_m: f64,
     pub approach_blend_speed_m_s: f64,
+    pub push_length_m: f64,
+    pub push_edge_margin_m: f64,
 }
 
 impl PrimitiveConfig {
@@ -55,6 +57,8 @@ impl PrimitiveConfig {
             cycle: c.controller.cycle,
             lift_blend_height_m: c.controller.lift_blend_height_m,
             approach_blend_speed_m_s: c.controller.approach_blend_speed_m_s,
+            push_length_m: c.controller.push_length_m,
+            push_edge_margin_m: c.controller.push_edge_margin_m,
         }
     }
 }
@@ -186,7 +190,7 @@ impl<L: RobotLink> Arm<L> {
         }
     }
 
-    fn play(
+    pub(crate) fn play(
         &mut self,
         seg: &Segment,
         watch: impl FnMut(&RobotState),
@@ -287,24 +291,42 @@ impl<L: RobotLink> Arm<L> {
             return Err(InvalidAction::OutsideWorkspace(x, y));
         }
         let z = self.grasp_height(surface_z);
-        let mut best: Option<(f64, GraspPose, [Segment; 3])> = None;
+        self.plan_either_twin(
+            start,
+            yaw,
+            |arm, yaw| arm.plan_grasp_yaw(start, x, y, z, yaw),
+            |(_, segs)| &segs[0],
+        )
+    }
+
+    /// Plans with the tool at `yaw` and at its parallel-jaw twin (yaw + π, the same fingers
+    /// turned over) and keeps the plan whose `approach` turns the wrist less (the first on a
+    /// tie); the last refusal when neither plans.
+    pub(crate) fn plan_either_twin<T>(
+        &mut self,
+        start: &JointSample,
+        yaw: f64,
+        mut plan: impl FnMut(&mut Self, f64) -> Result<T, InvalidAction>,
+        approach: impl Fn(&T) -> &Segment,
+    ) -> Result<T, InvalidAction> {
+        let mut best: Option<(f64, T)> = None;
         let mut last_err = None;
         for yaw in [yaw, yaw + std::f64::consts::PI] {
-            match self.plan_grasp_yaw(start, x, y, z, yaw) {
-                Ok((pose, segs)) => {
-                    let turn = segs[0]
+            match plan(self, yaw) {
+                Ok(p) => {
+                    let turn = approach(&p)
                         .end()
                         .map(|e| (e.q[5] - start.q[5]).abs())
                         .unwrap_or(0.0);
-                    if best.as_ref().is_none_or(|(t, _, _)| turn < *t) {
-                        best = Some((turn, pose, segs));
+                    if best.as_ref().is_none_or(|(t, _)| turn < *t) {
+                        best = Some((turn, p));
                     }
                 }
                 Err(e) => last_err = Some(e),
             }
         }
         match best {
-            Some((_, pose, segs)) => Ok((pose, segs)),
+            Some((_, p)) => Ok(p),
             None => Err(last_err.unwrap_or(InvalidAction::NotFinite)),
         }
     }
@@ -349,18 +371,39 @@ impl<L: RobotLink> Arm<L> {
         grasp: &GraspPose,
         lift: &GraspPose,
     ) -> Result<[Segment; 3], InvalidAction> {
+        let (to_above, descend) = self.plan_approach_and_descent(start, q_above, grasp)?;
+        let b = descend.end().unwrap_or(JointSample::at_rest(q_above));
+        let up = self
+            .planner
+            .cartesian_move(&b, lift)
+            .map_err(|source| InvalidAction::Plan {
+                what: "lift",
+                source,
+            })?;
+        Ok([to_above, descend, up])
+    }
+
+    /// The joint-space approach from `start` to the configuration `q_above` (clear of the
+    /// table) and the straight descent from there to rest at `target`: in the fast cycle
+    /// blended into the descent where that plans, else stopping at `q_above`.
+    pub(crate) fn plan_approach_and_descent(
+        &mut self,
+        start: &JointSample,
+        q_above: Joints,
+        target: &GraspPose,
+    ) -> Result<(Segment, Segment), InvalidAction> {
         let plan = |what| move |source| InvalidAction::Plan { what, source };
         let blended = match self.cfg.cycle {
-            CycleKind::Fast => self.plan_blended_approach(start, &q_above, grasp),
+            CycleKind::Fast => self.plan_blended_approach(start, &q_above, target),
             CycleKind::Classic => None,
         };
-        let (to_above, descend) = match blended {
-            Some(pair) => pair,
+        match blended {
+            Some(pair) => Ok(pair),
             None => {
                 let a = JointSample::at_rest(q_above);
                 let descend = self
                     .planner
-                    .cartesian_move(&a, grasp)
+                    .cartesian_move(&a, target)
                     .map_err(plan("descent"))?;
                 let to_above = self
                     .planner
@@ -369,15 +412,9 @@ impl<L: RobotLink> Arm<L> {
                 self.planner
                     .check_clearance(&to_above, self.cfg.table_height_m + APPROACH_CLEARANCE_M)
                     .map_err(plan("approach"))?;
-                (to_above, descend)
+                Ok((to_above, descend))
             }
-        };
-        let b = descend.end().unwrap_or(JointSample::at_rest(q_above));
-        let up = self
-            .planner
-            .cartesian_move(&b, lift)
-            .map_err(plan("lift"))?;
-        Ok([to_above, descend, up])
+        }
     }
 
     /// The fast cycle's approach: it passes the pre-grasp `q_above` moving straight down at
@@ -713,7 +750,7 @@ impl<L: RobotLink> Arm<L> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::servo::fake::FakeRobot;
 
@@ -723,7 +760,7 @@ mod tests {
         arm_with(CycleKind::Classic)
     }
 
-    fn arm_with(cycle: CycleKind) -> Arm<FakeRobot> {
+    pub(crate) fn arm_with(cycle: CycleKind) -> Arm<FakeRobot> {
         let mut config = Config::default();
         config.controller.cycle = cycle;
         Arm::new(FakeRobot::for_config(&config), &config)
@@ -742,7 +779,7 @@ mod tests {
 
     /// Every set-point sent within the robot's own limits, judged as the simulator judges
     /// them: finite differences over consecutive set-points (one per tick).
-    fn assert_within_robot_limits(commands: &[ipc_types::messages::ServoCommand]) {
+    pub(crate) fn assert_within_robot_limits(commands: &[ipc_types::messages::ServoCommand]) {
         let r = Config::default().robot;
         let limits = JointLimits {
             velocity: r.joint_velocity_limit_rad_s,

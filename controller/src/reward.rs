@@ -6,7 +6,8 @@
 //! touched an object (the gripper's object-detected flag during the close or lift), 0 for a
 //! grasp that touched nothing. A scene change without contact earns nothing: the pick-to-place
 //! paper gives 0.5 only for a touched object, and VPG's 0.5-for-change is its *push* reward,
-//! which a grasp-only agent has no push to earn. Scene change still matters for the target:
+//! which a grasp-only agent has no push to earn; a push-and-grasp agent earns it for a push
+//! ([`push_reward`]). Scene change still matters for the target:
 //! the learner bootstraps on max Q(s′) only when the scene changed (`SCENE_CHANGED`).
 
 /// Reward of a grasp: 1 held and placed; 0.5 touched an object without a place; 0 otherwise.
@@ -18,6 +19,30 @@ pub fn reward(contact: bool, placed: bool) -> f32 {
     } else {
         0.0
     }
+}
+
+/// Reward of a push: VPG's 0.5 when it changed the scene (the heightmap test below), except
+/// that a push that lost objects ([`area_lost`]) earns 0: the workspace has no walls, and a
+/// push rewarded for any change learns to push objects off its edge. A push never places, so
+/// it never earns the grasp's 1.
+pub fn push_reward(scene_changed: bool, area_lost: bool) -> f32 {
+    if scene_changed && !area_lost {
+        0.5
+    } else {
+        0.0
+    }
+}
+
+/// Cells standing more than `height_m` above the table.
+pub fn occupied_cells(depth: &[f32], height_m: f64) -> usize {
+    depth.iter().filter(|d| (**d as f64) > height_m).count()
+}
+
+/// The occupied area shrank by more than `cells` cells between `before` and `after`: objects
+/// left the camera's view or came to rest on each other. Only a grasp removes objects on
+/// purpose, so after a push this is a loss.
+pub fn area_lost(before: &[f32], after: &[f32], height_m: f64, cells: u32) -> bool {
+    occupied_cells(before, height_m) > occupied_cells(after, height_m) + cells as usize
 }
 
 /// VPG's change test: more than `cells` cells differ by more than `height_m`.
@@ -57,6 +82,39 @@ mod tests {
         assert!(heightmap_changed(&a, &b, 0.01, 300));
         let small: Vec<f32> = a.iter().map(|_| 0.009).collect();
         assert!(!heightmap_changed(&a, &small, 0.01, 300), "below 1 cm");
+    }
+
+    #[test]
+    fn a_push_earns_one_half_for_a_change_and_nothing_for_a_loss() {
+        assert_eq!(push_reward(true, false), 0.5);
+        assert_eq!(push_reward(false, false), 0.0);
+        assert_eq!(push_reward(true, true), 0.0, "objects lost");
+    }
+
+    #[test]
+    fn area_lost_counts_occupied_cells_that_disappear() {
+        let mut before = vec![0.0f32; 1000];
+        for v in before.iter_mut().take(400) {
+            *v = 0.05;
+        }
+        // Moved, not lost: the same footprint elsewhere.
+        let mut moved = vec![0.0f32; 1000];
+        for v in moved.iter_mut().skip(500).take(400) {
+            *v = 0.05;
+        }
+        assert!(!area_lost(&before, &moved, 0.01, 200));
+        // 200 cells fewer is not more than 200; 201 is.
+        let mut shrunk = before.clone();
+        for v in shrunk.iter_mut().take(200) {
+            *v = 0.0;
+        }
+        assert!(!area_lost(&before, &shrunk, 0.01, 200));
+        shrunk[200] = 0.005;
+        assert!(
+            area_lost(&before, &shrunk, 0.01, 200),
+            "below the height counts as empty"
+        );
+        assert!(!area_lost(&shrunk, &before, 0.01, 200), "growth is no loss");
     }
 
     #[test]

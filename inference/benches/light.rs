@@ -32,7 +32,7 @@ fn bench_model(c: &mut Criterion, group: &str, model: &QModel, hm: &HeightmapDat
     g.bench_function("train_step_224", |b| {
         b.iter(|| {
             model
-                .train_step(&mut opt, hm.view(), 3, 100, 115, 1.0)
+                .train_step(&mut opt, hm.view(), 0, 3, 100, 115, 1.0)
                 .unwrap()
         })
     });

@@ -29,8 +29,8 @@ fn main() -> anyhow::Result<()> {
     };
     for step in 0..=150 {
         let _ = model.infer(hm.view())?;
-        model.train_step(&mut opt, hm.view(), step % 16, 112, 112, 1.0)?;
-        model.train_step(&mut opt, hm.view(), (step + 3) % 16, 100, 90, 0.5)?;
+        model.train_step(&mut opt, hm.view(), 0, step % 16, 112, 112, 1.0)?;
+        model.train_step(&mut opt, hm.view(), 0, (step + 3) % 16, 100, 90, 0.5)?;
         if step % 25 == 0 {
             println!("step {step:4}: rss {:.0} MB", rss_mb());
         }

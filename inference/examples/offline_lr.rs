@@ -46,6 +46,7 @@ fn main() -> anyhow::Result<()> {
             let _ = model.train_step(
                 &mut opt,
                 h.view(),
+                e.primitive as usize,
                 e.rotation as usize,
                 e.row as usize,
                 e.col as usize,
@@ -56,6 +57,7 @@ fn main() -> anyhow::Result<()> {
         for (e, h) in &usable[split..] {
             let Ok(q) = model.q_at(
                 h.view(),
+                e.primitive as usize,
                 e.rotation as usize,
                 e.row as usize,
                 e.col as usize,

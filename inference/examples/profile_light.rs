@@ -62,7 +62,7 @@ fn main() -> anyhow::Result<()> {
     });
     let (c0, t0) = (cpu_ms(), Instant::now());
     for _ in 0..10 {
-        model.train_step(&mut opt, hm.view(), 3, 100, 115, 1.0)?;
+        model.train_step(&mut opt, hm.view(), 0, 3, 100, 115, 1.0)?;
     }
     println!(
         "train step: {:.1} ms CPU, {:.1} ms wall per call",

@@ -13,8 +13,11 @@
 //! i.e. they carry the normalised value of colour 0 / depth 0.
 //!
 //! # Output
-//! `(B, 1, H, W)`, f32: the Q-value of grasping at each pixel of the rotated input, at the
-//! input's resolution (the backbone upsamples internally, differentiably).
+//! `(B, C, H, W)`, f32: the Q-value of grasping at each pixel of the rotated input, at the
+//! input's resolution (the backbone upsamples internally, differentiably). C = 1 for a
+//! grasp-only network; with a push head (`model.push`) C = 3: grasp, push along the
+//! rotation's yaw, push along yaw + π (the channel is the action's
+//! [`ipc_types::messages::primitive`]).
 //!
 //! # Training flag
 //! `train = true` puts BatchNorm in training mode (batch statistics, running stats updated);
@@ -42,7 +45,7 @@ pub fn normalise_depth(depth_m: f32) -> f32 {
 }
 
 /// A fully convolutional Q-network: `(B, 4, H, W)` normalised, rotated heightmaps in,
-/// `(B, 1, H, W)` Q-maps out (see the module docs for the exact contract).
+/// `(B, C, H, W)` Q-maps out, C = 1 or 3 (see the module docs for the exact contract).
 pub trait QNetwork {
     fn forward(&self, input: &Tensor, train: bool) -> Result<Tensor>;
 }

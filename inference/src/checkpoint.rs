@@ -52,6 +52,23 @@ pub fn save(
 /// that the file matches the model (every variable present with its shape).
 pub fn load(stem: &Path, model: &QModel, opt: &mut SgdMomentum) -> anyhow::Result<CheckpointMeta> {
     let meta = read_meta(stem)?;
+    let model_push = model.num_primitives > 1;
+    anyhow::ensure!(
+        meta.push == model_push,
+        "checkpoint {} is a {} model; the config asks for a {} one: set model.push = {}",
+        stem.display(),
+        if meta.push {
+            "push-and-grasp"
+        } else {
+            "grasp-only"
+        },
+        if model_push {
+            "push-and-grasp"
+        } else {
+            "grasp-only"
+        },
+        meta.push
+    );
     anyhow::ensure!(
         meta.backbone == model.backbone
             && meta.num_rotations == model.num_rotations()
@@ -105,6 +122,7 @@ pub fn meta_for(model: &QModel, iteration: u64) -> CheckpointMeta {
         rows: model.rotations.rows,
         cols: model.rotations.cols,
         pad_rotations: model.rotations.is_padded(),
+        push: model.num_primitives > 1,
         iteration,
         optimizer_steps: 0,
         learning_rate: 0.0,

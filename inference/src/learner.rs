@@ -373,6 +373,7 @@ impl Learner {
             outcome: t.outcome,
             epsilon: t.epsilon,
             surprise: finite_surprise(t.predicted_q - label),
+            primitive: t.action.primitive,
         };
         if let Some(log) = &mut self.log {
             log.write_all(ipc_types::records::to_json_line(&e)?.as_bytes())?;
@@ -437,6 +438,7 @@ impl Learner {
         let step = match model.train_step(
             &mut self.optimizer,
             hm.view(),
+            e.primitive as usize,
             e.rotation as usize,
             e.row as usize,
             e.col as usize,
@@ -470,7 +472,7 @@ impl Learner {
             return Ok(None);
         };
         let q = model.infer(next.view())?;
-        let max_q = q.best().map_or(f32::NEG_INFINITY, |(.., v)| v);
+        let max_q = q.best().map_or(f32::NEG_INFINITY, |b| b.q);
         Ok(Some(target_value(e.reward, max_q, true, self.config.gamma)))
     }
 
@@ -570,7 +572,7 @@ mod tests {
                     rotation_index: 0,
                     row: 2,
                     col: 3,
-                    _pad: 0,
+                    primitive: 0,
                 },
                 reward: 0.5,
                 predicted_q: f32::NAN,

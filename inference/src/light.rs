@@ -21,6 +21,7 @@ use candle_nn::{batch_norm, conv2d, BatchNorm, BatchNormConfig, Conv2d, Conv2dCo
 use crate::backbone::QNetwork;
 use crate::conv::conv_bn_relu_inference;
 use crate::ops::{crop_to, pad_to_multiple, upsample_bilinear};
+use crate::push_head::PushHead;
 
 /// Channel widths of the light network.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -137,12 +138,25 @@ pub struct LightQNet {
     block3: Residual,
     head1: ConvBn,
     head2: Conv2d,
+    /// The push head (`model.push`): two more output channels.
+    push: Option<PushHead>,
 }
 
 impl LightQNet {
-    /// Builds the network in `vb` (variables `stem.*`, `down.*`, `block2.*`, `block3.*`, `head*`).
+    /// Builds the grasp-only network in `vb` (variables `stem.*`, `down.*`, `block2.*`,
+    /// `block3.*`, `head*`).
     pub fn new(vb: VarBuilder, size: LightSize) -> Result<Self> {
+        Self::with_push(vb, size, false)
+    }
+
+    /// With `push`, also the push head (`push_head*`): the output has 1 + 2 channels.
+    pub fn with_push(vb: VarBuilder, size: LightSize, push: bool) -> Result<Self> {
         Ok(Self {
+            push: if push {
+                Some(PushHead::new(vb.clone(), size)?)
+            } else {
+                None
+            },
             stem: ConvBn::new(4, size.c1, 4, 4, 0, vb.pp("stem"))?,
             down: ConvBn::new(size.c1, size.c2, 3, 2, 1, vb.pp("down"))?,
             block2: Residual::new(size.c2, vb.pp("block2"))?,
@@ -161,6 +175,8 @@ pub(crate) struct LightTrunk {
     pub features: Tensor,
     /// Q-map at the padded input's resolution (bilinear ×8 of the H/8 head).
     pub q: Tensor,
+    /// The push head's two maps at the same resolution, when the network has one.
+    pub push: Option<Tensor>,
 }
 
 impl LightQNet {
@@ -173,7 +189,27 @@ impl LightQNet {
         let features = self.block3.forward(&x, train)?;
         let x = self.head1.forward_relu(&features, train)?;
         let q = upsample_bilinear(&crate::conv::conv2d(&x, &self.head2)?, ph, pw)?;
-        Ok(LightTrunk { stem, features, q })
+        let push = match &self.push {
+            Some(head) => Some(head.forward(&features, ph, pw, train)?),
+            None => None,
+        };
+        Ok(LightTrunk {
+            stem,
+            features,
+            q,
+            push,
+        })
+    }
+}
+
+impl LightTrunk {
+    /// The grasp map `grasp` (this trunk's, or a refined one) with the push maps behind it:
+    /// `(B, 1 + 2, H, W)` with a push head, `grasp` alone without.
+    pub(crate) fn with_push_channels(&self, grasp: Tensor) -> Result<Tensor> {
+        match &self.push {
+            Some(p) => Tensor::cat(&[&grasp, p], 1),
+            None => Ok(grasp),
+        }
     }
 }
 
@@ -181,7 +217,8 @@ impl QNetwork for LightQNet {
     fn forward(&self, input: &Tensor, train: bool) -> Result<Tensor> {
         let (_, _, h, w) = input.dims4()?;
         let x = pad_to_multiple(input, LIGHT_STRIDE)?;
-        crop_to(&self.trunk(&x, train)?.q, h, w)
+        let trunk = self.trunk(&x, train)?;
+        crop_to(&trunk.with_push_channels(trunk.q.clone())?, h, w)
     }
 }
 
@@ -198,6 +235,46 @@ mod tests {
         for (h, w) in [(224, 224), (50, 37)] {
             let x = Tensor::zeros((3, 4, h, w), DType::F32, &Device::Cpu).unwrap();
             assert_eq!(net.forward(&x, false).unwrap().dims(), &[3, 1, h, w]);
+        }
+    }
+
+    #[test]
+    fn a_push_head_adds_two_channels_and_leaves_the_grasp_map_as_it_is() {
+        let (vm, vb) = cpu_vars();
+        let push = LightQNet::with_push(vb, LightSize::default(), true).unwrap();
+        let x = Tensor::randn(0f32, 1.0, (2, 4, 50, 37), &Device::Cpu).unwrap();
+        let q = push.forward(&x, false).unwrap();
+        assert_eq!(q.dims(), &[2, 3, 50, 37]);
+        // The same variables without the push head give the same grasp channel.
+        let grasp_only = LightQNet::new(
+            VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu),
+            LightSize::default(),
+        )
+        .unwrap();
+        let g = grasp_only.forward(&x, false).unwrap();
+        let diff = crate::ops::max_abs_diff(&q.narrow(1, 0, 1).unwrap(), &g);
+        assert!(diff < 1e-6, "grasp channel changed by {diff}");
+        let q = push.forward(&x, true).unwrap();
+        use candle_core::IndexOp;
+        let grads = q.i((0, 1, 20, 30)).unwrap().backward().unwrap();
+        let data = vm.data().lock().unwrap();
+        for (name, reaches) in [
+            ("push_head2.weight", true),
+            ("stem.conv.weight", true),
+            ("head2.weight", false),
+        ] {
+            let norm = grads
+                .get(data[name].as_tensor())
+                .map(|g| {
+                    g.sqr()
+                        .unwrap()
+                        .sum_all()
+                        .unwrap()
+                        .to_scalar::<f32>()
+                        .unwrap()
+                })
+                .unwrap_or(0.0);
+            assert_eq!(norm > 0.0, reaches, "{name}: gradient norm {norm}");
         }
     }
 }

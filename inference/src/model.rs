@@ -20,32 +20,64 @@ use crate::unet::{UnetQNet, UnetSize};
 /// the contract's types.
 pub use ipc_types::messages::{HeightmapImage as HeightmapData, HeightmapRef};
 
-/// Q-maps of every rotation in the unrotated heightmap frame, `rotation × row × col`;
-/// pixels a rotation cannot see hold [`INVALID_Q`].
+/// Q-maps of every primitive and rotation in the unrotated heightmap frame,
+/// `primitive × rotation × row × col` (primitive 0 is the grasp; a push head adds
+/// [`ipc_types::messages::primitive::PUSH`] and `PUSH_BACK`); pixels a rotation cannot see
+/// hold [`INVALID_Q`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct QMaps {
+    pub num_primitives: usize,
     pub num_rotations: usize,
     pub rows: usize,
     pub cols: usize,
     pub values: Vec<f32>,
 }
 
+/// The best action of a set of Q-maps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BestAction {
+    pub primitive: usize,
+    pub rotation: usize,
+    pub row: usize,
+    pub col: usize,
+    pub q: f32,
+}
+
 impl QMaps {
-    pub fn get(&self, rotation: usize, row: usize, col: usize) -> f32 {
-        self.values[(rotation * self.rows + row) * self.cols + col]
+    pub fn get(&self, primitive: usize, rotation: usize, row: usize, col: usize) -> f32 {
+        self.values
+            [((primitive * self.num_rotations + rotation) * self.rows + row) * self.cols + col]
     }
 
-    /// The best valid action (rotation, row, col) and its Q; `None` if nothing is valid.
-    pub fn best(&self) -> Option<(usize, usize, usize, f32)> {
+    /// The maps of one primitive, `rotation × row × col`.
+    pub fn primitive_maps(&self, primitive: usize) -> &[f32] {
+        let n = self.num_rotations * self.rows * self.cols;
+        &self.values[primitive * n..(primitive + 1) * n]
+    }
+
+    /// The best valid action over every primitive; `None` if nothing is valid.
+    pub fn best(&self) -> Option<BestAction> {
+        self.best_in(0..self.num_primitives)
+    }
+
+    /// The best valid action over the given primitives.
+    pub fn best_in(&self, primitives: std::ops::Range<usize>) -> Option<BestAction> {
+        let n = self.rows * self.cols;
+        let per = self.num_rotations * n;
         let mut best: Option<(usize, f32)> = None;
-        for (k, &v) in self.values.iter().enumerate() {
-            if v.is_finite() && best.is_none_or(|(_, b)| v > b) {
-                best = Some((k, v));
+        for p in primitives {
+            for (k, &v) in self.primitive_maps(p).iter().enumerate() {
+                if v.is_finite() && best.is_none_or(|(_, b)| v > b) {
+                    best = Some((p * per + k, v));
+                }
             }
         }
-        best.map(|(k, v)| {
-            let n = self.rows * self.cols;
-            (k / n, (k % n) / self.cols, k % self.cols, v)
+        best.map(|(k, q)| BestAction {
+            primitive: k / per,
+            rotation: (k % per) / n,
+            row: (k % n) / self.cols,
+            col: k % self.cols,
+            q,
         })
     }
 }
@@ -90,22 +122,40 @@ pub struct QModel {
     pub rotations: Rotations,
     pub backbone: Backbone,
     pub use_depth: bool,
+    /// Output channels: 1 (grasp) or 3 (grasp, push, push back).
+    pub num_primitives: usize,
 }
 
 /// Builds the backbone named in the config on `vb`.
 pub fn build_backbone(config: &ModelConfig, vb: VarBuilder) -> anyhow::Result<Box<dyn QNetwork>> {
+    let push = config.push;
+    anyhow::ensure!(
+        !push
+            || matches!(
+                config.backbone,
+                Backbone::Light | Backbone::Refine | Backbone::RefineBounded
+            ),
+        "model.push: the push head is built on the light trunk; backbone {:?} has none",
+        config.backbone
+    );
     match config.backbone {
-        Backbone::Light => Ok(Box::new(LightQNet::new(vb, LightSize::default())?)),
+        Backbone::Light => Ok(Box::new(LightQNet::with_push(
+            vb,
+            LightSize::default(),
+            push,
+        )?)),
         Backbone::Unet => Ok(Box::new(UnetQNet::new(vb, UnetSize::default())?)),
-        Backbone::Refine => Ok(Box::new(crate::refine::RefineQNet::new(
+        Backbone::Refine => Ok(Box::new(crate::refine::RefineQNet::with_push(
             vb,
             LightSize::default(),
             None,
+            push,
         )?)),
-        Backbone::RefineBounded => Ok(Box::new(crate::refine::RefineQNet::new(
+        Backbone::RefineBounded => Ok(Box::new(crate::refine::RefineQNet::with_push(
             vb,
             LightSize::default(),
             Some(crate::refine::BOUNDED_CORRECTION),
+            push,
         )?)),
         Backbone::Densenet121 => crate::densenet_backbone(vb, config.use_depth),
     }
@@ -138,6 +188,11 @@ impl QModel {
             },
             backbone: config.backbone,
             use_depth: config.use_depth,
+            num_primitives: if config.push {
+                ipc_types::messages::primitive::WITH_PUSH as usize
+            } else {
+                1
+            },
         };
         model.init_weights(config.seed)?;
         Ok(model)
@@ -266,16 +321,26 @@ impl QModel {
         let r = self.num_rotations();
         let indices: Vec<usize> = (0..r).collect();
         let batch = self.rotated_batch(&planes, &indices)?;
-        let out = to_vec_f32(&self.forward(&batch, false)?)?;
+        let out = self.forward(&batch, false)?;
+        let p = out.dim(1)?;
+        anyhow::ensure!(
+            p == self.num_primitives,
+            "the network gave {p} Q-map channels; the model expects {}",
+            self.num_primitives
+        );
+        let out = to_vec_f32(&out)?;
         let n = hm.rows * hm.cols;
         let v = self.rotations.view_rows * self.rotations.view_cols;
-        let mut values = vec![0f32; r * n];
+        let mut values = vec![0f32; p * r * n];
         let rot = &self.rotations;
-        values
-            .par_chunks_mut(n)
-            .enumerate()
-            .for_each(|(i, dst)| rot.unrotate_map(i, &out[i * v..(i + 1) * v], dst));
+        // Output is rotation-major (rotation, channel, view); the maps primitive-major.
+        values.par_chunks_mut(n).enumerate().for_each(|(k, dst)| {
+            let (prim, i) = (k / r, k % r);
+            let src = (i * p + prim) * v;
+            rot.unrotate_map(i, &out[src..src + v], dst)
+        });
         Ok(QMaps {
+            num_primitives: p,
             num_rotations: r,
             rows: hm.rows,
             cols: hm.cols,
@@ -283,11 +348,13 @@ impl QModel {
         })
     }
 
-    /// The differentiable Q at heightmap pixel (row, col) for rotation `rotation` and, with
-    /// 360° coverage, its twin (ψ + 180°): a tensor of shape `(k,)`, k = 1 or 2.
+    /// The differentiable Q of `primitive` at heightmap pixel (row, col) for rotation
+    /// `rotation` and, for a grasp with 360° coverage, its twin (ψ + 180°, the same
+    /// parallel-jaw grasp): a tensor of shape `(k,)`, k = 1 or 2.
     pub fn q_at(
         &self,
         hm: HeightmapRef,
+        primitive: usize,
         rotation: usize,
         row: usize,
         col: usize,
@@ -296,15 +363,22 @@ impl QModel {
         self.check_size(&hm)?;
         let r = &self.rotations;
         anyhow::ensure!(
-            rotation < r.num_rotations && row < r.rows && col < r.cols,
-            "action (rotation {rotation}, row {row}, col {col}) is outside {} rotations × {}×{}",
+            primitive < self.num_primitives
+                && rotation < r.num_rotations
+                && row < r.rows
+                && col < r.cols,
+            "action (primitive {primitive}, rotation {rotation}, row {row}, col {col}) is outside \
+             {} primitives × {} rotations × {}×{}",
+            self.num_primitives,
             r.num_rotations,
             r.rows,
             r.cols
         );
         let mut indices = vec![rotation];
-        if let Some(t) = self.rotations.twin(rotation) {
-            indices.push(t);
+        if primitive == 0 {
+            if let Some(t) = self.rotations.twin(rotation) {
+                indices.push(t);
+            }
         }
         let planes = self.normalised_planes(hm);
         let batch = self.rotated_batch(&planes, &indices)?;
@@ -314,23 +388,25 @@ impl QModel {
             let taps = self.rotations.taps_for_pixel(i, row, col).ok_or_else(|| {
                 anyhow::anyhow!("pixel ({row}, {col}) is outside the view of rotation {i}")
             })?;
-            qs.push(sample_taps(&out.get(b)?, &taps)?);
+            qs.push(sample_taps(&out.get(b)?.get(primitive)?, &taps)?);
         }
         Ok(Tensor::cat(&qs, 0)?)
     }
 
-    /// One Q-learning update: Huber loss between Q at the executed pixel (and its twin
-    /// rotation) and `target`, backward, one optimiser step.
+    /// One Q-learning update: Huber loss between Q of `primitive` at the executed pixel (and
+    /// a grasp's twin rotation) and `target`, backward, one optimiser step.
+    #[allow(clippy::too_many_arguments)]
     pub fn train_step(
         &self,
         opt: &mut SgdMomentum,
         hm: HeightmapRef,
+        primitive: usize,
         rotation: usize,
         row: usize,
         col: usize,
         target: f32,
     ) -> anyhow::Result<StepResult> {
-        let q = self.q_at(hm, rotation, row, col, true)?;
+        let q = self.q_at(hm, primitive, rotation, row, col, true)?;
         let predicted = to_vec_f32(&q)?[0];
         let loss = huber_loss(&q, target)?;
         let grads = loss.backward()?;

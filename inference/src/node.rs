@@ -72,6 +72,7 @@ impl InferenceNode {
             model,
             learner,
             qmaps: QMaps {
+                num_primitives: 1,
                 num_rotations: 0,
                 rows: 0,
                 cols: 0,
@@ -110,10 +111,11 @@ impl InferenceNode {
             ..view.cells
         };
         self.qmaps = self.model.infer(hm)?;
-        let (rotation, row, col, q) = self
+        let best = self
             .qmaps
             .best()
             .context("no valid pixel in any rotation")?;
+        let (rotation, row, col, q) = (best.rotation, best.row, best.col, best.q);
         let r = self.model.num_rotations();
         let span = self.model.rotations.span_deg;
         let (x, y) = pixel_to_world(&header.workspace, header.cell_m, row, col);
@@ -131,6 +133,8 @@ impl InferenceNode {
             source_frame_id: header.source_frame_id,
             trigger_id: header.trigger_id,
             stamps: header.stamps,
+            primitive: best.primitive as u32,
+            num_primitives: self.qmaps.num_primitives as u32,
             rotation_index: rotation as u32,
             num_rotations: r as u32,
             row: row as u32,

@@ -44,11 +44,21 @@ pub struct RefineQNet {
 
 impl RefineQNet {
     pub fn new(vb: VarBuilder, size: LightSize, bound: Option<f64>) -> Result<Self> {
+        Self::with_push(vb, size, bound, false)
+    }
+
+    /// With `push`, the light trunk's push head too (its maps are not refined).
+    pub fn with_push(
+        vb: VarBuilder,
+        size: LightSize,
+        bound: Option<f64>,
+        push: bool,
+    ) -> Result<Self> {
         let c0 = FINE_CHANNELS;
         let fine_vb = vb.pp("fine");
         let zero = Init::Const(0.0);
         Ok(Self {
-            light: LightQNet::new(vb.clone(), size)?,
+            light: LightQNet::with_push(vb.clone(), size, push)?,
             enc2: ConvBn::new(4, c0, 2, 2, 0, vb.pp("enc2"))?,
             up4: Up::new(size.c2, size.c1, size.c1, vb.pp("up4"))?,
             up2: Up::new(size.c1, c0, c0, vb.pp("up2"))?,
@@ -74,7 +84,8 @@ impl QNetwork for RefineQNet {
         if let Some(b) = self.bound {
             correction = (correction.tanh()? * b)?;
         }
-        crop_to(&(trunk.q + correction)?, h, w)
+        let grasp = (&trunk.q + correction)?;
+        crop_to(&trunk.with_push_channels(grasp)?, h, w)
     }
 }
 

@@ -23,7 +23,8 @@ pub fn serve(bus: &Bus, config: &Config, stop: &AtomicBool) -> anyhow::Result<()
     let (rows, cols) = (node.model.rotations.rows, node.model.rotations.cols);
     let heightmaps = bus.slice_inbox(&services::HEIGHTMAP)?;
     let transitions = bus.inbox(&services::TRANSITION)?;
-    let proposals = bus.slice_outbox(&services::PROPOSAL, r * rows * cols * 4)?;
+    let channels = node.model.num_primitives;
+    let proposals = bus.slice_outbox(&services::PROPOSAL, channels * r * rows * cols * 4)?;
     let acks = bus.outbox(&services::TRANSITION_ACK)?;
     let inputs = Inputs::new()
         .on(&heightmaps, |node: &mut InferenceNode, cx| {

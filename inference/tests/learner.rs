@@ -23,6 +23,7 @@ fn entry(iteration: u64, reward: f32, surprise: f32) -> ReplayEntry {
         outcome: 0,
         epsilon: 0.0,
         surprise,
+        primitive: 0,
     }
 }
 
@@ -31,7 +32,7 @@ fn action(rotation_index: u32, row: u32, col: u32) -> Action {
         rotation_index,
         row,
         col,
-        _pad: 0,
+        primitive: 0,
     }
 }
 
@@ -150,7 +151,7 @@ fn replayed_targets_are_recomputed_with_the_current_network() {
     // What the current network says max Q(s′) is (BatchNorm statistics move with every
     // training step, so this is read right before the replay that uses it).
     let now = model.infer(heightmap(1).view()).unwrap();
-    let max_q = now.best().map_or(f32::NEG_INFINITY, |(.., v)| v);
+    let max_q = now.best().map_or(f32::NEG_INFINITY, |b| b.q);
     // Iteration 1 cannot be trained (its action is out of range: nothing moves), then it
     // replays iteration 0, the only other entry.
     let mut wild = transition(1, 101, 0.0);

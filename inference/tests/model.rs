@@ -26,7 +26,7 @@ fn qmaps_have_one_map_per_rotation_at_heightmap_resolution() {
     );
     // Padded views (the default): every rotation sees every pixel, corners included.
     assert!(q.values.iter().all(|v| v.is_finite()));
-    assert!(q.get(4, 0, 0).is_finite());
+    assert!(q.get(0, 4, 0, 0).is_finite());
     // The unpadded layout of older models: the 45° rotation loses the corners.
     let unpadded = QModel::new(
         &ModelConfig {
@@ -39,11 +39,12 @@ fn qmaps_have_one_map_per_rotation_at_heightmap_resolution() {
     .unwrap();
     let u = unpadded.infer(scene(224, 224).view()).unwrap();
     assert!(u.values[..224 * 224].iter().all(|v| v.is_finite()));
-    assert_eq!(u.get(4, 0, 0), INVALID_Q);
-    assert!(u.get(4, 112, 112).is_finite());
-    let (i, r, c, best) = q.best().unwrap();
+    assert_eq!(u.get(0, 4, 0, 0), INVALID_Q);
+    assert!(u.get(0, 4, 112, 112).is_finite());
+    let b = q.best().unwrap();
+    let (i, r, c, best) = (b.rotation, b.row, b.col, b.q);
     assert!(i < 16 && r < 224 && c < 224 && best.is_finite());
-    assert_eq!(q.get(i, r, c), best);
+    assert_eq!(q.get(0, i, r, c), best);
     assert!(q
         .values
         .iter()
@@ -77,7 +78,7 @@ fn one_gradient_step_at_one_pixel_moves_q_there_toward_the_target_and_barely_els
         weight_decay: 0.0,
     });
     let step = model
-        .train_step(&mut opt, hm.view(), rot, row, col, target)
+        .train_step(&mut opt, hm.view(), 0, rot, row, col, target)
         .unwrap();
     assert!(
         (step.predicted - q0).abs() < 1e-4,
@@ -117,7 +118,8 @@ fn checkpoint_round_trip_is_bit_exact_and_training_resumes_identically() {
         weight_decay: 2e-5,
     });
     for k in 0..3 {
-        a.train_step(&mut opt_a, hm.view(), k, 24, 16, 1.0).unwrap();
+        a.train_step(&mut opt_a, hm.view(), 0, k, 24, 16, 1.0)
+            .unwrap();
     }
     let dir = std::env::temp_dir().join(format!("qpick-ckpt-{}", std::process::id()));
     let stem = dir.join("latest");
@@ -173,8 +175,10 @@ fn checkpoint_round_trip_is_bit_exact_and_training_resumes_identically() {
         assert_eq!(bits(v), bits(&opt_b.buffers[k]), "momentum {k}");
     }
     // Resume: the same next step on both gives bit-identical weights.
-    a.train_step(&mut opt_a, hm.view(), 5, 20, 20, 0.5).unwrap();
-    b.train_step(&mut opt_b, hm.view(), 5, 20, 20, 0.5).unwrap();
+    a.train_step(&mut opt_a, hm.view(), 0, 5, 20, 20, 0.5)
+        .unwrap();
+    b.train_step(&mut opt_b, hm.view(), 0, 5, 20, 20, 0.5)
+        .unwrap();
     for (k, v) in &a.tensors() {
         assert_eq!(bits(v), bits(&b.tensors()[k]), "after resume {k}");
     }
@@ -188,11 +192,13 @@ fn twin_rotation_is_trained_with_360_degree_coverage() {
         ..ModelConfig::default()
     };
     let model = QModel::new(&cfg, 48, 48).unwrap();
-    let q = model.q_at(scene(48, 48).view(), 2, 24, 16, false).unwrap();
+    let q = model
+        .q_at(scene(48, 48).view(), 0, 2, 24, 16, false)
+        .unwrap();
     assert_eq!(q.dims(), &[2], "rotation 2 and its twin 10");
     let half = QModel::new(&ModelConfig::default(), 48, 48).unwrap();
     assert_eq!(
-        half.q_at(scene(48, 48).view(), 2, 24, 16, false)
+        half.q_at(scene(48, 48).view(), 0, 2, 24, 16, false)
             .unwrap()
             .dims(),
         &[1]
@@ -241,7 +247,100 @@ fn the_shipped_models_q_maps_are_unchanged_by_the_fast_convolutions() {
         "max |Δq| {worst} (scale {scale})"
     );
     assert_eq!(
-        fast.best().map(|b| (b.0, b.1, b.2)),
-        reference.best().map(|b| (b.0, b.1, b.2))
+        fast.best().map(|b| (b.rotation, b.row, b.col)),
+        reference.best().map(|b| (b.rotation, b.row, b.col))
     );
+}
+
+#[test]
+fn a_push_head_gives_three_map_sets_trains_its_own_channel_and_its_checkpoint_says_so() {
+    let (rows, cols) = (48, 48);
+    let cfg = ModelConfig {
+        push: true,
+        ..ModelConfig::default()
+    };
+    let model = QModel::new(&cfg, rows, cols).unwrap();
+    let hm = scene(rows, cols);
+    let q = model.infer(hm.view()).unwrap();
+    assert_eq!(
+        (q.num_primitives, q.values.len()),
+        (3, 3 * 16 * rows * cols)
+    );
+    let best = q.best().unwrap();
+    assert_eq!(
+        q.get(best.primitive, best.rotation, best.row, best.col),
+        best.q
+    );
+    assert!(q
+        .values
+        .iter()
+        .filter(|v| v.is_finite())
+        .all(|v| *v <= best.q));
+    let grasp_best = q.best_in(0..1).unwrap();
+    assert_eq!(grasp_best.primitive, 0);
+
+    // A push update moves the push Q at its pixel, not the grasp Q there (train-mode Q, as
+    // the step sees it: the BatchNorm running statistics the steps update do not blur it).
+    let (p, rot, row, col) = (1usize, 5usize, rows / 2, cols / 3);
+    let mut opt = model.sgd(SgdParams {
+        learning_rate: 1e-3,
+        momentum: 0.0,
+        weight_decay: 0.0,
+    });
+    let q_train = |prim: usize| -> f32 {
+        let t = model.q_at(hm.view(), prim, rot, row, col, true).unwrap();
+        t.to_vec1::<f32>().unwrap()[0]
+    };
+    let before = (q_train(p), q_train(0));
+    for _ in 0..5 {
+        model
+            .train_step(&mut opt, hm.view(), p, rot, row, col, before.0 + 1.0)
+            .unwrap();
+    }
+    let push_moved = q_train(p) - before.0;
+    let grasp_moved = (q_train(0) - before.1).abs();
+    assert!(
+        push_moved > 0.0,
+        "push Q moved toward its target: {push_moved}"
+    );
+    assert!(
+        grasp_moved < 0.5 * push_moved,
+        "the grasp Q moved {grasp_moved}, the push Q {push_moved}"
+    );
+    assert!(
+        model.q_at(hm.view(), 3, 0, row, col, false).is_err(),
+        "no 4th channel"
+    );
+
+    // The sidecar says push; a grasp-only model refuses it with a clear error.
+    let dir = std::env::temp_dir().join(format!("qpick-push-ckpt-{}", std::process::id()));
+    let stem = dir.join("latest");
+    let saved = model.infer(hm.view()).unwrap();
+    checkpoint::save(&stem, &model, &opt, checkpoint::meta_for(&model, 5)).unwrap();
+    assert!(
+        ipc_types::records::checkpoint::read_meta(&stem)
+            .unwrap()
+            .push
+    );
+    let grasp_only = QModel::new(&ModelConfig::default(), rows, cols).unwrap();
+    let mut opt_g = grasp_only.sgd(SgdParams {
+        learning_rate: 1e-3,
+        momentum: 0.0,
+        weight_decay: 0.0,
+    });
+    let err = checkpoint::load(&stem, &grasp_only, &mut opt_g).unwrap_err();
+    assert!(format!("{err:#}").contains("model.push"), "{err:#}");
+    let again = QModel::new(&cfg, rows, cols).unwrap();
+    let mut opt_b = again.sgd(SgdParams {
+        learning_rate: 1e-3,
+        momentum: 0.0,
+        weight_decay: 0.0,
+    });
+    checkpoint::load(&stem, &again, &mut opt_b).unwrap();
+    let reloaded = again.infer(hm.view()).unwrap();
+    assert!(
+        reloaded.values == saved.values,
+        "the reloaded push model infers differently"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

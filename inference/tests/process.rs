@@ -71,7 +71,12 @@ fn handler_answers_a_heightmap_with_a_proposal_inside_the_workspace() {
     );
     assert_eq!((p.rows, p.cols, p.num_rotations), (64, 64, 16));
     assert_eq!(
-        q.get(p.rotation_index as usize, p.row as usize, p.col as usize),
+        q.get(
+            p.primitive as usize,
+            p.rotation_index as usize,
+            p.row as usize,
+            p.col as usize
+        ),
         p.q
     );
     assert_eq!(p.qmaps_len(), q.values.len() * 4);

@@ -173,6 +173,37 @@ fn assert_no_protective_stop(o: &Outcome) {
 }
 
 #[test]
+fn a_push_beside_the_cube_moves_it_along_the_push_and_earns_one_half() {
+    // Start 8 cm before the cube's centre, push along +x (rotation 0, yaw 0) by 10 cm: the
+    // closed fingers meet the cube's −x face after 5.5 cm and carry it ~4.5 cm further.
+    let o = run_grasps_with(
+        "ctlpush",
+        "one-cube.toml",
+        &[[0.42, -0.05, 0.0]],
+        "scripted_primitives = [1]",
+    );
+    let r = &o.records[0];
+    assert_eq!(r["primitive"].as_u64(), Some(1), "{r}");
+    assert_eq!(r["reward"].as_f64(), Some(0.5), "{r}");
+    assert!(flags(r).contains(&"scene_changed".to_string()), "{r}");
+    // The push ran at table height beside the cube, not on top of it.
+    let z = r["target"][2].as_f64().unwrap();
+    assert!(z < 0.01, "push height from the table beside the cube: {r}");
+    let cube = o.truth.truth()[0];
+    let (dx, dy) = (
+        cube.position_m[0] as f64 - 0.5,
+        cube.position_m[1] as f64 + 0.05,
+    );
+    assert!(dx > 0.03 && dx < 0.07, "moved {dx:.3} m along the push");
+    assert!(dy.abs() < 0.015, "moved {dy:.3} m across the push");
+    assert!(
+        cube.position_m[2] < 0.03,
+        "still lying on the table: {cube:?}"
+    );
+    assert_ends_with(&o, 0, 1);
+}
+
+#[test]
 fn a_cube_grasped_at_its_centre_ends_in_the_bin_with_reward_one() {
     let o = one_grasp("ctlcube", "one-cube.toml", [0.5, -0.05, 0.0], 1.0);
     let r = &o.records[0];

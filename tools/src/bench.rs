@@ -660,6 +660,7 @@ pub fn fcn_rows(
         std::hint::black_box(model.train_step(
             &mut opt,
             data.view(),
+            0,
             3,
             rows / 2,
             cols / 2,

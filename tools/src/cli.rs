@@ -240,6 +240,12 @@ pub struct TrainArgs {
     /// Ablation: densenet121 backbone from fresh weights.
     #[arg(long)]
     pub no_pretrain: bool,
+    /// Push-and-grasp agent: a push Q-map head beside the grasp head (model.push = true).
+    #[arg(long, conflicts_with = "no_push")]
+    pub push: bool,
+    /// Grasp-only agent (model.push = false), whatever the base config says.
+    #[arg(long)]
+    pub no_push: bool,
     /// densenet121 with ImageNet weights (model.pretrained_weights must exist).
     #[arg(long, conflicts_with = "no_pretrain")]
     pub pretrained: bool,
@@ -262,6 +268,11 @@ impl TrainArgs {
             no_replay: self.no_replay,
             no_pretrain: self.no_pretrain,
             pretrained: self.pretrained,
+            push: match (self.push, self.no_push) {
+                (true, _) => Some(true),
+                (_, true) => Some(false),
+                _ => None,
+            },
             progress: !self.quiet,
         })
     }
@@ -376,20 +387,21 @@ pub enum SimCmd {
         config: PathBuf,
     },
     /// Generate an evaluation suite: `--per-class` scene files per density (sparse, medium,
-    /// dense), settled in the simulator.
+    /// dense; packed: its one class), settled in the simulator.
     GenerateSuite {
         /// paper (scenes/paper, 3 per class) | flat (blocks lying flat at random yaw; dense a
         /// training-style pile of 20) | tilted (the same, dropped at random roll, pitch, yaw)
+        /// | packed (2–4 clusters of 3–6 blocks pressed together side by side, 12–20 in all)
         #[arg(long, default_value = "paper")]
         kind: String,
         /// Output directory (default scenes/<kind>).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// First seed (default: paper 9000000, flat 9100000, tilted 9200000; training resets
-        /// use controller.seed + iteration, far below).
+        /// First seed (default: paper 9000000, flat 9100000, tilted 9200000, packed 9300000;
+        /// training resets use controller.seed + iteration, far below).
         #[arg(long)]
         seed_base: Option<u64>,
-        /// Scenes per density (default: paper 3, flat and tilted 5).
+        /// Scenes per density (default: paper 3, flat, tilted and packed 5).
         #[arg(long)]
         per_class: Option<u32>,
         #[arg(long, default_value = "configs/sim.toml")]

@@ -138,6 +138,7 @@ mod tests {
             motion_time_s,
             stamp_ns: 0,
             knocked_out_sim_truth: None,
+            primitive: 0,
         }
     }
 

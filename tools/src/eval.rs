@@ -107,6 +107,7 @@ pub fn eval_viewed(
         config.model.rotation_span_deg = meta.rotation_span_deg;
         config.model.use_depth = meta.use_depth;
         config.model.pad_rotations = meta.pad_rotations;
+        config.model.push = meta.push;
         config.model.checkpoint = weights.canonicalize()?.display().to_string();
     }
     std::fs::create_dir_all(&opts.out_dir)

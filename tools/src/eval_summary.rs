@@ -1,12 +1,16 @@
 //! Scoring an evaluation (Table I of the paper, per scene, per class and overall).
 //!
-//! - **Grasp success** = held grasps / attempts, where every action is an attempt (an
-//!   unexecutable one is a failure).
+//! - **Grasp success** = held grasps / grasp attempts, where every grasp action is an attempt
+//!   (an unexecutable one is a failure); a push is not a grasp attempt.
 //! - **Place success** = objects found resting in the bin after a place (the simulator's
 //!   ground truth, sim-only) / held grasps; a run with no held grasp has no place rate.
 //! - **Completion** = objects in the bin at the end / objects in the workspace when the run
 //!   began; **cleared** = every one of them ended in the bin (VPG's run-level completion,
 //!   strictly: knocking an object out of the workspace does not clear it).
+//! - **Action efficiency** (VPG) = objects placed (found in the bin by ground truth after a
+//!   place) / actions, pushes included; for a grasp-only agent, placed per grasp attempt.
+//! - **Pushes** and **objects lost** (knocked out of the workspace, not into the bin; the
+//!   simulator's ground truth at the end of the run, sim-only) are counted per run and summed.
 //! - Per scene, rates pool its runs (ratios of sums) with a t-interval over runs; per class
 //!   and overall, the mean of the scenes' rates with a t-interval **over scenes**, so that
 //!   repeating a few scenes cannot narrow it.
@@ -32,12 +36,21 @@ pub struct Summary {
     pub place_success: Option<Rate>,
     pub completion: Option<Rate>,
     pub cleared: Option<Rate>,
+    /// Objects placed (ground truth) per action, pushes included.
+    #[serde(default)]
+    pub action_efficiency: Option<Rate>,
+    /// Grasp attempts (pushes are not).
     pub attempts: u64,
+    /// Every action: grasp attempts and pushes.
+    #[serde(default)]
+    pub actions: u64,
+    #[serde(default)]
+    pub pushes: u64,
     pub held: u64,
     pub placed_in_bin: u64,
     pub objects_at_start: u64,
     pub objects_in_bin: u64,
-    /// Objects that ended outside both the workspace and the bin.
+    /// Objects that ended outside both the workspace and the bin (sim-only ground truth).
     pub objects_knocked_out: u64,
     pub errors: Vec<String>,
 }
@@ -115,6 +128,11 @@ fn at_start(r: &RunResult) -> f64 {
     }
 }
 
+/// Every action of a run: its transitions, never fewer than its grasp attempts and pushes.
+fn actions(r: &RunResult) -> u64 {
+    r.transitions.max(r.attempts + r.pushes)
+}
+
 /// VPG's run-level completion, strictly: every object that was in the workspace at the start
 /// ended in the bin (an object knocked out of the workspace does not clear it).
 fn cleared(r: &RunResult) -> bool {
@@ -136,7 +154,14 @@ pub fn summarise_scene(name: &str, runs: &[&RunResult]) -> Summary {
         ),
         completion: pooled(&ok, |r| r.objects_in_bin as f64, at_start),
         cleared: pooled(&ok, |r| f64::from(u8::from(cleared(r))), |_| 1.0),
+        action_efficiency: pooled(
+            &ok,
+            |r| r.places_in_bin_sim_truth as f64,
+            |r| actions(r) as f64,
+        ),
         attempts: sum(|r| r.attempts),
+        actions: sum(actions),
+        pushes: sum(|r| r.pushes),
         held: sum(|r| r.grasps_held),
         placed_in_bin: sum(|r| r.places_in_bin_sim_truth),
         objects_at_start: ok.iter().map(|r| at_start(r) as u64).sum(),
@@ -164,7 +189,10 @@ pub fn summarise_group(name: &str, scenes: &[&Summary]) -> Summary {
         place_success: rate(|s| s.place_success),
         completion: rate(|s| s.completion),
         cleared: rate(|s| s.cleared),
+        action_efficiency: rate(|s| s.action_efficiency),
         attempts: sum(|s| s.attempts),
+        actions: sum(|s| s.actions),
+        pushes: sum(|s| s.pushes),
         held: sum(|s| s.held),
         placed_in_bin: sum(|s| s.placed_in_bin),
         objects_at_start: sum(|s| s.objects_at_start),
@@ -248,10 +276,13 @@ fn cell(r: Option<Rate>) -> String {
     }
 }
 
+/// Width of the table's rules.
+const RULE: usize = 136;
+
 /// Table I: per scene, per class and overall (%, ± 95 %).
 pub fn format_table(s: &EvalSummary) -> String {
     let mut out = format!(
-        "policy {}{}\n| {:<12} | {:>4} | {:>14} | {:>14} | {:>14} | {:>14} | {:>5} |\n|{}|\n",
+        "policy {}{}\n| {:<12} | {:>4} | {:>14} | {:>14} | {:>14} | {:>14} | {:>5} | {:>7} | {:>6} | {:>14} |\n|{}|\n",
         s.policy,
         s.model
             .as_ref()
@@ -263,18 +294,24 @@ pub fn format_table(s: &EvalSummary) -> String {
         "completion %",
         "cleared %",
         "lost",
-        "-".repeat(100)
+        "actions",
+        "pushes",
+        "action eff. %",
+        "-".repeat(RULE)
     );
     let row = |out: &mut String, r: &Summary| {
         out.push_str(&format!(
-            "| {:<12} | {:>4} | {} | {} | {} | {} | {:>5} |\n",
+            "| {:<12} | {:>4} | {} | {} | {} | {} | {:>5} | {:>7} | {:>6} | {} |\n",
             r.name,
             r.count,
             cell(r.grasp_success),
             cell(r.place_success),
             cell(r.completion),
             cell(r.cleared),
-            r.objects_knocked_out
+            r.objects_knocked_out,
+            r.actions,
+            r.pushes,
+            cell(r.action_efficiency)
         ));
     };
     for r in &s.scenes {
@@ -283,14 +320,16 @@ pub fn format_table(s: &EvalSummary) -> String {
             out.push_str(&format!("|   error: {e}\n"));
         }
     }
-    out.push_str(&format!("|{}|\n", "-".repeat(100)));
+    out.push_str(&format!("|{}|\n", "-".repeat(RULE)));
     for r in s.classes.iter().chain(std::iter::once(&s.overall)) {
         row(&mut out, r);
     }
     out.push_str(
         "n: runs per scene; scenes per class and overall (means over scenes, 95 % t-intervals over scenes).\n\
          place % (GT): objects found in the bin by the simulator's ground truth (sim-only) per held grasp.\n\
-         lost: objects that ended outside the workspace and the bin.\n",
+         lost: objects that ended outside the workspace and the bin (sim-only ground truth).\n\
+         actions: grasp attempts and pushes; grasp % is over grasp attempts only.\n\
+         action eff. % (VPG): objects found in the bin per action, pushes included.\n",
     );
     out
 }
@@ -319,6 +358,7 @@ pub(crate) fn sample_run(
         places_ok: held,
         places_in_bin_sim_truth: u64::from(in_bin),
         transitions: attempts,
+        pushes: 0,
         invalid: 0,
         protective_stops: 0,
         sim_time_s: 0.0,
@@ -378,6 +418,49 @@ mod tests {
         assert!((p - (13.0 / 14.0 + 1.0) / 2.0).abs() < 1e-12);
         let t = format_table(&s);
         assert!(t.contains("dense") && t.contains("—"), "{t}");
+    }
+
+    #[test]
+    fn pushes_are_actions_but_not_grasp_attempts() {
+        // 4 grasp attempts, 3 held and placed, and 4 pushes: 8 actions.
+        let mut pushed = run("packed-01", 4, 3, 3, 3);
+        (pushed.pushes, pushed.transitions) = (4, 8);
+        // A grasp-only run: 6 attempts (= actions), 3 placed.
+        let grasp_only = run("packed-02", 6, 4, 3, 4);
+        let s = summarise_all("model", None, &[pushed, grasp_only]);
+        let a = &s.scenes[0];
+        assert!(
+            (a.grasp_success.unwrap().value - 0.75).abs() < 1e-12,
+            "{a:?}"
+        );
+        assert!((a.action_efficiency.unwrap().value - 3.0 / 8.0).abs() < 1e-12);
+        assert_eq!((a.attempts, a.actions, a.pushes), (4, 8, 4));
+        let b = &s.scenes[1];
+        assert!((b.grasp_success.unwrap().value - 4.0 / 6.0).abs() < 1e-12);
+        assert!((b.action_efficiency.unwrap().value - 0.5).abs() < 1e-12);
+        assert_eq!(b.pushes, 0);
+        // The class: means over its scenes; sums of the counts.
+        let c = &s.classes[0];
+        assert_eq!(c.name, "packed");
+        assert!((c.action_efficiency.unwrap().value - (0.375 + 0.5) / 2.0).abs() < 1e-12);
+        assert!((c.grasp_success.unwrap().value - (0.75 + 4.0 / 6.0) / 2.0).abs() < 1e-12);
+        assert_eq!((c.attempts, c.actions, c.pushes), (10, 14, 4));
+        let t = format_table(&s);
+        assert!(t.contains("action eff. %") && t.contains("pushes"), "{t}");
+        assert!(t.contains("|       8 |      4 |   37.5 ±"), "{t}");
+    }
+
+    #[test]
+    fn a_summary_written_before_the_push_fields_still_reads() {
+        let s = summarise_all("model", None, &[run("sparse-01", 4, 2, 2, 2)]);
+        let mut v = serde_json::to_value(&s).unwrap();
+        for key in ["action_efficiency", "actions", "pushes"] {
+            v["overall"].as_object_mut().unwrap().remove(key);
+        }
+        let old: EvalSummary = serde_json::from_value(v).unwrap();
+        assert_eq!(old.overall.action_efficiency, None);
+        assert_eq!(old.overall.grasp_success, s.overall.grasp_success);
+        assert_eq!((old.overall.actions, old.overall.pushes), (0, 0));
     }
 
     #[test]

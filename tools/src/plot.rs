@@ -12,7 +12,7 @@ use ipc_types::records::transition::{read_transitions, TRANSITIONS_FILE};
 use plotters::prelude::*;
 
 use crate::training_log::{figures, success_curve, CurvePoint, TrainingFigures};
-use crate::viewer::qmap_image::{self, DrawnGrasp};
+use crate::viewer::qmap_image::{self, DrawnGrasp, DrawnPush};
 
 /// The training rows of a session (from its transitions log, as `training.csv` holds them).
 fn session_rows(transitions: &Path) -> Result<Vec<TrainingRow>> {
@@ -77,8 +77,7 @@ pub fn plot_session(session: &Path) -> Result<Vec<PathBuf>> {
     let checkpoint = session.join(LATEST_CHECKPOINT);
     if checkpoint_paths(&checkpoint).1.exists() {
         let overlay = out_dir.join("qmap_overlay.png");
-        qmap_overlay(session, &checkpoint, &overlay)?;
-        written.push(overlay);
+        written.extend(qmap_overlay(session, &checkpoint, &overlay)?);
     }
     Ok(written)
 }
@@ -94,10 +93,13 @@ fn newest_heightmap(session: &Path) -> Result<u64> {
     newest.with_context(|| format!("{}: no heightmaps", dir.display()))
 }
 
-/// Runs the session's latest checkpoint on its newest heightmap and writes the best Q over
-/// rotations per cell over the colour heightmap at full resolution (3 pixels per 2 mm cell,
-/// +y up), the chosen grasp along its closing axis, and a labelled colour bar.
-pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<()> {
+/// Runs the session's latest checkpoint on its newest heightmap and writes, per head, the best
+/// Q over rotations per cell over the colour heightmap at full resolution (3 pixels per 2 mm
+/// cell, +y up) with a labelled colour bar: `out` for the grasp head with its best grasp along
+/// the closing axis and, for a push-and-grasp model, `<out>_push.png` for the push head (both
+/// directions) with its best push drawn from its start. The label says which of the two the
+/// greedy policy takes. Returns the files written.
+pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     let meta = read_meta(checkpoint)?;
     let frame = newest_heightmap(session)?;
     let hm = inference::learner::load_heightmap_png(&session.join(HEIGHTMAPS_DIR), frame)?;
@@ -107,35 +109,88 @@ pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<()>
         rotation_span_deg: meta.rotation_span_deg,
         use_depth: meta.use_depth,
         pad_rotations: meta.pad_rotations,
+        push: meta.push,
         ..Default::default()
     };
     let model = inference::QModel::new(&model_config, meta.rows, meta.cols)?;
     let mut opt = inference::optim::SgdMomentum::new(
         Vec::new(),
         inference::optim::SgdParams {
-            learning_rate: meta.learning_rate,
-            momentum: meta.momentum,
-            weight_decay: meta.weight_decay,
+            learning_rate: 0.0,
+            momentum: 0.0,
+            weight_decay: 0.0,
         },
     );
     inference::checkpoint::load(checkpoint, &model, &mut opt)?;
     let q = model.infer(hm.view())?;
     let (rows, cols) = (hm.rows, hm.cols);
-    let mut best = vec![f32::NEG_INFINITY; rows * cols];
-    for map in q.values.chunks_exact(rows * cols) {
-        for (b, v) in best.iter_mut().zip(map) {
-            *b = b.max(*v);
+    let span = meta.rotation_span_deg;
+    // The drawn push is as long as the default config's push.
+    let defaults = ipc_types::config::Config::default();
+    let (cell_m, push_length_m) = (defaults.workspace.cell_m, defaults.controller.push_length_m);
+    let chosen = q.best().map(|b| b.primitive);
+    let best_over = |primitives: std::ops::Range<usize>| -> Vec<f32> {
+        let mut best = vec![f32::NEG_INFINITY; rows * cols];
+        for p in primitives {
+            for map in q.primitive_maps(p).chunks_exact(rows * cols) {
+                for (b, v) in best.iter_mut().zip(map) {
+                    *b = b.max(*v);
+                }
+            }
         }
-    }
-    let grasp = q.best().map(|(rot, row, col, _)| DrawnGrasp {
-        row,
-        col,
-        yaw_rad: ipc_types::rotation_to_yaw(rot, q.num_rotations, meta.rotation_span_deg),
+        best
+    };
+    let grasp = q.best_in(0..1).map(|b| DrawnGrasp {
+        row: b.row,
+        col: b.col,
+        yaw_rad: ipc_types::rotation_to_yaw(b.rotation, q.num_rotations, span),
     });
-    let overlay = qmap_image::render(&hm.color, &best, rows, cols, grasp, 3);
+    // Which head the greedy policy takes, for a model with both.
+    let title = |head: &str, is_push: bool| match chosen {
+        Some(c) if q.num_primitives > 1 && (c > 0) == is_push => format!("{head}: chosen"),
+        _ => head.to_string(),
+    };
+    let grasp_map = qmap_image::render(&hm.color, &best_over(0..1), rows, cols, grasp, 3);
+    write_overlay(grasp_map, &title("grasp", false), out)?;
+    let mut written = vec![out.to_path_buf()];
+    if q.num_primitives > 1 {
+        let push_out = out.with_file_name(format!(
+            "{}_push.png",
+            out.file_stem()
+                .map_or("qmap_overlay".into(), |s| s.to_string_lossy())
+        ));
+        let mut push_map = qmap_image::render(
+            &hm.color,
+            &best_over(1..q.num_primitives),
+            rows,
+            cols,
+            None,
+            3,
+        );
+        if let Some(b) = q.best_in(1..q.num_primitives) {
+            let yaw = ipc_types::rotation_to_yaw(b.rotation, q.num_rotations, span);
+            let push = DrawnPush {
+                row: b.row,
+                col: b.col,
+                direction_rad: ipc_types::messages::primitive::push_direction_rad(
+                    b.primitive as u32,
+                    yaw,
+                ),
+                length_cells: push_length_m / cell_m,
+            };
+            qmap_image::draw_push(&mut push_map.image, push, rows, 3);
+        }
+        write_overlay(push_map, &title("push", true), &push_out)?;
+        written.push(push_out);
+    }
+    Ok(written)
+}
+
+/// Writes an overlay with its colour bar's labels and a title on the right.
+fn write_overlay(overlay: qmap_image::Overlay, title: &str, out: &Path) -> Result<()> {
     let (w, h) = (overlay.image.width(), overlay.image.height());
     // Room on the right for the colour bar's labels.
-    let label_w = 90;
+    let label_w = 110;
     let mut canvas = image::RgbImage::from_pixel(w + label_w, h, image::Rgb([255; 3]));
     image::imageops::overlay(&mut canvas, &overlay.image, 0, 0);
     if register_font() {
@@ -144,12 +199,15 @@ pub fn qmap_overlay(session: &Path, checkpoint: &Path, out: &Path) -> Result<()>
             let root = BitMapBackend::with_buffer(&mut buf, (w + label_w, h)).into_drawing_area();
             let style = ("sans-serif", 16).into_font().color(&BLACK);
             let x = w as i32 + 4;
-            let draw = |text: String, y: i32| root.draw_text(&text, &style, (x, y));
-            draw(format!("{:.3}", overlay.q_max), 2).map_err(|e| anyhow::anyhow!("{e}"))?;
-            draw(format!("{:.3}", overlay.q_min), h as i32 - 20)
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
-            draw("best Q over".into(), h as i32 / 2 - 18).map_err(|e| anyhow::anyhow!("{e}"))?;
-            draw("rotations".into(), h as i32 / 2).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let draw = |text: String, y: i32| {
+                root.draw_text(&text, &style, (x, y))
+                    .map_err(|e| anyhow::anyhow!("{e}"))
+            };
+            draw(format!("{:.3}", overlay.q_max), 2)?;
+            draw(format!("{:.3}", overlay.q_min), h as i32 - 20)?;
+            draw(title.to_string(), h as i32 / 2 - 36)?;
+            draw("best Q over".into(), h as i32 / 2 - 18)?;
+            draw("rotations".into(), h as i32 / 2)?;
             root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
         }
         canvas = image::RgbImage::from_raw(w + label_w, h, buf)

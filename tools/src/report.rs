@@ -1,12 +1,16 @@
 //! `qpick report --eval A B …`: the README's Table I per class, one row per (suite, policy,
 //! class), from what `qpick eval` wrote: its `results.jsonl` (one line per run, re-scored here)
 //! or its `--json` summary. No figure is copied by hand.
+//!
+//! Grasp % is over grasp attempts only (a push is not one); `attempts` are grasp attempts;
+//! `actions` are every action, pushes included; action eff. % (VPG) is objects placed per
+//! action; `lost` is the objects knocked out of the workspace (sim-only ground truth).
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
-use ipc_types::records::eval_result::read_results;
+use ipc_types::records::eval_result::{read_results, RESULTS_FILE};
 use ipc_types::records::BadLine;
 
 use crate::eval_summary::{EvalSummary, Rate};
@@ -17,15 +21,16 @@ fn pct(r: Option<Rate>) -> String {
     })
 }
 
-/// A markdown table: suite (the file's name), policy, class, and the rates.
+/// A markdown table: suite (the file's name), policy, class, and the rates; the columns after
+/// `lost` came with pushes (a grasp-only run has as many actions as attempts, no push).
 pub fn table(files: &[(String, EvalSummary)]) -> String {
     let mut out = String::from(
-        "| suite | policy | class | scenes | grasp % | place % (GT) | completion % | cleared % | attempts | lost |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| suite | policy | class | scenes | grasp % | place % (GT) | completion % | cleared % | attempts | lost | actions | pushes | action eff. % |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for (suite, f) in files {
         for r in f.classes.iter().chain(std::iter::once(&f.overall)) {
             out.push_str(&format!(
-                "| {suite} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {suite} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 f.policy,
                 r.name,
                 r.count,
@@ -34,7 +39,10 @@ pub fn table(files: &[(String, EvalSummary)]) -> String {
                 pct(r.completion),
                 pct(r.cleared),
                 r.attempts,
-                r.objects_knocked_out
+                r.objects_knocked_out,
+                r.actions,
+                r.pushes,
+                pct(r.action_efficiency)
             ));
         }
     }
@@ -44,7 +52,8 @@ pub fn table(files: &[(String, EvalSummary)]) -> String {
 /// Several results files as seeds of one recipe on one suite: per class, each seed's grasp and
 /// completion rates and their mean ± sd and range over the seeds (`qpick report --seeds`);
 /// with a `baseline` (another policy on the same suite) its grasp rate and the seeds' mean
-/// minus it.
+/// minus it. Then each seed's action efficiency (objects placed per action, pushes included)
+/// with its spread, and each seed's pushes.
 pub fn seeds_table(
     files: &[(String, EvalSummary)],
     baseline: Option<&(String, EvalSummary)>,
@@ -63,12 +72,14 @@ pub fn seeds_table(
         "| class | grasp % per seed ({}) | grasp % mean ± sd (range) | completion % per seed | completion % mean ± sd (range) |",
         labels.join(", ")
     );
-    match baseline {
-        Some((label, _)) => out.push_str(&format!(
-            " {label} grasp % | mean − {label} |\n|---|---|---:|---|---:|---:|---:|\n"
-        )),
-        None => out.push_str("\n|---|---|---:|---|---:|\n"),
+    if let Some((label, _)) = baseline {
+        out.push_str(&format!(" {label} grasp % | mean − {label} |"));
     }
+    out.push_str(" action eff. % per seed | action eff. % mean ± sd (range) | pushes per seed |\n");
+    out.push_str(match baseline {
+        Some(_) => "|---|---|---:|---|---:|---:|---:|---|---:|---|\n",
+        None => "|---|---|---:|---|---:|---|---:|---|\n",
+    });
     let spread = |v: &[f64]| {
         Spread::of(v).map_or("—".to_string(), |s| {
             format!(
@@ -129,17 +140,34 @@ pub fn seeds_table(
             let diff = mean.zip(base).map(|(m, b)| m - b);
             out.push_str(&format!(" {} | {} |", cell(base, false), cell(diff, true)));
         }
-        out.push('\n');
+        let efficiency: Vec<f64> = rows
+            .iter()
+            .filter_map(|r| r.action_efficiency.map(|g| g.value))
+            .collect();
+        let pushes: Vec<String> = rows.iter().map(|r| r.pushes.to_string()).collect();
+        out.push_str(&format!(
+            " {} | {} | {} |\n",
+            each(&efficiency),
+            spread(&efficiency),
+            pushes.join(" / ")
+        ));
     }
     out
 }
 
-/// Reads `results.jsonl` files (labelled by their directory's name) or `qpick eval --json`
-/// outputs (labelled by their file stem).
+/// Reads `results.jsonl` files (labelled by their directory's name; an evaluation directory
+/// stands for its `results.jsonl`) or `qpick eval --json` outputs (labelled by their file stem).
 pub fn read(paths: &[PathBuf]) -> Result<Vec<(String, EvalSummary)>> {
     paths
         .iter()
         .map(|p| {
+            let joined;
+            let p = if p.is_dir() {
+                joined = p.join(RESULTS_FILE);
+                &joined
+            } else {
+                p
+            };
             if p.extension().is_some_and(|e| e == "jsonl") {
                 let runs = read_results(p, BadLine::Fail)?;
                 let policy = runs.first().map(|r| r.policy.clone()).unwrap_or_default();
@@ -182,7 +210,7 @@ mod tests {
         let json = serde_json::to_string(&s).unwrap();
         let f: EvalSummary = serde_json::from_str(&json).unwrap();
         let t = table(&[("flat".into(), f)]);
-        assert!(t.contains("| flat | heuristic | sparse | 1 | 25.0 ± 0.0 | 100.0 ± 0.0 | 50.0 ± 0.0 | 0.0 ± 0.0 | 4 | 0 |"), "{t}");
+        assert!(t.contains("| flat | heuristic | sparse | 1 | 25.0 ± 0.0 | 100.0 ± 0.0 | 50.0 ± 0.0 | 0.0 ± 0.0 | 4 | 0 | 4 | 0 | 25.0 ± 0.0 |"), "{t}");
         // The same from a results file, re-scored.
         let dir = std::env::temp_dir().join(format!("report-{}", std::process::id()));
         let sub = dir.join("heuristic-flat");
@@ -191,6 +219,8 @@ mod tests {
         std::fs::write(sub.join("results.jsonl"), format!("{line}\n")).unwrap();
         let files = read(&[sub.join("results.jsonl")]).unwrap();
         assert_eq!(files[0].0, "heuristic-flat");
+        // The directory stands for its results file.
+        assert_eq!(read(std::slice::from_ref(&sub)).unwrap(), files);
         assert!(table(&files).contains("| heuristic-flat | heuristic | sparse | 1 | 25.0 ± 0.0 |"));
         std::fs::write(sub.join("results.jsonl"), "{\n").unwrap();
         let e = read(&[sub.join("results.jsonl")]).unwrap_err().to_string();
@@ -221,5 +251,23 @@ mod tests {
         let t = seeds_table(&files, Some(&base));
         assert!(t.contains("heur grasp % | mean − heur |"), "{t}");
         assert!(t.contains("| 100.0 | -25.0 |"), "{t}");
+        assert!(
+            t.contains("| 50.0 / 100.0 | 75.0 ± 35.4 (50.0–100.0) | 0 / 0 |"),
+            "{t}"
+        );
+    }
+
+    #[test]
+    fn pushes_count_as_actions_in_the_table_not_as_grasp_attempts() {
+        let mut r = crate::eval_summary::sample_run("packed-01", 4, 2, 2, 4);
+        (r.pushes, r.transitions) = (4, 8);
+        let files = vec![("packed".to_string(), summarise_all("model", None, &[r]))];
+        let t = table(&files);
+        assert!(
+            t.contains("| packed | model | packed | 1 | 50.0 ± 0.0 | 100.0 ± 0.0 | 50.0 ± 0.0 | 0.0 ± 0.0 | 4 | 0 | 8 | 4 | 25.0 ± 0.0 |"),
+            "{t}"
+        );
+        let t = seeds_table(&files, None);
+        assert!(t.contains("| 25.0 | 25.0 ± 0.0 (25.0–25.0) | 4 |"), "{t}");
     }
 }

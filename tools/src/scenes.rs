@@ -1,5 +1,5 @@
 //! Scene-file tools: evaluation suites, generated once with seeds that training never uses and
-//! then committed (`qpick sim generate-suite --kind paper|flat|tilted`).
+//! then committed (`qpick sim generate-suite --kind paper|flat|tilted|packed`).
 //!
 //! * `paper` (scenes/paper): the paper's protocol as first generated, 3 scenes per density.
 //! * `flat` (scenes/flat): sparse (6–7 blocks spread out, none touching) and medium (9–10
@@ -13,6 +13,12 @@
 //!   pose against the settled cluster and is dropped there; dropping the flat cluster's
 //!   positions as they are scatters it (blocks topple away), so a drop that breaks the
 //!   cluster is undone and redrawn. Dense: the same pile style as `flat`.
+//! * `packed` (scenes/packed): one class, VPG's adversarial arrangements: 2–4 clusters of
+//!   3–6 cuboid blocks (cube, slab, pillar, brick, plank) lying flat and pressed together side
+//!   by side in tight rows ([`CLUSTER_GAP_M`] apart, long sides across the row, like books on
+//!   a shelf), 12–20 blocks in all; each cluster at a random position and yaw, at least
+//!   [`PACKED_CLUSTER_CLEARANCE_M`] from the others and inside the workspace with a
+//!   [`PACKED_EDGE_MARGIN_M`] margin. A grasp finds no room for the fingers between blocks.
 //!
 //! Every scene is settled in the simulator before it is written; blocks that left the
 //! workspace are left out of the file.
@@ -36,6 +42,8 @@ pub const EVAL_SEED_BASE: u64 = 9_000_000;
 pub const FLAT_SEED_BASE: u64 = 9_100_000;
 /// Seeds of the tilted suite.
 pub const TILTED_SEED_BASE: u64 = 9_200_000;
+/// Seeds of the packed suite.
+pub const PACKED_SEED_BASE: u64 = 9_300_000;
 
 /// Objects in a dense scene of the flat and tilted suites: one training-style pile.
 pub const DENSE_PILE_OBJECTS: usize = 20;
@@ -49,6 +57,21 @@ const TOUCH_GAP_M: f64 = 0.002;
 const LAYOUT_MARGIN_M: f64 = 0.04;
 /// Clearance of a tilted object's lowest possible point above the table when dropped (m).
 const DROP_HEIGHT_M: f64 = 0.01;
+/// Least gap between two clusters of a packed scene (m).
+pub const PACKED_CLUSTER_CLEARANCE_M: f64 = 0.02;
+/// How far every block of a packed scene stays inside the workspace edge (m).
+pub const PACKED_EDGE_MARGIN_M: f64 = 0.02;
+/// Largest gap (m) at which a settled packed block still counts as touching its neighbour.
+pub const PACKED_TOUCH_M: f64 = 0.001;
+/// Blocks of a packed scene in all.
+const PACKED_OBJECTS: std::ops::RangeInclusive<usize> = 12..=20;
+/// Clusters of a packed scene, and blocks per cluster.
+const PACKED_CLUSTERS: std::ops::RangeInclusive<usize> = 2..=4;
+const PACKED_CLUSTER_BLOCKS: std::ops::RangeInclusive<usize> = 3..=6;
+/// The cuboids of a packed row: 5 × 5 cm footprints, or 10 × 5 cm (one family per row, so
+/// that a row is a straight strip and rows lie flush against each other).
+const PACKED_SQUARE: [ShapeKind; 3] = [ShapeKind::Cube, ShapeKind::Slab, ShapeKind::Pillar];
+const PACKED_LONG: [ShapeKind; 2] = [ShapeKind::Brick, ShapeKind::Plank];
 
 /// Which suite `qpick sim generate-suite` writes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -59,16 +82,24 @@ pub enum SuiteKind {
     Flat,
     /// The flat layouts dropped at random roll, pitch and yaw; dense the same pile style.
     Tilted,
+    /// One class: 2–4 clusters of cuboids pressed together side by side, 12–20 in all.
+    Packed,
 }
 
 impl SuiteKind {
-    pub const ALL: [SuiteKind; 3] = [SuiteKind::Paper, SuiteKind::Flat, SuiteKind::Tilted];
+    pub const ALL: [SuiteKind; 4] = [
+        SuiteKind::Paper,
+        SuiteKind::Flat,
+        SuiteKind::Tilted,
+        SuiteKind::Packed,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             SuiteKind::Paper => "paper",
             SuiteKind::Flat => "flat",
             SuiteKind::Tilted => "tilted",
+            SuiteKind::Packed => "packed",
         }
     }
 
@@ -81,13 +112,22 @@ impl SuiteKind {
             SuiteKind::Paper => EVAL_SEED_BASE,
             SuiteKind::Flat => FLAT_SEED_BASE,
             SuiteKind::Tilted => TILTED_SEED_BASE,
+            SuiteKind::Packed => PACKED_SEED_BASE,
         }
     }
 
     pub fn default_per_class(self) -> u32 {
         match self {
             SuiteKind::Paper => 3,
-            SuiteKind::Flat | SuiteKind::Tilted => 5,
+            SuiteKind::Flat | SuiteKind::Tilted | SuiteKind::Packed => 5,
+        }
+    }
+
+    /// The classes of the suite, in file order.
+    pub fn densities(self) -> &'static [Density] {
+        match self {
+            SuiteKind::Packed => &[Density::Packed],
+            _ => &Density::ALL,
         }
     }
 }
@@ -101,9 +141,12 @@ pub enum Density {
     Medium,
     /// A settled pile (paper suite: 20–30 objects; flat and tilted suites: 20 dropped).
     Dense,
+    /// The packed suite's one class: clusters of blocks pressed together side by side.
+    Packed,
 }
 
 impl Density {
+    /// The paper's three densities (the classes of the paper, flat and tilted suites).
     pub const ALL: [Density; 3] = [Density::Sparse, Density::Medium, Density::Dense];
 
     pub fn name(self) -> &'static str {
@@ -111,6 +154,7 @@ impl Density {
             Density::Sparse => "sparse",
             Density::Medium => "medium",
             Density::Dense => "dense",
+            Density::Packed => "packed",
         }
     }
 }
@@ -167,6 +211,7 @@ pub fn generate(config: &Config, density: Density, seed: u64, name: &str) -> Res
             let n = rng.random_range(20..=30);
             world.reset_random(seed, n);
         }
+        Density::Packed => return generate_kind(config, SuiteKind::Packed, density, seed, name),
     }
     world.settle(3.0);
     Ok(read_back(&world, config, name))
@@ -436,6 +481,154 @@ fn tilted_cluster(config: &Config, rng: &mut StdRng, name: &str) -> Result<Optio
     Ok(Some(read_back(&world, config, name)))
 }
 
+/// One packed cluster of `m` blocks in its own frame (centred on its blocks' mean): 1 to 3
+/// rows (at most `m / 2`) along u, each row one footprint family with every block's long side
+/// across the row (along v), blocks [`CLUSTER_GAP_M`] apart; each row after the first flush
+/// against the one before, staggered along u by up to half a block.
+fn packed_cluster(m: usize, rng: &mut StdRng) -> Vec<SceneObject> {
+    let rows = rng.random_range(1..=(m / 2).clamp(1, 3));
+    let cols = m.div_ceil(rows);
+    let mut blocks: Vec<SceneObject> = Vec::new();
+    let (mut v, mut previous_width) = (0.0, 0.0);
+    for r in 0..rows {
+        let in_row = cols.min(m - r * cols);
+        let family: &[ShapeKind] = if rng.random_bool(0.5) {
+            &PACKED_LONG
+        } else {
+            &PACKED_SQUARE
+        };
+        let [width, step, _] = family[0].size_m();
+        let mut stagger = 0.0;
+        if r > 0 {
+            v += previous_width / 2.0 + CLUSTER_GAP_M + width / 2.0;
+            stagger = rng.random_range(-0.5..0.5) * step;
+        }
+        for c in 0..in_row {
+            let shape = family[rng.random_range(0..family.len())];
+            let color = COLORS[rng.random_range(0..COLORS.len())];
+            let u = stagger + c as f64 * (step + CLUSTER_GAP_M);
+            blocks.push(lying_flat(shape, color, u, v, std::f64::consts::FRAC_PI_2));
+        }
+        previous_width = width;
+    }
+    let n = blocks.len() as f64;
+    let mu = blocks.iter().map(|b| b.position_m[0]).sum::<f64>() / n;
+    let mv = blocks.iter().map(|b| b.position_m[1]).sum::<f64>() / n;
+    for b in &mut blocks {
+        b.position_m[0] -= mu;
+        b.position_m[1] -= mv;
+    }
+    blocks
+}
+
+/// `cluster` (in its own frame) turned by `yaw` and moved to (x, y).
+fn place_cluster(cluster: &[SceneObject], x: f64, y: f64, yaw: f64) -> Vec<SceneObject> {
+    let (s, c) = yaw.sin_cos();
+    cluster
+        .iter()
+        .map(|b| {
+            let [u, v, z] = b.position_m;
+            let mut o = b.clone();
+            o.position_m = [x + c * u - s * v, y + s * u + c * v, z];
+            o.orientation_rpy[2] = (b.orientation_rpy[2] + yaw).rem_euclid(std::f64::consts::TAU);
+            o
+        })
+        .collect()
+}
+
+/// Whether the whole footprint of a block lying flat is at least `margin` inside the
+/// workspace.
+fn footprint_inside(config: &Config, o: &SceneObject, margin: f64) -> bool {
+    let ws = config.workspace.bounds;
+    let [sx, sy, _] = o.shape.size_m().map(|v| v * o.scale / 2.0);
+    let (s, c) = o.orientation_rpy[2].sin_cos();
+    let (ex, ey) = (
+        (c * sx).abs() + (s * sy).abs(),
+        (s * sx).abs() + (c * sy).abs(),
+    );
+    let [x, y, _] = o.position_m;
+    x - ex >= ws.x_min_m + margin
+        && x + ex <= ws.x_max_m - margin
+        && y - ey >= ws.y_min_m + margin
+        && y + ey <= ws.y_max_m - margin
+}
+
+/// A packed layout: cluster sizes drawn until they sum to [`PACKED_OBJECTS`], each cluster
+/// built by [`packed_cluster`] and dropped at a random position and yaw until it fits (inside
+/// the workspace, clear of the clusters already there). `None` when a cluster found no room.
+fn packed_layout(config: &Config, rng: &mut StdRng) -> Option<Vec<SceneObject>> {
+    let sizes = loop {
+        let clusters = rng.random_range(PACKED_CLUSTERS);
+        let sizes: Vec<usize> = (0..clusters)
+            .map(|_| rng.random_range(PACKED_CLUSTER_BLOCKS))
+            .collect();
+        if PACKED_OBJECTS.contains(&sizes.iter().sum()) {
+            break sizes;
+        }
+    };
+    let ws = config.workspace.bounds;
+    let mut objects: Vec<SceneObject> = Vec::new();
+    for m in sizes {
+        let cluster = packed_cluster(m, rng);
+        let placed = (0..500).find_map(|_| {
+            let x = rng.random_range(ws.x_min_m..ws.x_max_m);
+            let y = rng.random_range(ws.y_min_m..ws.y_max_m);
+            let yaw = rng.random_range(0.0..std::f64::consts::TAU);
+            let c = place_cluster(&cluster, x, y, yaw);
+            let fits = c
+                .iter()
+                .all(|b| footprint_inside(config, b, PACKED_EDGE_MARGIN_M))
+                && c.iter().all(|b| {
+                    objects
+                        .iter()
+                        .all(|o| o.clearance(b) >= PACKED_CLUSTER_CLEARANCE_M)
+                });
+            fits.then_some(c)
+        })?;
+        objects.extend(placed);
+    }
+    Some(objects)
+}
+
+/// How many objects of a scene have a neighbour within `gap_m`.
+pub fn touching_count(scene: &Scene, gap_m: f64) -> usize {
+    let o = &scene.objects;
+    (0..o.len())
+        .filter(|&a| (0..o.len()).any(|b| b != a && o[a].clearance(&o[b]) <= gap_m))
+        .count()
+}
+
+/// A packed scene, settled: layouts are redrawn from the same random stream until one keeps
+/// every block in the workspace, none tipped, each touching a neighbour within
+/// [`PACKED_TOUCH_M`] after settling.
+fn packed_scene(config: &Config, seed: u64, name: &str) -> Result<Scene> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    for _ in 0..20 {
+        let Some(layout) = packed_layout(config, &mut rng) else {
+            continue;
+        };
+        let n = layout.len();
+        let mut world = world_with(config, &[])?;
+        for o in &layout {
+            world.add_object(o);
+        }
+        if world.settle(3.0).is_none() {
+            world.settle(6.0);
+        }
+        let scene = read_back(&world, config, name);
+        if scene.objects.len() == n
+            && !scene.objects.iter().any(|o| is_tipped(o, 0.05))
+            && touching_count(&scene, PACKED_TOUCH_M) == n
+        {
+            return Ok(scene);
+        }
+    }
+    anyhow::bail!(
+        "packed scene, seed {seed}: 20 layouts in a row found no room for a cluster, or lost, \
+         tipped or separated a block while settling"
+    )
+}
+
 /// Whether a block is off its flat rest: roll or pitch beyond `limit_rad`.
 pub fn is_tipped(o: &SceneObject, limit_rad: f64) -> bool {
     o.orientation_rpy[0].abs() > limit_rad || o.orientation_rpy[1].abs() > limit_rad
@@ -484,6 +677,9 @@ pub fn generate_kind(
     seed: u64,
     name: &str,
 ) -> Result<Scene> {
+    if density == Density::Packed {
+        return packed_scene(config, seed, name);
+    }
     if kind == SuiteKind::Paper {
         return generate(config, density, seed, name);
     }
@@ -573,7 +769,8 @@ pub fn to_toml(scene: &Scene, comment: &str) -> String {
     out
 }
 
-/// Writes a suite: `per_class` scenes of each density, named `sparse-01.toml` …, seeds
+/// Writes a suite: `per_class` scenes of each of its classes ([`SuiteKind::densities`]), named
+/// `sparse-01.toml` … (packed: `packed-01.toml` …), seeds
 /// `seed_base + 100 × class + index`. `command` (the command line that regenerates the suite)
 /// goes into each file's header. Every file is read back through [`Scene::load`] (parser and
 /// spawn-overlap check) and must keep every object in the workspace.
@@ -596,12 +793,12 @@ pub fn generate_suite(
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let ws = config.workspace.bounds;
     let mut written = Vec::new();
-    for (d, density) in Density::ALL.into_iter().enumerate() {
+    for (d, &density) in kind.densities().iter().enumerate() {
         for i in 0..per_class as u64 {
             let seed = seed_base + 100 * d as u64 + i;
             let file_name = format!("{}-{:02}", density.name(), i + 1);
             let name = match kind {
-                SuiteKind::Paper => file_name.clone(),
+                SuiteKind::Paper | SuiteKind::Packed => file_name.clone(),
                 _ => format!("{}-{file_name}", kind.name()),
             };
             let scene = generate_kind(config, kind, density, seed, &name)
@@ -673,6 +870,7 @@ mod tests {
                         Density::Dense => {
                             assert!((15..=DENSE_PILE_OBJECTS).contains(&n), "{what}")
                         }
+                        Density::Packed => unreachable!("not a class of {}", kind.name()),
                     }
                     for o in &scene.objects {
                         assert!(ws.contains_xy(o.position_m[0], o.position_m[1]), "{what}");
@@ -719,6 +917,103 @@ mod tests {
         }
     }
 
+    /// Groups of objects joined through gaps of at most `gap_m`.
+    fn clusters(scene: &Scene, gap_m: f64) -> usize {
+        let o = &scene.objects;
+        let mut group: Vec<Option<usize>> = vec![None; o.len()];
+        let mut groups = 0;
+        for start in 0..o.len() {
+            if group[start].is_some() {
+                continue;
+            }
+            group[start] = Some(groups);
+            let mut stack = vec![start];
+            while let Some(a) = stack.pop() {
+                for b in 0..o.len() {
+                    if group[b].is_none() && o[a].clearance(&o[b]) <= gap_m {
+                        group[b] = Some(groups);
+                        stack.push(b);
+                    }
+                }
+            }
+            groups += 1;
+        }
+        groups
+    }
+
+    #[test]
+    fn packed_scenes_are_deterministic_clusters_of_blocks_touching_and_not_overlapping() {
+        let cfg = Config::default();
+        let ws = cfg.workspace.bounds;
+        for i in 0..2 {
+            let s = seed(SuiteKind::Packed, Density::Packed, i);
+            let scene = generate_kind(&cfg, SuiteKind::Packed, Density::Packed, s, "p").unwrap();
+            let n = scene.objects.len();
+            let what = format!("packed seed {s}: {n} objects");
+            assert!(PACKED_OBJECTS.contains(&n), "{what}");
+            // Deterministic from the seed.
+            let again = generate_kind(&cfg, SuiteKind::Packed, Density::Packed, s, "p").unwrap();
+            assert_eq!(scene, again, "{what}");
+            // No interpenetration (settled contacts sink well under a millimetre).
+            for p in scene.spawn_penetrations() {
+                assert!(p.depth_m() < 0.0005, "{what}: {p:?}");
+            }
+            scene.check_spawn(&what).unwrap();
+            // Pressed together: (at least most) blocks within 1 mm of a neighbour.
+            let touching = touching_count(&scene, PACKED_TOUCH_M);
+            assert!(
+                touching * 10 >= n * 9,
+                "{what}: {touching} touch a neighbour"
+            );
+            // 2–4 separate clusters, flat, inside the workspace with a margin.
+            let k = clusters(&scene, 0.005);
+            assert!(PACKED_CLUSTERS.contains(&k), "{what}: {k} clusters");
+            for o in &scene.objects {
+                assert!(!is_tipped(o, 0.05), "{what}: {o:?}");
+                assert!(footprint_inside(&cfg, o, 0.01), "{what}: {o:?}");
+                assert!(ws.contains_xy(o.position_m[0], o.position_m[1]), "{what}");
+            }
+        }
+        let a = generate_kind(
+            &cfg,
+            SuiteKind::Packed,
+            Density::Packed,
+            PACKED_SEED_BASE,
+            "p",
+        );
+        let b = generate_kind(
+            &cfg,
+            SuiteKind::Packed,
+            Density::Packed,
+            PACKED_SEED_BASE + 2,
+            "p",
+        );
+        assert_ne!(a.unwrap(), b.unwrap());
+    }
+
+    #[test]
+    fn a_packed_cluster_is_rows_of_blocks_pressed_together_without_overlap() {
+        let mut rng = StdRng::seed_from_u64(7);
+        for m in PACKED_CLUSTER_BLOCKS {
+            for _ in 0..5 {
+                let c = packed_cluster(m, &mut rng);
+                let scene = Scene {
+                    name: None,
+                    objects: place_cluster(
+                        &c,
+                        0.5,
+                        0.0,
+                        rng.random_range(0.0..std::f64::consts::TAU),
+                    ),
+                };
+                assert_eq!(scene.objects.len(), m);
+                assert!(scene.spawn_penetrations().is_empty(), "{scene:?}");
+                assert_eq!(touching_count(&scene, 2.0 * CLUSTER_GAP_M), m, "{scene:?}");
+                assert!(is_one_cluster(&scene, 2.0 * CLUSTER_GAP_M), "{scene:?}");
+            }
+        }
+    }
+
     #[test]
     fn the_suite_writer_names_files_and_records_seed_and_command() {
         let cfg = Config::default();
@@ -737,6 +1032,17 @@ mod tests {
             header.contains("seed 4242100") && header.contains("`qpick sim x`"),
             "{header}"
         );
+        // The packed suite: one class, its scenes named after it.
+        let packed = dir.join("packed");
+        let written = generate_suite(&cfg, SuiteKind::Packed, &packed, 4_343_000, 1, "q").unwrap();
+        assert_eq!(written.len(), 1);
+        assert!(
+            written[0].0.ends_with("packed-01.toml"),
+            "{:?}",
+            written[0].0
+        );
+        assert_eq!(written[0].1.name.as_deref(), Some("packed-01"));
+        assert_eq!(crate::eval_summary::scene_class("packed-01"), "packed");
         let e = generate_suite(&cfg, SuiteKind::Flat, &dir, 1, 0, "x").unwrap_err();
         assert!(e.to_string().contains("--per-class 0"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);

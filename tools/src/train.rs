@@ -40,6 +40,8 @@ pub struct TrainOptions {
     pub no_pretrain: bool,
     /// Use the densenet121 backbone with ImageNet weights (blocked unless present).
     pub pretrained: bool,
+    /// `--push` / `--no-push`: the push head on or off (`None`: as the base config says).
+    pub push: Option<bool>,
     pub progress: bool,
     /// `--viewer` / `--record`: what the viewer logs, if anything.
     pub viewer: crate::viewer::ViewerOptions,
@@ -125,6 +127,9 @@ pub fn prepare_session(opts: &TrainOptions, paths: &SessionPaths) -> Result<Conf
         c.model.use_depth = !opts.no_depth;
         if opts.no_replay {
             c.learning.replay_updates_per_iteration = 0;
+        }
+        if let Some(push) = opts.push {
+            c.model.push = push;
         }
         if opts.no_pretrain || opts.pretrained {
             c.model.backbone = Backbone::Densenet121;

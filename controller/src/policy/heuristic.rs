@@ -16,7 +16,7 @@ fn action(rotation_index: u32, row: usize, col: usize) -> Action {
         rotation_index,
         row: row as u32,
         col: col as u32,
-        _pad: 0,
+        primitive: 0,
     }
 }
 

@@ -110,7 +110,7 @@ impl Decision {
     pub fn baseline(obs: &Observation, action: Action) -> Self {
         Self {
             action,
-            predicted_q: obs.q_at(action.rotation_index, action.row, action.col),
+            predicted_q: obs.q_of(&action),
             explored: false,
             world_target: None,
         }
@@ -135,9 +135,10 @@ pub fn for_config(c: &ControllerConfig, gripper_max_width_m: f64) -> Box<dyn Pol
         ControllerPolicy::Model => Box::new(model::ModelPolicy),
         ControllerPolicy::Random => Box::new(random::RandomPolicy),
         ControllerPolicy::Heuristic => Box::new(heuristic::HeuristicPolicy),
-        ControllerPolicy::Scripted => {
-            Box::new(scripted::ScriptedPolicy::new(c.scripted_actions.clone()))
-        }
+        ControllerPolicy::Scripted => Box::new(scripted::ScriptedPolicy::new(
+            c.scripted_actions.clone(),
+            c.scripted_primitives.clone(),
+        )),
         ControllerPolicy::Oracle => Box::new(oracle::OraclePolicy {
             gripper_max_width_m,
         }),
@@ -145,11 +146,15 @@ pub fn for_config(c: &ControllerConfig, gripper_max_width_m: f64) -> Box<dyn Pol
 }
 
 /// Whether `a` is one of `excluded` or within its neighbourhood (±`radius_cells`,
-/// ±[`EXCLUSION_ROTATION_STEPS`] rotations, cyclic).
+/// ±[`EXCLUSION_ROTATION_STEPS`] rotations, cyclic) of the same primitive: a grasp that
+/// failed says nothing about a push from there.
 pub fn is_excluded(a: &Action, excluded: &[Exclusion], num_rotations: u32) -> bool {
     let r = num_rotations.max(1);
     excluded.iter().any(|x| {
         let e = &x.action;
+        if e.primitive != a.primitive {
+            return false;
+        }
         let d = (a.rotation_index + r - e.rotation_index % r) % r;
         let rot_steps = d.min(r - d);
         rot_steps <= EXCLUSION_ROTATION_STEPS
@@ -169,7 +174,7 @@ mod tests {
             rotation_index: 3,
             row: 50,
             col: 60,
-            _pad: 0,
+            primitive: 0,
         };
         for flags in [outcome::INVALID, outcome::PROTECTIVE_STOP] {
             for changed in [false, true] {
@@ -194,7 +199,7 @@ mod tests {
             rotation_index,
             row,
             col,
-            _pad: 0,
+            primitive: 0,
         }
     }
 
@@ -207,6 +212,14 @@ mod tests {
         assert!(!is_excluded(&a(2, 100, 100), &ex, 16));
         assert!(!is_excluded(&a(0, 105, 100), &ex, 16));
         assert!(!is_excluded(&a(0, 100, 100), &[], 16));
+        let push = Action {
+            primitive: ipc_types::messages::primitive::PUSH,
+            ..a(0, 100, 100)
+        };
+        assert!(
+            !is_excluded(&push, &ex, 16),
+            "a failed grasp rules out no push"
+        );
         // An unplannable action rules out a wider neighbourhood.
         let far = a(
             0,

@@ -1,9 +1,10 @@
-//! The learned policy: ε-greedy over the proposal's Q-maps.
+//! The learned policy: ε-greedy over the proposal's Q-maps, of every primitive they carry
+//! (grasp; with a push head also push and push back).
 
 use rand::rngs::StdRng;
 use rand::Rng;
 
-use ipc_types::messages::Action;
+use ipc_types::messages::{primitive, Action};
 
 use super::{is_excluded, Context, Decision, Exclusion, Policy};
 use crate::observation::Observation;
@@ -27,7 +28,7 @@ pub fn greedy(obs: &Observation, excluded: &[Exclusion]) -> Decision {
         rotation_index: p.rotation_index,
         row: p.row,
         col: p.col,
-        _pad: 0,
+        primitive: p.primitive,
     };
     let rotations = p.num_rotations.max(1);
     let action = if is_excluded(&best, excluded, rotations) {
@@ -39,7 +40,7 @@ pub fn greedy(obs: &Observation, excluded: &[Exclusion]) -> Decision {
         predicted_q: if action == best {
             p.q
         } else {
-            obs.q_at(action.rotation_index, action.row, action.col)
+            obs.q_of(&action)
         },
         ..Decision::baseline(obs, action)
     }
@@ -49,7 +50,8 @@ pub fn greedy(obs: &Observation, excluded: &[Exclusion]) -> Decision {
 fn best_outside(obs: &Observation, excluded: &[Exclusion], rotations: u32) -> Option<Action> {
     let hm = &obs.heightmap;
     let n = hm.rows * hm.cols;
-    if n == 0 || obs.qmaps.len() != rotations as usize * n {
+    let per_primitive = rotations as usize * n;
+    if n == 0 || obs.qmaps.len() != obs.num_primitives() as usize * per_primitive {
         return None;
     }
     let mut best: Option<(f32, Action)> = None;
@@ -57,11 +59,12 @@ fn best_outside(obs: &Observation, excluded: &[Exclusion], rotations: u32) -> Op
         if !q.is_finite() || best.is_some_and(|(b, _)| q <= b) {
             continue;
         }
+        let k = i % per_primitive;
         let a = Action {
-            rotation_index: (i / n) as u32,
-            row: ((i % n) / hm.cols) as u32,
-            col: (i % hm.cols) as u32,
-            _pad: 0,
+            rotation_index: (k / n) as u32,
+            row: ((k % n) / hm.cols) as u32,
+            col: (k % hm.cols) as u32,
+            primitive: (i / per_primitive) as u32,
         };
         if !is_excluded(&a, excluded, rotations) {
             best = Some((q, a));
@@ -70,8 +73,13 @@ fn best_outside(obs: &Observation, excluded: &[Exclusion], rotations: u32) -> Op
     best.map(|(_, a)| a)
 }
 
+/// How far behind a random object cell an exploring push starts (m): beside the object, so
+/// that the push runs into it (a push started on top of an object passes over it).
+pub const EXPLORE_PUSH_SETBACK_M: f64 = 0.04;
+
 /// Exploration: a random rotation and a random cell among those above 1 cm (any cell when
-/// none is).
+/// none is). With push maps, half the explorations are pushes (VPG), in either direction,
+/// started [`EXPLORE_PUSH_SETBACK_M`] behind the object cell.
 pub fn explore(obs: &Observation, rng: &mut StdRng) -> Decision {
     let hm = &obs.heightmap;
     let objects: Vec<usize> = (0..hm.depth.len())
@@ -82,13 +90,37 @@ pub fn explore(obs: &Observation, rng: &mut StdRng) -> Decision {
     } else {
         objects[rng.random_range(0..objects.len())]
     };
-    let rotation_index = rng.random_range(0..obs.proposal.num_rotations.max(1));
+    let rotations = obs.proposal.num_rotations.max(1);
+    let rotation_index = rng.random_range(0..rotations);
     let cols = hm.cols.max(1);
+    let (mut row, mut col) = ((cell / cols) as u32, (cell % cols) as u32);
+    let prim = if obs.num_primitives() >= primitive::WITH_PUSH && rng.random_bool(0.5) {
+        let p = if rng.random_bool(0.5) {
+            primitive::PUSH
+        } else {
+            primitive::PUSH_BACK
+        };
+        let yaw = ipc_types::rotation_to_yaw(
+            rotation_index as usize,
+            rotations as usize,
+            obs.proposal.rotation_span_deg,
+        );
+        let d = primitive::push_direction_rad(p, yaw);
+        // Columns are x and rows y (DESIGN.md): step back against the push direction.
+        let back = EXPLORE_PUSH_SETBACK_M / hm.cell_m;
+        let r = (row as f64 - back * d.sin()).round();
+        let c = (col as f64 - back * d.cos()).round();
+        row = r.clamp(0.0, hm.rows.saturating_sub(1) as f64) as u32;
+        col = c.clamp(0.0, hm.cols.saturating_sub(1) as f64) as u32;
+        p
+    } else {
+        primitive::GRASP
+    };
     let action = Action {
         rotation_index,
-        row: (cell / cols) as u32,
-        col: (cell % cols) as u32,
-        _pad: 0,
+        row,
+        col,
+        primitive: prim,
     };
     Decision {
         explored: true,

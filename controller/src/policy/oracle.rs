@@ -138,7 +138,7 @@ pub fn oracle_action(
                     rotation_index,
                     row: row as u32,
                     col: col as u32,
-                    _pad: 0,
+                    primitive: 0,
                 },
             ))
         })

@@ -14,7 +14,7 @@ pub fn random_action(hm: &Heightmap, num_rotations: u32, rng: &mut impl Rng) -> 
         rotation_index: rng.random_range(0..num_rotations.max(1)),
         row: rng.random_range(0..hm.rows.max(1)) as u32,
         col: rng.random_range(0..hm.cols.max(1)) as u32,
-        _pad: 0,
+        primitive: 0,
     }
 }
 

@@ -9,12 +9,18 @@ use super::{Context, Decision, Policy};
 
 pub struct ScriptedPolicy {
     actions: Vec<[f64; 3]>,
+    /// The primitive of each action (grasp past the end).
+    primitives: Vec<u32>,
     next: usize,
 }
 
 impl ScriptedPolicy {
-    pub fn new(actions: Vec<[f64; 3]>) -> Self {
-        Self { actions, next: 0 }
+    pub fn new(actions: Vec<[f64; 3]>, primitives: Vec<u32>) -> Self {
+        Self {
+            actions,
+            primitives,
+            next: 0,
+        }
     }
 }
 
@@ -25,6 +31,7 @@ impl Policy for ScriptedPolicy {
             .get(self.next)
             .copied()
             .unwrap_or([f64::NAN; 3]);
+        let primitive = self.primitives.get(self.next).copied().unwrap_or(0);
         self.next += 1;
         let hm = &ctx.obs.heightmap;
         let (row, col) = world_to_pixel(&hm.workspace, hm.cell_m, t[0], t[1]).unwrap_or((0, 0));
@@ -37,10 +44,12 @@ impl Policy for ScriptedPolicy {
             rotation_index,
             row: row as u32,
             col: col as u32,
-            _pad: 0,
+            primitive,
         };
+        // A push starts at its cell and goes along its rotation's yaw (the push path takes
+        // its height from the heightmap there); a grasp takes the exact world target.
         Decision {
-            world_target: Some(t),
+            world_target: (!action.is_push()).then_some(t),
             ..Decision::baseline(ctx.obs, action)
         }
     }

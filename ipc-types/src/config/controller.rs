@@ -19,6 +19,19 @@ pub struct ControllerConfig {
     pub grasp_depth_below_surface_m: f64,
     /// Height of the lift after closing (m).
     pub lift_height_m: f64,
+    /// How far a push moves the closed fingers along its direction (m), VPG's 10 cm;
+    /// shortened where it would leave the workspace.
+    pub push_length_m: f64,
+    /// How far inside the workspace's edge a push must stop (m): the object ahead of the
+    /// fingers is still inside when they stop. The workspace has no walls, and a push agent
+    /// trained without this margin learned to push objects off the edge (a scene change
+    /// earns the push reward).
+    pub push_edge_margin_m: f64,
+    /// A push after which fewer cells of the heightmap stand above `change_height_m` than
+    /// before, by more than this many, lost objects (out of view or onto each other): it earns
+    /// no reward. Half the smallest object's footprint at 2 mm cells. Judged from the
+    /// heightmaps alone, as a real robot would.
+    pub push_loss_cells: u32,
     /// How a grasp-and-place cycle moves: `fast` waits over the bin (out of the camera's view)
     /// and blends the lift into the carry; `classic` stops at every via point and returns to
     /// the home pose after each attempt. The robot's limits are the same in both.
@@ -79,6 +92,9 @@ pub struct ControllerConfig {
     /// Grasp targets `[x, y, yaw]` (m, m, rad; world frame) for `policy = "scripted"`, executed
     /// in order (surface height from the heightmap); the episode ends after the last one.
     pub scripted_actions: Vec<[f64; 3]>,
+    /// The primitive of each scripted action ([`crate::messages::primitive`]: 0 grasp, 1 push
+    /// along the yaw, 2 push back); actions past the end of this list are grasps.
+    pub scripted_primitives: Vec<u32>,
     /// Scene files evaluated in `mode = "eval"` (empty: one greedy episode on the current scene).
     pub eval_scenes: Vec<String>,
     /// Runs per scene file.
@@ -170,6 +186,9 @@ impl Default for ControllerConfig {
             approach_height_m: 0.15,
             grasp_depth_below_surface_m: 0.03,
             lift_height_m: 0.2,
+            push_length_m: 0.1,
+            push_edge_margin_m: 0.06,
+            push_loss_cells: 200,
             cycle: CycleKind::Fast,
             lift_blend_height_m: 0.1,
             approach_blend_speed_m_s: 0.3,
@@ -196,6 +215,7 @@ impl Default for ControllerConfig {
             gripper_timeout_s: 1.5,
             policy: ControllerPolicy::Model,
             scripted_actions: Vec::new(),
+            scripted_primitives: Vec::new(),
             eval_scenes: Vec::new(),
             eval_runs: 5,
             eval_results: String::new(),
@@ -219,6 +239,14 @@ impl Section for ControllerConfig {
         v.fraction("controller.epsilon_end", self.epsilon_end);
         v.positive("controller.approach_height_m", self.approach_height_m);
         v.positive("controller.lift_height_m", self.lift_height_m);
+        v.positive("controller.push_length_m", self.push_length_m);
+        v.require(
+            self.push_edge_margin_m.is_finite() && self.push_edge_margin_m >= 0.0,
+            "controller.push_edge_margin_m",
+            self.push_edge_margin_m,
+            "a finite number ≥ 0",
+        );
+        v.at_least_one("controller.push_loss_cells", self.push_loss_cells);
         v.require(
             self.lift_blend_height_m > 0.0 && self.lift_blend_height_m <= self.lift_height_m,
             "controller.lift_blend_height_m",
@@ -249,6 +277,17 @@ impl Section for ControllerConfig {
                 "controller.scripted_actions",
                 format!("{a:?}"),
                 "finite [x, y, yaw] triples",
+            );
+        }
+        if let Some(p) = self
+            .scripted_primitives
+            .iter()
+            .find(|p| **p >= crate::messages::primitive::WITH_PUSH)
+        {
+            v.problem(
+                "controller.scripted_primitives",
+                p,
+                "0 (grasp), 1 (push) or 2 (push back)",
             );
         }
     }

@@ -37,6 +37,9 @@ pub struct ModelConfig {
     /// Pad each rotated view to the heightmap's diagonal so every rotation sees every pixel
     /// (false: the unpadded layout of models trained before padding; corners unseen).
     pub pad_rotations: bool,
+    /// A push Q-map head on the same trunk (two channels: push along the rotation's yaw and
+    /// back): the agent then chooses over grasps and pushes. False: the grasp-only agent.
+    pub push: bool,
 }
 
 impl Default for ModelConfig {
@@ -50,6 +53,7 @@ impl Default for ModelConfig {
             pretrained_weights: String::new(),
             seed: 7,
             pad_rotations: true,
+            push: false,
         }
     }
 }
@@ -67,6 +71,16 @@ impl Section for ModelConfig {
             "model.rotation_span_deg",
             self.rotation_span_deg,
             "180 or 360",
+        );
+        v.require(
+            !self.push
+                || matches!(
+                    self.backbone,
+                    Backbone::Light | Backbone::Refine | Backbone::RefineBounded
+                ),
+            "model.push",
+            format!("{} with backbone {:?}", self.push, self.backbone),
+            "false, or a light, refine or refine-bounded backbone (the push head is built on the light trunk)",
         );
     }
 }

@@ -1,14 +1,49 @@
 //! The learner edge: transitions (controller → learner) and acknowledgements back.
 
 use iceoryx2::prelude::ZeroCopySend;
-/// A grasp action in heightmap terms.
+/// An action in heightmap terms: a primitive ([`primitive`]) at a rotation and a cell.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 pub struct Action {
     pub rotation_index: u32,
     pub row: u32,
     pub col: u32,
-    pub _pad: u32,
+    /// [`primitive::GRASP`] (0, what every grasp-only agent sends), [`primitive::PUSH`] or
+    /// [`primitive::PUSH_BACK`].
+    pub primitive: u32,
+}
+
+impl Action {
+    pub fn is_push(&self) -> bool {
+        primitive::is_push(self.primitive)
+    }
+}
+
+/// The motion primitives an action can name. A primitive is also the index of its Q-map
+/// channel in a proposal: a grasp-only model sends one channel, a push-and-grasp model three.
+pub mod primitive {
+    /// Grasp at the cell, the fingers' closing axis at the rotation's yaw.
+    pub const GRASP: u32 = 0;
+    /// Push from the cell with the closed gripper along the rotation's yaw.
+    pub const PUSH: u32 = 1;
+    /// Push from the cell along the rotation's yaw + π (a 180° rotation span covers every
+    /// push direction with the two).
+    pub const PUSH_BACK: u32 = 2;
+    /// Channels of a push-and-grasp model.
+    pub const WITH_PUSH: u32 = 3;
+
+    pub fn is_push(p: u32) -> bool {
+        p == PUSH || p == PUSH_BACK
+    }
+
+    /// The direction (rad, world yaw) a push of this primitive moves at gripper yaw `yaw_rad`.
+    pub fn push_direction_rad(p: u32, yaw_rad: f64) -> f64 {
+        if p == PUSH_BACK {
+            yaw_rad + std::f64::consts::PI
+        } else {
+            yaw_rad
+        }
+    }
 }
 
 /// Outcome flags of a [`Transition`].
@@ -31,6 +66,10 @@ pub mod outcome {
     pub const PROTECTIVE_STOP: u32 = 1 << 7;
     /// The scene was reset after this transition (s′ starts a new episode).
     pub const RESET_AFTER: u32 = 1 << 8;
+    /// A push after which the heightmap's occupied area shrank by more than
+    /// `controller.push_loss_cells`: objects pushed out of the camera's view or onto each
+    /// other, judged from the two heightmaps alone.
+    pub const AREA_LOST: u32 = 1 << 9;
 }
 
 /// One learning transition (controller → learner).

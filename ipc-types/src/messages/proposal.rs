@@ -3,15 +3,20 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 use super::StageStamps;
-/// Header of a grasp proposal; the payload is the Q-maps as f32 bytes,
-/// `num_rotations × rows × cols`, each map in the unrotated heightmap frame.
+/// Header of a proposal; the payload is the Q-maps as f32 bytes,
+/// `num_primitives × num_rotations × rows × cols` (primitive-major: channel
+/// [`super::primitive`] `p` first), each map in the unrotated heightmap frame.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 pub struct ProposalHeader {
     pub source_frame_id: u64,
     pub trigger_id: u64,
     pub stamps: StageStamps,
-    /// Best action: rotation index, heightmap row and column.
+    /// Best action: primitive, rotation index, heightmap row and column.
+    pub primitive: u32,
+    /// Q-map channels in the payload: 1 (grasp only) or [`super::primitive::WITH_PUSH`];
+    /// 0 reads as 1.
+    pub num_primitives: u32,
     pub rotation_index: u32,
     pub num_rotations: u32,
     pub row: u32,
@@ -33,6 +38,15 @@ pub struct ProposalHeader {
 
 impl ProposalHeader {
     pub fn qmaps_len(&self) -> usize {
-        self.num_rotations as usize * self.rows as usize * self.cols as usize * 4
+        self.primitives()
+            * self.num_rotations as usize
+            * self.rows as usize
+            * self.cols as usize
+            * 4
+    }
+
+    /// Q-map channels (at least 1).
+    pub fn primitives(&self) -> usize {
+        self.num_primitives.max(1) as usize
     }
 }

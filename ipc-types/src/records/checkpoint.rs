@@ -24,6 +24,10 @@ pub struct CheckpointMeta {
     /// Rotated views padded to the diagonal (absent in sidecars written before padding).
     #[serde(default)]
     pub pad_rotations: bool,
+    /// The network has the push head (absent in sidecars of grasp-only models, and not
+    /// written for them, so their sidecars stay as they were).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub push: bool,
     /// Training iterations the weights have learned from.
     pub iteration: u64,
     pub optimizer_steps: u64,

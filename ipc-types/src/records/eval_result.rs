@@ -33,7 +33,8 @@ pub struct RunResult {
     pub objects_in_bin: u32,
     pub objects_in_workspace: u32,
     pub objects_elsewhere: u32,
-    /// Grasp attempts: every action, an unexecutable (invalid) one counted as a failure.
+    /// Grasp attempts: every grasp action, an unexecutable (invalid) one counted as a
+    /// failure. Pushes are not grasp attempts (see `pushes`); before pushes, every action.
     pub attempts: u64,
     /// Attempts judged held after the lift.
     pub grasps_held: u64,
@@ -42,7 +43,12 @@ pub struct RunResult {
     /// Sim-only: places after which ground truth shows one more object resting in the bin.
     #[serde(default)]
     pub places_in_bin_sim_truth: u64,
+    /// Every action of the run: grasp attempts and pushes.
     pub transitions: u64,
+    /// Push actions (an unexecutable one included); absent when none, so a grasp-only
+    /// results file reads and writes as it always has.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub pushes: u64,
     pub invalid: u64,
     pub protective_stops: u64,
     /// Robot (simulated) time of the run, s.
@@ -70,6 +76,7 @@ impl RunResult {
             places_ok: 0,
             places_in_bin_sim_truth: 0,
             transitions: 0,
+            pushes: 0,
             invalid: 0,
             protective_stops: 0,
             sim_time_s: 0.0,
@@ -77,6 +84,10 @@ impl RunResult {
             error: None,
         }
     }
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// Every result of a results file. `BadLine::Fail` for a finished file (scoring);
@@ -124,7 +135,20 @@ mod tests {
         let m = old.as_object_mut().unwrap();
         m.remove("objects_at_start_in_workspace");
         m.remove("places_in_bin_sim_truth");
+        assert!(
+            !m.contains_key("pushes"),
+            "no push: the field is not written"
+        );
         let r: RunResult = serde_json::from_value(old).unwrap();
         assert_eq!(r, RunResult::empty("a.toml", "a", 0, "model"));
+    }
+
+    #[test]
+    fn pushes_are_written_when_there_are_some_and_read_back() {
+        let mut r = RunResult::empty("a.toml", "a", 0, "model");
+        (r.attempts, r.pushes, r.transitions) = (5, 3, 8);
+        let line = serde_json::to_string(&r).unwrap();
+        assert!(line.contains("\"pushes\":3"), "{line}");
+        assert_eq!(serde_json::from_str::<RunResult>(&line).unwrap(), r);
     }
 }

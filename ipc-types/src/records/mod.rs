@@ -252,3 +252,9 @@ mod tests {
         assert!(none.is_empty());
     }
 }
+
+/// `skip_serializing_if` for a primitive field: a grasp (0) is not written, so grasp-only
+/// logs stay byte-identical to what was always written.
+pub(crate) fn is_grasp(p: &u32) -> bool {
+    *p == crate::messages::primitive::GRASP
+}

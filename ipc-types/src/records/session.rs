@@ -78,6 +78,9 @@ pub struct ReplayEntry {
     /// |Q predicted at the last update − label|; the replay's priority.
     #[serde(default, deserialize_with = "f32_or_nan")]
     pub surprise: f32,
+    /// The action's primitive (absent: a grasp, as every log before pushes).
+    #[serde(default, skip_serializing_if = "super::is_grasp")]
+    pub primitive: u32,
 }
 
 /// Every entry of a replay log; no file yet is no entry. An unreadable line (a write torn
@@ -145,6 +148,7 @@ mod tests {
             outcome: 1,
             epsilon: 0.1,
             surprise: 0.25,
+            primitive: 0,
         };
         let line = to_json_line(&e).unwrap();
         assert_eq!(

@@ -14,8 +14,10 @@ pub const TRAINING_CSV_FILE: &str = "training.csv";
 /// The columns of `training.csv`, exactly.
 pub const TRAINING_CSV_HEADER: &str = "iteration,epsilon,explored,attempted,held,placed,reward";
 
-/// One row of `training.csv`: 0/1 flags. Every transition is an attempt, an unexecutable
-/// action included (`attempted = 1, held = 0`): it scores as a failure.
+/// One row of `training.csv`: 0/1 flags. Every grasp transition is an attempt, an
+/// unexecutable action included (`attempted = 1, held = 0`): it scores as a failure. A push
+/// is not a grasp attempt: its row has `attempted = 0` (and its reward, 0.5 when it changed
+/// the scene), so grasp success is over grasps alone and the file keeps its columns.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrainingRow {
     pub iteration: u64,
@@ -33,7 +35,7 @@ impl TrainingRow {
             iteration: r.iteration,
             epsilon: r.epsilon,
             explored: r.outcome & outcome::EXPLORED != 0,
-            attempted: true,
+            attempted: !r.is_push(),
             held: r.outcome & outcome::HELD != 0,
             placed: r.outcome & outcome::PLACED != 0,
             reward: r.reward,
@@ -164,17 +166,23 @@ mod tests {
         placed.reward = 1.0;
         a.set_flags();
         let dup = a.clone();
-        let text = training_csv(&[a, invalid, dup, placed]);
+        let mut push = sample_record();
+        push.iteration = 6;
+        push.primitive = crate::messages::primitive::PUSH;
+        push.outcome = outcome::SCENE_CHANGED;
+        push.reward = 0.5;
+        let text = training_csv(&[a, invalid, dup, placed, push]);
         assert_eq!(
             text,
             "iteration,epsilon,explored,attempted,held,placed,reward\n\
-             3,0.5,1,1,0,0,0.5\n4,0.25,0,1,0,0,0\n5,0.5,0,1,1,1,1\n"
+             3,0.5,1,1,0,0,0.5\n4,0.25,0,1,0,0,0\n5,0.5,0,1,1,1,1\n6,0.5,0,0,0,0,0.5\n",
+            "a push is not a grasp attempt"
         );
         let dir = TestDir::new("training-csv");
         let path = dir.0.join(TRAINING_CSV_FILE);
         std::fs::write(&path, &text).unwrap();
         let rows = read_training_csv(&path).unwrap();
-        assert_eq!(rows.len(), 3);
+        assert_eq!(rows.len(), 4);
         assert!(rows[1].attempted && !rows[1].held);
         std::fs::write(&path, format!("{TRAINING_CSV_HEADER}\n1,0.1,2,1,0,0,0\n")).unwrap();
         let e = read_training_csv(&path).unwrap_err().to_string();

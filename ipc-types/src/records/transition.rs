@@ -45,10 +45,14 @@ pub struct TransitionRecord {
     /// never part of the published transition, so no learner or policy can read it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub knocked_out_sim_truth: Option<u32>,
+    /// The action's primitive ([`crate::messages::primitive`]); absent means a grasp, so a
+    /// grasp-only log reads and writes as it always has.
+    #[serde(default, skip_serializing_if = "super::is_grasp")]
+    pub primitive: u32,
 }
 
 /// Names of the outcome bits, in bit order.
-pub const OUTCOME_NAMES: [(u32, &str); 9] = [
+pub const OUTCOME_NAMES: [(u32, &str); 10] = [
     (outcome::CONTACT, "contact"),
     (outcome::HELD, "held"),
     (outcome::PLACED, "placed"),
@@ -58,9 +62,24 @@ pub const OUTCOME_NAMES: [(u32, &str); 9] = [
     (outcome::SCENE_CHANGED, "scene_changed"),
     (outcome::PROTECTIVE_STOP, "protective_stop"),
     (outcome::RESET_AFTER, "reset_after"),
+    (outcome::AREA_LOST, "area_lost"),
 ];
 
 impl TransitionRecord {
+    /// The action this record executed.
+    pub fn action(&self) -> Action {
+        Action {
+            rotation_index: self.rotation_index,
+            row: self.row,
+            col: self.col,
+            primitive: self.primitive,
+        }
+    }
+
+    pub fn is_push(&self) -> bool {
+        crate::messages::primitive::is_push(self.primitive)
+    }
+
     /// The message the controller publishes for this record.
     pub fn to_message(&self) -> Transition {
         Transition {
@@ -71,7 +90,7 @@ impl TransitionRecord {
                 rotation_index: self.rotation_index,
                 row: self.row,
                 col: self.col,
-                _pad: 0,
+                primitive: self.primitive,
             },
             reward: self.reward,
             predicted_q: self.predicted_q,
@@ -119,6 +138,7 @@ pub(crate) fn sample_record() -> TransitionRecord {
         motion_time_s: 3.0,
         stamp_ns: 9,
         knocked_out_sim_truth: None,
+        primitive: 0,
     }
 }
 

@@ -37,6 +37,15 @@ pub struct DrawnGrasp {
     pub yaw_rad: f64,
 }
 
+/// A push to draw: from its start cell along its direction, `length_cells` long.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DrawnPush {
+    pub row: usize,
+    pub col: usize,
+    pub direction_rad: f64,
+    pub length_cells: f64,
+}
+
 /// A rendered overlay and the Q range its colour bar spans.
 pub struct Overlay {
     pub image: RgbImage,
@@ -109,6 +118,36 @@ pub fn render(
     }
 }
 
+/// Draws a push onto an overlay of a `rows`-row map at `scale`: a white line from the start
+/// along the direction with a black head at the end (where the closed fingers stop).
+pub fn draw_push(img: &mut RgbImage, p: DrawnPush, rows: usize, scale: u32) {
+    let (dx, dy) = (p.direction_rad.cos(), p.direction_rad.sin());
+    let start_x = (p.col as f64 + 0.5) * scale as f64;
+    let start_y = (rows as f64 - p.row as f64 - 0.5) * scale as f64;
+    let len = p.length_cells * scale as f64;
+    let steps = (2.0 * len) as i64;
+    for k in 0..=steps {
+        let t = k as f64 / 2.0;
+        // Image y grows downwards while world y grows upwards.
+        let (x, y) = (start_x + t * dx, start_y - t * dy);
+        let head = t > len - 4.0 * scale as f64;
+        let colour = if head {
+            Rgb([0, 0, 0])
+        } else {
+            Rgb([255, 255, 255])
+        };
+        let w = if head { 3i64 } else { 1 };
+        for a in -w..=w {
+            for b in -w..=w {
+                let (px, py) = (x as i64 + a, y as i64 + b);
+                if px >= 0 && py >= 0 && (px as u32) < img.width() && (py as u32) < img.height() {
+                    img.put_pixel(px as u32, py as u32, colour);
+                }
+            }
+        }
+    }
+}
+
 /// The closing axis as a white line with black ends (the finger positions), 30 cells long.
 fn draw_grasp(img: &mut RgbImage, g: DrawnGrasp, rows: usize, scale: u32) {
     let (dx, dy) = ipc_types::closing_axis(g.yaw_rad);
@@ -138,6 +177,41 @@ fn draw_grasp(img: &mut RgbImage, g: DrawnGrasp, rows: usize, scale: u32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_push_is_drawn_from_its_start_along_its_direction() {
+        let (rows, cols) = (40, 40);
+        let mut o = render(
+            &vec![0u8; rows * cols * 3],
+            &vec![0.5; rows * cols],
+            rows,
+            cols,
+            None,
+            2,
+        );
+        let before = o.image.clone();
+        // From cell (row 20, col 5) along +x, 20 cells: pixels change to the right, not left.
+        draw_push(
+            &mut o.image,
+            DrawnPush {
+                row: 20,
+                col: 5,
+                direction_rad: 0.0,
+                length_cells: 20.0,
+            },
+            rows,
+            2,
+        );
+        let y = ((rows - 20) as u32) * 2 - 1;
+        let changed = |x: u32| o.image.get_pixel(x, y) != before.get_pixel(x, y);
+        assert!(changed(11) && changed(30) && changed(50), "along the push");
+        assert!(!changed(4), "nothing behind the start");
+        assert_eq!(
+            *o.image.get_pixel(50, y),
+            Rgb([0, 0, 0]),
+            "the head at the end"
+        );
+    }
 
     #[test]
     fn heat_runs_dark_to_light() {

@@ -1,0 +1,137 @@
+//! One action of the episode, executed: a grasp (with its place) or a push. The episode loop
+//! (`episode.rs`) chooses, times and scores it; this executes it and sets the outcome flags.
+
+use ipc_types::messages::{outcome, Action};
+
+use super::{push_target, Environment, Episode, Observation, Pending, TransitionRecord};
+use crate::primitives::{Arm, GraspOutcome, InvalidAction};
+use crate::push::PushOutcome;
+use crate::servo::{MotionTag, RobotLink, ServoError};
+
+impl Episode {
+    /// Executes a grasp (and, when it holds, the place) at `target`; returns whether a
+    /// protective stop ended it. Contact and placing go into `pending` for the reward.
+    pub(super) fn execute_grasp<L: RobotLink, E: Environment>(
+        &mut self,
+        arm: &mut Arm<L>,
+        env: &mut E,
+        obs: &Observation,
+        target: Option<(f64, f64, f64, f64)>,
+        rec: &mut TransitionRecord,
+        pending: &mut Pending,
+    ) -> Result<bool, ServoError> {
+        let mut stop = false;
+        let g = match target {
+            None => GraspOutcome::Invalid(InvalidAction::OffHeightmap),
+            Some((x, y, z, yaw)) => {
+                rec.target = Some([x, y, z, yaw]);
+                arm.servo.tag_next_motion(Some(MotionTag {
+                    source_frame_id: obs.frame_id,
+                    stamps: obs.stamps,
+                }));
+                arm.drop_index = self.place_index;
+                arm.grasp(x, y, z, yaw)?
+            }
+        };
+        match g {
+            GraspOutcome::Invalid(why) => stop |= self.invalid_action(arm, rec, &why)?,
+            GraspOutcome::Done {
+                contact,
+                held,
+                protective_stop,
+                ..
+            } => {
+                pending.contact = contact;
+                if contact {
+                    rec.outcome |= outcome::CONTACT;
+                }
+                stop |= protective_stop;
+                if held && !protective_stop {
+                    rec.outcome |= outcome::HELD;
+                    self.stats.grasps_held += 1;
+                    let in_bin_before = self.in_bin_sim_truth(env)?;
+                    let p = arm.place(self.place_index)?;
+                    self.place_index += 1;
+                    stop |= p.protective_stop;
+                    if p.slipped {
+                        rec.outcome |= outcome::SLIPPED;
+                    }
+                    if p.placed {
+                        rec.outcome |= outcome::PLACED;
+                        pending.placed = true;
+                        self.stats.places += 1;
+                    } else if !p.protective_stop && !arm.retreat()? {
+                        stop = true;
+                    }
+                    if let (Some(before), Some(after)) =
+                        (in_bin_before, self.in_bin_sim_truth(env)?)
+                    {
+                        if after > before {
+                            self.stats.places_in_bin_sim_truth += 1;
+                        }
+                    }
+                } else if !protective_stop && !arm.retreat()? {
+                    stop = true;
+                }
+            }
+        }
+        Ok(stop)
+    }
+
+    /// Executes a push action (the controller then retreats as after a failed grasp); returns
+    /// whether a protective stop ended it. Its reward waits for s′ (did the scene change?).
+    pub(super) fn execute_push<L: RobotLink>(
+        &mut self,
+        arm: &mut Arm<L>,
+        obs: &Observation,
+        action: &Action,
+        rotations: u32,
+        span: f64,
+        rec: &mut TransitionRecord,
+    ) -> Result<bool, ServoError> {
+        let table_z = self.config.controller.table_height_m;
+        let Some((x, y, z, direction)) =
+            push_target(&obs.heightmap, action, rotations, span, table_z)
+        else {
+            return self.invalid_action(arm, rec, &InvalidAction::OffHeightmap);
+        };
+        rec.target = Some([x, y, z, direction]);
+        arm.servo.tag_next_motion(Some(MotionTag {
+            source_frame_id: obs.frame_id,
+            stamps: obs.stamps,
+        }));
+        match arm.push(x, y, z, direction)? {
+            PushOutcome::Invalid(why) => self.invalid_action(arm, rec, &why),
+            PushOutcome::Done {
+                contact,
+                protective_stop,
+            } => {
+                if contact {
+                    rec.outcome |= outcome::CONTACT;
+                }
+                Ok(protective_stop || !arm.retreat()?)
+            }
+        }
+    }
+
+    /// An action refused before it moved (a grasp's or a push's): flagged and counted; returns
+    /// whether getting the arm out stopped it. An invalid action moves nothing, but an arm left
+    /// low over the table (by a stop it did not get out of) has every approach refused from
+    /// there until the failure limit resets the scene: lift it out first.
+    fn invalid_action<L: RobotLink>(
+        &mut self,
+        arm: &mut Arm<L>,
+        rec: &mut TransitionRecord,
+        why: &InvalidAction,
+    ) -> Result<bool, ServoError> {
+        tracing::info!(primitive = rec.primitive, "action invalid: {why}");
+        rec.outcome |= outcome::INVALID;
+        self.stats.invalid += 1;
+        arm.servo.tag_next_motion(None);
+        if arm.low_over_workspace()? {
+            tracing::warn!("the arm is low over the workspace: retreating");
+            return Ok(!arm.retreat()?);
+        }
+        Ok(false)
+    }
+}
