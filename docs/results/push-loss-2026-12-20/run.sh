@@ -22,3 +22,14 @@ for suite in flat tilted packed; do
   run --model models/experiments/qpick-push-loss-s2 --suite scenes/$suite --out $out/push-loss-s2-$suite &
   wait
 done
+# Grasp-only seed pair 2 on the packed suite (its flat and tilted rows are
+# docs/results/eval-2026-12-18/shipped-s2-*), beside push-loss-s2.
+run --model models/experiments/qpick-shipped-s2-1730.safetensors --suite scenes/packed --out $out/grasp-only-s2-packed
+# A third seed pair, trained after the first two (beside their evaluations and CI).
+"$q" train --push --config configs/experiments/shipped-seed3.toml --session runs/push-loss-s3 \
+  --iterations 3000 --quiet
+"$q" ship --session runs/push-loss-s3 --name qpick-push-loss-s3 --out models/experiments
+for suite in flat tilted packed; do
+  run --model models/experiments/qpick-push-loss-s3 --suite scenes/$suite --out $out/push-loss-s3-$suite &
+done
+wait
