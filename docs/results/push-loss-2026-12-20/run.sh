@@ -32,4 +32,6 @@ run --model models/experiments/qpick-shipped-s2-1730.safetensors --suite scenes/
 for suite in flat tilted packed; do
   run --model models/experiments/qpick-push-loss-s3 --suite scenes/$suite --out $out/push-loss-s3-$suite &
 done
+# Grasp-only seed pair 3 on the packed suite (flat and tilted: docs/results/eval-2026-12-18/shipped-s3-*).
+run --model models/experiments/qpick-shipped-s3-1730.safetensors --suite scenes/packed --out $out/grasp-only-s3-packed &
 wait
