@@ -45,13 +45,16 @@ fn kill_during_training(process: &str) {
     let pid = ready_pid(&lines.lock().unwrap(), process).unwrap();
     // SAFETY: kill(2) on a pid the supervisor reported as its child.
     unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+    // A hang guard, not a timing claim: counted from the kill, and generous, because the seven
+    // fault tests run side by side and may share two cores with other work.
+    let finish_deadline = Instant::now() + Duration::from_secs(480);
     let status = loop {
         if let Some(s) = child.try_wait().unwrap() {
             break s;
         }
         assert!(
-            Instant::now() < deadline + Duration::from_secs(120),
-            "training did not finish after the kill"
+            Instant::now() < finish_deadline,
+            "training did not finish within 480 s of the kill"
         );
         std::thread::sleep(Duration::from_millis(100));
     };
