@@ -60,7 +60,7 @@ pub fn heightmap_changed(a: &[f32], b: &[f32], height_m: f64, cells: u32) -> boo
 
 /// The workspace looks empty: fewer than `cells` cells stand above 2 cm.
 pub fn workspace_empty(depth: &[f32], cells: u32) -> bool {
-    depth.iter().filter(|d| **d > 0.02).count() < cells as usize
+    occupied_cells(depth, 0.02) < cells as usize
 }
 
 #[cfg(test)]
