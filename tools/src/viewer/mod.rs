@@ -123,6 +123,13 @@ fn run(
     stop: &AtomicBool,
     ready: mpsc::Sender<()>,
 ) -> Result<ViewerSummary> {
+    // The node first: it installs the SIGINT/SIGTERM handling, and nothing of this process may
+    // be visible to a client (the WebSocket, its channels) before a SIGTERM ends it cleanly.
+    let bus = Bus::open(prefix, "viewer")?;
+    let taps = Taps::open(&bus)?;
+    let waitset = bus.waitset()?;
+    let _guards = taps.attach(&waitset)?;
+    let _tick = waitset.attach_interval(Duration::from_millis(100))?;
     let ctx = foxglove::Context::new();
     let mcap = match &options.record {
         Some(path) => {
@@ -164,11 +171,6 @@ fn run(
         },
     );
 
-    let bus = Bus::open(prefix, "viewer")?;
-    let taps = Taps::open(&bus)?;
-    let waitset = bus.waitset()?;
-    let _guards = taps.attach(&waitset)?;
-    let _tick = waitset.attach_interval(Duration::from_millis(100))?;
     // The caller may go on: every subscription exists.
     let _ = ready.send(());
 
