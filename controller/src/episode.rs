@@ -891,6 +891,61 @@ mod policy_tests {
         assert_eq!(arm.servo.stats().protective_stops, 0);
     }
 
+    /// The lowest tool-point z the arm was commanded to (m).
+    fn lowest_commanded_z(arm: &Arm<FakeRobot>) -> f64 {
+        arm.servo
+            .link()
+            .commands
+            .iter()
+            .map(|c| {
+                arm.planner
+                    .kin
+                    .fk(&c.joint_positions_rad)
+                    .translation
+                    .vector
+                    .z
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn a_grasp_whose_open_finger_would_land_on_a_block_descends_no_lower_than_its_top() {
+        // The tool point 5 cm beside the 4 cm block, closing along x: one open finger
+        // (4.25–5.45 cm out) stands over the block; the tool point over bare table.
+        let (bx, by) = pixel_to_world(&WorkspaceBounds::DEFAULT, 0.002, 112, 112);
+        let run = |clearance_m: f64, yaw: f64| {
+            let mut config = Config::default();
+            config.controller.policy = ControllerPolicy::Scripted;
+            config.controller.finger_clearance_m = clearance_m;
+            config.controller.scripted_actions = vec![[bx - 0.05, by, yaw]];
+            let mut arm = arm(&config);
+            let mut env = OneBlock::default();
+            let (mut ep, _) = Episode::new(&config).unwrap();
+            ep.run(&mut arm, &mut env).unwrap();
+            (lowest_commanded_z(&arm), env.published[0].clone())
+        };
+        let (z, rec) = run(0.005, 0.0);
+        assert!(
+            (z - 0.045).abs() < 1e-3,
+            "fingertips stop 5 mm over the block: {z}"
+        );
+        assert!(rec.outcome & outcome::FINGERS_RAISED != 0);
+        assert!(rec.flags.contains(&"fingers_raised".to_string()));
+        assert_eq!(
+            rec.target.unwrap()[2],
+            0.0,
+            "the target is still the table's surface"
+        );
+        // Turned a quarter, the fingers close along y and stand beside the block: no change.
+        let (z, rec) = run(0.005, std::f64::consts::FRAC_PI_2);
+        assert!(z < 0.01, "down to the table clearance: {z}");
+        assert!(rec.outcome & outcome::FINGERS_RAISED == 0);
+        // The check off: the finger is driven down onto the block as before.
+        let (z, rec) = run(-1.0, 0.0);
+        assert!(z < 0.01, "{z}");
+        assert!(rec.outcome & outcome::FINGERS_RAISED == 0);
+    }
+
     #[test]
     fn without_a_reset_service_the_operator_is_asked_and_the_episode_carries_on() {
         let mut config = Config::default();

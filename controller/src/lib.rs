@@ -7,6 +7,7 @@
 pub mod drive;
 pub mod episode;
 pub mod eval;
+pub mod finger_clearance;
 pub mod ipc_env;
 pub mod ipc_robot;
 pub mod kinematics;

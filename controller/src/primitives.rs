@@ -34,6 +34,7 @@ pub struct PrimitiveConfig {
     pub approach_blend_speed_m_s: f64,
     pub push_length_m: f64,
     pub push_edge_margin_m: f64,
+    pub finger_clearance_m: f64,
 }
 
 impl PrimitiveConfig {
@@ -59,6 +60,7 @@ impl PrimitiveConfig {
             approach_blend_speed_m_s: c.controller.approach_blend_speed_m_s,
             push_length_m: c.controller.push_length_m,
             push_edge_margin_m: c.controller.push_edge_margin_m,
+            finger_clearance_m: c.controller.finger_clearance_m,
         }
     }
 }
@@ -274,6 +276,28 @@ impl<L: RobotLink> Arm<L> {
             .max(self.cfg.table_height_m + self.cfg.table_clearance_m)
     }
 
+    /// The fingertips' height for a grasp at `surface_z` whose open fingers would land on
+    /// `fingers_floor_z` (world z of the highest cell under them, `None`: unchecked): never
+    /// below that floor plus `finger_clearance_m`. Also whether the floor raised it.
+    pub fn grasp_height_clear_of(
+        &self,
+        surface_z: f64,
+        fingers_floor_z: Option<f64>,
+    ) -> (f64, bool) {
+        let z = self.grasp_height(surface_z);
+        match fingers_floor_z {
+            Some(floor) if self.cfg.finger_clearance_m >= 0.0 => {
+                let clear = floor + self.cfg.finger_clearance_m;
+                if clear > z {
+                    (clear, true)
+                } else {
+                    (z, false)
+                }
+            }
+            _ => (z, false),
+        }
+    }
+
     /// Plans the approach, descent and lift for a grasp at (x, y, surface z, yaw): the yaw or
     /// its parallel-jaw twin (yaw + π), whichever turns the wrist less.
     pub fn plan_grasp(
@@ -284,13 +308,24 @@ impl<L: RobotLink> Arm<L> {
         surface_z: f64,
         yaw: f64,
     ) -> Result<(GraspPose, [Segment; 3]), InvalidAction> {
-        if ![x, y, surface_z, yaw].iter().all(|v| v.is_finite()) {
+        self.plan_grasp_at(start, x, y, self.grasp_height(surface_z), yaw)
+    }
+
+    /// [`Arm::plan_grasp`] with the fingertips' height `z` given.
+    fn plan_grasp_at(
+        &mut self,
+        start: &JointSample,
+        x: f64,
+        y: f64,
+        z: f64,
+        yaw: f64,
+    ) -> Result<(GraspPose, [Segment; 3]), InvalidAction> {
+        if ![x, y, z, yaw].iter().all(|v| v.is_finite()) {
             return Err(InvalidAction::NotFinite);
         }
         if !self.cfg.workspace.contains_xy(x, y) {
             return Err(InvalidAction::OutsideWorkspace(x, y));
         }
-        let z = self.grasp_height(surface_z);
         self.plan_either_twin(
             start,
             yaw,
@@ -468,9 +503,19 @@ impl<L: RobotLink> Arm<L> {
         surface_z: f64,
         yaw: f64,
     ) -> Result<GraspOutcome, ServoError> {
+        self.grasp_at(x, y, self.grasp_height(surface_z), yaw)
+    }
+
+    /// [`Arm::grasp`] with the fingertips' height `z` given ([`Arm::grasp_height_clear_of`]).
+    pub fn grasp_at(
+        &mut self,
+        x: f64,
+        y: f64,
+        z: f64,
+        yaw: f64,
+    ) -> Result<GraspOutcome, ServoError> {
         let start = self.servo.start_sample()?;
-        let (pose, [to_above, descend, lift]) = match self.plan_grasp(&start, x, y, surface_z, yaw)
-        {
+        let (pose, [to_above, descend, lift]) = match self.plan_grasp_at(&start, x, y, z, yaw) {
             Ok(p) => p,
             Err(e) => return Ok(GraspOutcome::Invalid(e)),
         };

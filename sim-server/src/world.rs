@@ -30,8 +30,6 @@ pub const UR5_REACH_M: f64 = 0.85;
 pub const PALM_HEIGHT_M: f64 = 0.09;
 const PALM_HALF_X: f32 = 0.06;
 const PALM_HALF_Y: f32 = 0.03;
-const FINGER_THICKNESS_M: f32 = 0.012;
-const FINGER_WIDTH_M: f32 = 0.022;
 const PAD_THICKNESS_M: f32 = 0.003;
 const FINGER_DENSITY: f32 = 2700.0;
 /// Finger speed of the gripper's own controller (m/s per finger) and its position gain (1/s).
@@ -213,6 +211,8 @@ pub struct SimWorld {
     step_dt: f64,
     sim_time_ns: u64,
     tool_length_m: f64,
+    /// Blocks [`SimWorld::log_blocks_leaving`] has reported since they were last inside.
+    reported_out: std::collections::HashSet<usize>,
 }
 
 impl SimWorld {
@@ -342,6 +342,8 @@ impl SimWorld {
         let finger_len = (tool_length_m - PALM_HEIGHT_M) as f32;
         let anchor = Vector::new(0.0, 0.0, palm_h + finger_len / 2.0);
         let half_open = (config.robot.gripper_max_width_m / 2.0) as f32;
+        let finger_thickness = config.robot.gripper_finger_thickness_m as f32;
+        let finger_width = config.robot.gripper_finger_width_m as f32;
         let mut fingers = [RigidBodyHandle::invalid(); 2];
         let mut finger_joints = [ImpulseJointHandle::invalid(); 2];
         let mut finger_colliders = Vec::new();
@@ -355,20 +357,19 @@ impl SimWorld {
             );
             let pad = ColliderBuilder::cuboid(
                 PAD_THICKNESS_M / 2.0,
-                FINGER_WIDTH_M / 2.0,
+                finger_width / 2.0,
                 finger_len / 2.0,
             )
             .translation(axis * (PAD_THICKNESS_M / 2.0))
             .friction(config.sim.finger_friction as f32)
             .density(FINGER_DENSITY)
             .collision_groups(groups(G_FINGER, G_STATIC | G_OBJECT));
-            let back_t = FINGER_THICKNESS_M - PAD_THICKNESS_M;
-            let back =
-                ColliderBuilder::cuboid(back_t / 2.0, FINGER_WIDTH_M / 2.0, finger_len / 2.0)
-                    .translation(axis * (PAD_THICKNESS_M + back_t / 2.0))
-                    .friction(0.3)
-                    .density(FINGER_DENSITY)
-                    .collision_groups(groups(G_FINGER, G_STATIC | G_OBJECT));
+            let back_t = finger_thickness - PAD_THICKNESS_M;
+            let back = ColliderBuilder::cuboid(back_t / 2.0, finger_width / 2.0, finger_len / 2.0)
+                .translation(axis * (PAD_THICKNESS_M + back_t / 2.0))
+                .friction(0.3)
+                .density(FINGER_DENSITY)
+                .collision_groups(groups(G_FINGER, G_STATIC | G_OBJECT));
             let hp = phys.insert_collider(pad, Some(body));
             let hb = phys.insert_collider(back, Some(body));
             colors.insert(hp, PAD_COLOR);
@@ -414,6 +415,7 @@ impl SimWorld {
             step_dt,
             sim_time_ns: 0,
             tool_length_m,
+            reported_out: Default::default(),
         };
         world.teleport_arm(home);
         Ok(world)
@@ -580,7 +582,47 @@ impl SimWorld {
         }
         self.q = q_target;
         self.update_gripper_status(period);
+        self.log_blocks_leaving();
         collision
+    }
+
+    /// Sim-only, for scoring and debugging: logs each block that leaves the workspace and the
+    /// bin without the fingers on it (knocked or flung out, pressed through the table, or
+    /// falling off a carried block), once, with where it went and what the gripper was doing.
+    fn log_blocks_leaving(&mut self) {
+        let ws = self.config.workspace.bounds;
+        let w = &self.config.workspace;
+        let mut newly_out = Vec::new();
+        for (i, o) in self.objects.iter().enumerate() {
+            let Some(b) = self.phys.bodies.get(o.body) else {
+                continue;
+            };
+            let p = b.translation();
+            let (x, y, z) = (p.x as f64, p.y as f64, p.z as f64);
+            let over_bin = (x - w.bin_center_m[0]).abs() < w.bin_inner_size_m[0] / 2.0
+                && (y - w.bin_center_m[1]).abs() < w.bin_inner_size_m[1] / 2.0;
+            let in_workspace = ws.contains_xy(x, y) && z >= ws.z_min_m && z <= ws.z_max_m;
+            if over_bin || in_workspace {
+                self.reported_out.remove(&i);
+            } else if !self.reported_out.contains(&i) && !self.touches_fingers(o) {
+                newly_out.push((i, [x, y, z], b.linvel()));
+            }
+        }
+        if newly_out.is_empty() {
+            return;
+        }
+        let tool = self.tool_pose().translation.vector;
+        for (i, [x, y, z], v) in newly_out {
+            self.reported_out.insert(i);
+            tracing::info!(
+                block = i,
+                at_m = ?[x, y, z].map(|c| (c * 1000.0).round() / 1000.0),
+                speed_m_s = (v.length() * 100.0).round() / 100.0,
+                tool_m = ?[tool.x, tool.y, tool.z].map(|c| (c * 1000.0).round() / 1000.0),
+                gripper_width_m = (self.gripper_width() * 1000.0).round() / 1000.0,
+                "a block left the workspace, not in the fingers (sim truth, scoring only)"
+            );
+        }
     }
 
     fn place_arm_kinematic(&mut self, q: &[f64; 6]) {
@@ -736,6 +778,7 @@ impl SimWorld {
 
     /// Removes every block.
     pub fn clear_objects(&mut self) {
+        self.reported_out.clear();
         for o in std::mem::take(&mut self.objects) {
             self.colors.remove(&o.collider);
             self.phys.remove_body(o.body);

@@ -4,6 +4,7 @@
 use ipc_types::messages::{outcome, Action};
 
 use super::{push_target, Environment, Episode, Observation, Pending, TransitionRecord};
+use crate::finger_clearance::OpenFingers;
 use crate::primitives::{Arm, GraspOutcome, InvalidAction};
 use crate::push::PushOutcome;
 use crate::servo::{MotionTag, RobotLink, ServoError};
@@ -30,7 +31,15 @@ impl Episode {
                     stamps: obs.stamps,
                 }));
                 arm.drop_index = self.place_index;
-                arm.grasp(x, y, z, yaw)?
+                // The open fingers never land on what stands under them in the heightmap.
+                let fingers = OpenFingers::from_config(&self.config.robot);
+                let floor = self.config.controller.table_height_m
+                    + fingers.floor_height_m(&obs.heightmap, x, y, yaw);
+                let (tip_z, raised) = arm.grasp_height_clear_of(z, Some(floor));
+                if raised {
+                    rec.outcome |= outcome::FINGERS_RAISED;
+                }
+                arm.grasp_at(x, y, tip_z, yaw)?
             }
         };
         match g {

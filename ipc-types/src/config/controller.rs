@@ -19,6 +19,13 @@ pub struct ControllerConfig {
     pub grasp_depth_below_surface_m: f64,
     /// Height of the lift after closing (m).
     pub lift_height_m: f64,
+    /// The open fingers' tips stop at least this far above the highest heightmap cell under
+    /// either finger (m): a grasp beside a neighbour descends no lower than its top, as a
+    /// real cell's collision check against the depth image keeps the fingers off it. The arm
+    /// is position-controlled and drives the fingers into whatever they land on. Negative:
+    /// no check, the default: the policies trained so far rely on fingers pressed into
+    /// their neighbours (README, "Fingers kept off the neighbours").
+    pub finger_clearance_m: f64,
     /// How far a push moves the closed fingers along its direction (m), VPG's 10 cm;
     /// shortened where it would leave the workspace.
     pub push_length_m: f64,
@@ -186,6 +193,7 @@ impl Default for ControllerConfig {
             approach_height_m: 0.15,
             grasp_depth_below_surface_m: 0.03,
             lift_height_m: 0.2,
+            finger_clearance_m: -1.0,
             push_length_m: 0.1,
             push_edge_margin_m: 0.06,
             push_loss_cells: 200,
@@ -240,6 +248,12 @@ impl Section for ControllerConfig {
         v.positive("controller.approach_height_m", self.approach_height_m);
         v.positive("controller.lift_height_m", self.lift_height_m);
         v.positive("controller.push_length_m", self.push_length_m);
+        v.require(
+            self.finger_clearance_m.is_finite() && self.finger_clearance_m <= 0.05,
+            "controller.finger_clearance_m",
+            self.finger_clearance_m,
+            "a finite number ≤ 0.05 m (negative: no check)",
+        );
         v.require(
             self.push_edge_margin_m.is_finite() && self.push_edge_margin_m >= 0.0,
             "controller.push_edge_margin_m",

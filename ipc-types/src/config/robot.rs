@@ -34,6 +34,10 @@ pub struct RobotConfig {
     pub gripper_max_width_m: f64,
     /// Default squeeze force per finger (N).
     pub gripper_force_n: f64,
+    /// Each finger's thickness along the closing axis, outward from its pad (m).
+    pub gripper_finger_thickness_m: f64,
+    /// Each finger's width across the closing axis (m).
+    pub gripper_finger_width_m: f64,
     /// Flange → tool point distance along the flange z axis (m). The tool point is the centre
     /// between the fingertips; the tool frame is the flange frame (DH frame 6) moved by this
     /// along its z, and the fingers close along its x (sim-server's `fk` module documents it).
@@ -55,6 +59,8 @@ impl Default for RobotConfig {
             stop_on_object_force: false,
             gripper_max_width_m: 0.085,
             gripper_force_n: 20.0,
+            gripper_finger_thickness_m: 0.012,
+            gripper_finger_width_m: 0.022,
             tool_length_m: 0.145,
         }
     }
@@ -79,6 +85,19 @@ impl Section for RobotConfig {
             self.collision_force_limit_n,
         );
         v.positive("robot.gripper_force_n", self.gripper_force_n);
+        // The simulator's finger has a 3 mm pad inside its thickness.
+        v.require(
+            self.gripper_finger_thickness_m > 0.004 && self.gripper_finger_thickness_m <= 0.05,
+            "robot.gripper_finger_thickness_m",
+            self.gripper_finger_thickness_m,
+            "a thickness in (0.004, 0.05] m",
+        );
+        v.require(
+            self.gripper_finger_width_m > 0.0 && self.gripper_finger_width_m <= 0.1,
+            "robot.gripper_finger_width_m",
+            self.gripper_finger_width_m,
+            "a width in (0, 0.1] m",
+        );
         v.require(
             self.gripper_max_width_m > 0.0 && self.gripper_max_width_m <= 0.2,
             "robot.gripper_max_width_m",

@@ -70,6 +70,9 @@ pub mod outcome {
     /// `controller.push_loss_cells`: objects pushed out of the camera's view or onto each
     /// other, judged from the two heightmaps alone.
     pub const AREA_LOST: u32 = 1 << 9;
+    /// A grasp whose open fingers would have landed on something in the heightmap: its
+    /// descent stopped above it (`controller.finger_clearance_m`).
+    pub const FINGERS_RAISED: u32 = 1 << 10;
 }
 
 /// One learning transition (controller → learner).

@@ -52,7 +52,7 @@ pub struct TransitionRecord {
 }
 
 /// Names of the outcome bits, in bit order.
-pub const OUTCOME_NAMES: [(u32, &str); 10] = [
+pub const OUTCOME_NAMES: [(u32, &str); 11] = [
     (outcome::CONTACT, "contact"),
     (outcome::HELD, "held"),
     (outcome::PLACED, "placed"),
@@ -63,6 +63,7 @@ pub const OUTCOME_NAMES: [(u32, &str); 10] = [
     (outcome::PROTECTIVE_STOP, "protective_stop"),
     (outcome::RESET_AFTER, "reset_after"),
     (outcome::AREA_LOST, "area_lost"),
+    (outcome::FINGERS_RAISED, "fingers_raised"),
 ];
 
 impl TransitionRecord {
