@@ -617,7 +617,7 @@ impl SimWorld {
             tracing::info!(
                 block = i,
                 at_m = ?[x, y, z].map(|c| (c * 1000.0).round() / 1000.0),
-                speed_m_s = (v.length() * 100.0).round() / 100.0,
+                speed_m_s = (v.length() as f64 * 100.0).round() / 100.0,
                 tool_m = ?[tool.x, tool.y, tool.z].map(|c| (c * 1000.0).round() / 1000.0),
                 gripper_width_m = (self.gripper_width() * 1000.0).round() / 1000.0,
                 "a block left the workspace, not in the fingers (sim truth, scoring only)"
