@@ -213,7 +213,7 @@ impl Episode {
                 place_index: 0,
                 stats: EpisodeStats::default(),
                 log_path,
-                policy: policy::for_config(c, config.robot.gripper_max_width_m),
+                policy: policy::for_config(config),
                 failed_here: Vec::new(),
                 unplannable: Vec::new(),
                 rng: rand::rngs::StdRng::seed_from_u64(c.seed ^ iteration.wrapping_mul(0x9e37)),

@@ -72,6 +72,27 @@ impl OpenFingers {
     }
 }
 
+/// The fingertips' height for a grasp at `surface_z` (world m): `depth_below_surface_m` under
+/// it, never closer to the table than `table_clearance_m`.
+pub fn plain_tip_z(
+    surface_z: f64,
+    depth_below_surface_m: f64,
+    table_z: f64,
+    table_clearance_m: f64,
+) -> f64 {
+    (surface_z - depth_below_surface_m).max(table_z + table_clearance_m)
+}
+
+/// `plain` raised to `finger_clearance_m` over the fingers' floor (world z of the highest cell
+/// under them); `plain` as it is when `finger_clearance_m` is negative (no check).
+pub fn clear_tip_z(plain: f64, fingers_floor_z: f64, finger_clearance_m: f64) -> f64 {
+    if finger_clearance_m < 0.0 {
+        plain
+    } else {
+        plain.max(fingers_floor_z + finger_clearance_m)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -6,6 +6,7 @@
 use ipc_types::config::{Config, CycleKind};
 use ipc_types::messages::RobotState;
 
+use crate::finger_clearance::{clear_tip_z, plain_tip_z};
 use crate::kinematics::{GraspPose, IkError, Joints, Kinematics};
 use crate::servo::{GripperCommand, MotionEnd, RobotLink, Servo, ServoError};
 use crate::trajectory::{
@@ -272,30 +273,21 @@ impl<L: RobotLink> Arm<L> {
 
     /// The fingertip height for a surface point: `depth` below it, never below the table.
     pub fn grasp_height(&self, surface_z: f64) -> f64 {
-        (surface_z - self.cfg.grasp_depth_below_surface_m)
-            .max(self.cfg.table_height_m + self.cfg.table_clearance_m)
+        plain_tip_z(
+            surface_z,
+            self.cfg.grasp_depth_below_surface_m,
+            self.cfg.table_height_m,
+            self.cfg.table_clearance_m,
+        )
     }
 
     /// The fingertips' height for a grasp at `surface_z` whose open fingers would land on
-    /// `fingers_floor_z` (world z of the highest cell under them, `None`: unchecked): never
-    /// below that floor plus `finger_clearance_m`. Also whether the floor raised it.
-    pub fn grasp_height_clear_of(
-        &self,
-        surface_z: f64,
-        fingers_floor_z: Option<f64>,
-    ) -> (f64, bool) {
-        let z = self.grasp_height(surface_z);
-        match fingers_floor_z {
-            Some(floor) if self.cfg.finger_clearance_m >= 0.0 => {
-                let clear = floor + self.cfg.finger_clearance_m;
-                if clear > z {
-                    (clear, true)
-                } else {
-                    (z, false)
-                }
-            }
-            _ => (z, false),
-        }
+    /// `fingers_floor_z` (world z of the highest cell under them): never below that floor
+    /// plus `finger_clearance_m` (no check when negative). Also whether the floor raised it.
+    pub fn grasp_height_clear_of(&self, surface_z: f64, fingers_floor_z: f64) -> (f64, bool) {
+        let plain = self.grasp_height(surface_z);
+        let z = clear_tip_z(plain, fingers_floor_z, self.cfg.finger_clearance_m);
+        (z, z > plain)
     }
 
     /// Plans the approach, descent and lift for a grasp at (x, y, surface z, yaw): the yaw or

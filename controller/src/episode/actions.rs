@@ -35,7 +35,7 @@ impl Episode {
                 let fingers = OpenFingers::from_config(&self.config.robot);
                 let floor = self.config.controller.table_height_m
                     + fingers.floor_height_m(&obs.heightmap, x, y, yaw);
-                let (tip_z, raised) = arm.grasp_height_clear_of(z, Some(floor));
+                let (tip_z, raised) = arm.grasp_height_clear_of(z, floor);
                 if raised {
                     rec.outcome |= outcome::FINGERS_RAISED;
                 }

@@ -11,9 +11,10 @@ pub mod heuristic;
 pub mod model;
 pub mod oracle;
 pub mod random;
+pub mod reachable;
 pub mod scripted;
 
-use ipc_types::config::{ControllerConfig, ControllerPolicy};
+use ipc_types::config::{Config, ControllerPolicy};
 use ipc_types::messages::{Action, ObjectTruth};
 use rand::rngs::StdRng;
 
@@ -130,9 +131,13 @@ pub trait Policy {
 }
 
 /// The policy a controller config names.
-pub fn for_config(c: &ControllerConfig, gripper_max_width_m: f64) -> Box<dyn Policy> {
+pub fn for_config(config: &Config) -> Box<dyn Policy> {
+    let c = &config.controller;
+    let gripper_max_width_m = config.robot.gripper_max_width_m;
     match c.policy {
-        ControllerPolicy::Model => Box::new(model::ModelPolicy),
+        ControllerPolicy::Model => Box::new(model::ModelPolicy {
+            reach: reachable::GraspReach::for_config(config),
+        }),
         ControllerPolicy::Random => Box::new(random::RandomPolicy),
         ControllerPolicy::Heuristic => Box::new(heuristic::HeuristicPolicy),
         ControllerPolicy::Scripted => Box::new(scripted::ScriptedPolicy::new(

@@ -6,23 +6,40 @@ use rand::Rng;
 
 use ipc_types::messages::{primitive, Action};
 
+use super::reachable::GraspReach;
 use super::{is_excluded, Context, Decision, Exclusion, Policy};
 use crate::observation::Observation;
 
-pub struct ModelPolicy;
+pub struct ModelPolicy {
+    /// Greedy grasps must reach deep enough between what stands under the fingers
+    /// (`controller.reachable_grasps_only`); `None`: every grasp may be chosen.
+    pub reach: Option<GraspReach>,
+}
 
 impl Policy for ModelPolicy {
     fn choose(&mut self, ctx: &Context, rng: &mut StdRng) -> Decision {
         if ctx.epsilon > 0.0 && rng.random_bool(ctx.epsilon.clamp(0.0, 1.0)) {
             return explore(ctx.obs, rng);
         }
-        greedy(ctx.obs, ctx.excluded)
+        match &self.reach {
+            Some(reach) => greedy_where(ctx.obs, ctx.excluded, |a| reach.reaches(ctx.obs, a)),
+            None => greedy(ctx.obs, ctx.excluded),
+        }
     }
 }
 
 /// The proposal's best action, or — when it is excluded — the best of the Q-maps outside the
 /// exclusions (the proposal again when there are no maps or nothing else is left).
 pub fn greedy(obs: &Observation, excluded: &[Exclusion]) -> Decision {
+    greedy_where(obs, excluded, |_| true)
+}
+
+/// [`greedy`] over the actions `allowed` accepts (the proposal again when none is left).
+pub fn greedy_where(
+    obs: &Observation,
+    excluded: &[Exclusion],
+    allowed: impl Fn(&Action) -> bool,
+) -> Decision {
     let p = &obs.proposal;
     let best = Action {
         rotation_index: p.rotation_index,
@@ -31,8 +48,8 @@ pub fn greedy(obs: &Observation, excluded: &[Exclusion]) -> Decision {
         primitive: p.primitive,
     };
     let rotations = p.num_rotations.max(1);
-    let action = if is_excluded(&best, excluded, rotations) {
-        best_outside(obs, excluded, rotations).unwrap_or(best)
+    let action = if is_excluded(&best, excluded, rotations) || !allowed(&best) {
+        best_outside(obs, excluded, rotations, &allowed).unwrap_or(best)
     } else {
         best
     };
@@ -46,8 +63,13 @@ pub fn greedy(obs: &Observation, excluded: &[Exclusion]) -> Decision {
     }
 }
 
-/// The highest finite Q of the maps whose action is not excluded.
-fn best_outside(obs: &Observation, excluded: &[Exclusion], rotations: u32) -> Option<Action> {
+/// The highest finite Q of the maps whose action is not excluded and is `allowed`.
+fn best_outside(
+    obs: &Observation,
+    excluded: &[Exclusion],
+    rotations: u32,
+    allowed: &impl Fn(&Action) -> bool,
+) -> Option<Action> {
     let hm = &obs.heightmap;
     let n = hm.rows * hm.cols;
     let per_primitive = rotations as usize * n;
@@ -66,7 +88,7 @@ fn best_outside(obs: &Observation, excluded: &[Exclusion], rotations: u32) -> Op
             col: (k % hm.cols) as u32,
             primitive: (i / per_primitive) as u32,
         };
-        if !is_excluded(&a, excluded, rotations) {
+        if !is_excluded(&a, excluded, rotations) && allowed(&a) {
             best = Some((q, a));
         }
     }

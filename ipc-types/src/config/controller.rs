@@ -26,6 +26,11 @@ pub struct ControllerConfig {
     /// no check, the default: the policies trained so far rely on fingers pressed into
     /// their neighbours (README, "Fingers kept off the neighbours").
     pub finger_clearance_m: f64,
+    /// With `finger_clearance_m` ≥ 0: the model's greedy choice passes over grasps whose
+    /// raised fingers would stop less than 1 cm below the target's surface (they cannot hold),
+    /// as a collision check against the depth image does before a real cell commits to a
+    /// grasp. Exploration is unchanged.
+    pub reachable_grasps_only: bool,
     /// How far a push moves the closed fingers along its direction (m), VPG's 10 cm;
     /// shortened where it would leave the workspace.
     pub push_length_m: f64,
@@ -194,6 +199,7 @@ impl Default for ControllerConfig {
             grasp_depth_below_surface_m: 0.03,
             lift_height_m: 0.2,
             finger_clearance_m: -1.0,
+            reachable_grasps_only: false,
             push_length_m: 0.1,
             push_edge_margin_m: 0.06,
             push_loss_cells: 200,
