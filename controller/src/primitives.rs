@@ -300,6 +300,10 @@ impl<L: RobotLink> Arm<L> {
         surface_z: f64,
         yaw: f64,
     ) -> Result<(GraspPose, [Segment; 3]), InvalidAction> {
+        // Checked before the height: `max` would turn a NaN surface into the table clearance.
+        if !surface_z.is_finite() {
+            return Err(InvalidAction::NotFinite);
+        }
         self.plan_grasp_at(start, x, y, self.grasp_height(surface_z), yaw)
     }
 
@@ -495,6 +499,9 @@ impl<L: RobotLink> Arm<L> {
         surface_z: f64,
         yaw: f64,
     ) -> Result<GraspOutcome, ServoError> {
+        if !surface_z.is_finite() {
+            return Ok(GraspOutcome::Invalid(InvalidAction::NotFinite));
+        }
         self.grasp_at(x, y, self.grasp_height(surface_z), yaw)
     }
 
@@ -1059,6 +1066,12 @@ pub(crate) mod tests {
         ));
         let out = arm.grasp(f64::NAN, 0.0, 0.02, 0.0).unwrap();
         assert!(matches!(out, GraspOutcome::Invalid(_)));
+        // A NaN surface is refused, not clamped to the table clearance.
+        let out = arm.grasp(0.5, 0.0, f64::NAN, 0.0).unwrap();
+        assert!(matches!(
+            out,
+            GraspOutcome::Invalid(InvalidAction::NotFinite)
+        ));
         // A workspace that reaches beyond the arm: unreachable, refused.
         arm.cfg.workspace.x_max_m = 3.0;
         let out = arm.grasp(1.5, 0.0, 0.02, 0.0).unwrap();
