@@ -282,11 +282,18 @@ impl<L: RobotLink> Arm<L> {
     }
 
     /// The fingertips' height for a grasp at `surface_z` whose open fingers would land on
-    /// `fingers_floor_z` (world z of the highest cell under them): never below that floor
-    /// plus `finger_clearance_m` (no check when negative). Also whether the floor raised it.
-    pub fn grasp_height_clear_of(&self, surface_z: f64, fingers_floor_z: f64) -> (f64, bool) {
+    /// `fingers_floor_z` (world z of the highest cell under them; `None`: not scanned): never
+    /// below that floor plus `finger_clearance_m` (no check when negative). Also whether the
+    /// floor raised it.
+    pub fn grasp_height_clear_of(
+        &self,
+        surface_z: f64,
+        fingers_floor_z: Option<f64>,
+    ) -> (f64, bool) {
         let plain = self.grasp_height(surface_z);
-        let z = clear_tip_z(plain, fingers_floor_z, self.cfg.finger_clearance_m);
+        let z = fingers_floor_z.map_or(plain, |floor| {
+            clear_tip_z(plain, floor, self.cfg.finger_clearance_m)
+        });
         (z, z > plain)
     }
 

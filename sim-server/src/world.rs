@@ -590,8 +590,6 @@ impl SimWorld {
     /// bin without the fingers on it (knocked or flung out, pressed through the table, or
     /// falling off a carried block), once, with where it went and what the gripper was doing.
     fn log_blocks_leaving(&mut self) {
-        let ws = self.config.workspace.bounds;
-        let w = &self.config.workspace;
         let mut newly_out = Vec::new();
         for (i, o) in self.objects.iter().enumerate() {
             let Some(b) = self.phys.bodies.get(o.body) else {
@@ -599,10 +597,7 @@ impl SimWorld {
             };
             let p = b.translation();
             let (x, y, z) = (p.x as f64, p.y as f64, p.z as f64);
-            let over_bin = (x - w.bin_center_m[0]).abs() < w.bin_inner_size_m[0] / 2.0
-                && (y - w.bin_center_m[1]).abs() < w.bin_inner_size_m[1] / 2.0;
-            let in_workspace = ws.contains_xy(x, y) && z >= ws.z_min_m && z <= ws.z_max_m;
-            if over_bin || in_workspace {
+            if self.over_bin(x, y) || self.in_workspace_volume(x, y, z) {
                 self.reported_out.remove(&i);
             } else if !self.reported_out.contains(&i) && !self.touches_fingers(o) {
                 newly_out.push((i, [x, y, z], b.linvel()));
@@ -974,8 +969,6 @@ impl SimWorld {
     /// pile it rests on (a top that only counted up to 5 cm over the walls scored a block on a
     /// full bin's pile as lost: measured on `scenes/flat` dense-04, 2026-12-18).
     pub fn ground_truth(&self) -> GroundTruth {
-        let ws = self.config.workspace.bounds;
-        let w = &self.config.workspace;
         let mut gt = GroundTruth::default();
         for o in &self.objects {
             let Some(b) = self.phys.bodies.get(o.body) else {
@@ -984,19 +977,29 @@ impl SimWorld {
             let p = b.translation();
             let (x, y, z) = (p.x as f64, p.y as f64, p.z as f64);
             gt.total += 1;
-            let in_bin = (x - w.bin_center_m[0]).abs() < w.bin_inner_size_m[0] / 2.0
-                && (y - w.bin_center_m[1]).abs() < w.bin_inner_size_m[1] / 2.0
-                && z >= -0.01
-                && !self.touches_fingers(o);
+            let in_bin = self.over_bin(x, y) && z >= -0.01 && !self.touches_fingers(o);
             if in_bin {
                 gt.in_bin += 1;
-            } else if ws.contains_xy(x, y) && z >= ws.z_min_m && z <= ws.z_max_m {
+            } else if self.in_workspace_volume(x, y, z) {
                 gt.in_workspace += 1;
             } else {
                 gt.elsewhere += 1;
             }
         }
         gt
+    }
+
+    /// Whether world (x, y) lies over the bin's floor, inside its walls.
+    fn over_bin(&self, x: f64, y: f64) -> bool {
+        let w = &self.config.workspace;
+        (x - w.bin_center_m[0]).abs() < w.bin_inner_size_m[0] / 2.0
+            && (y - w.bin_center_m[1]).abs() < w.bin_inner_size_m[1] / 2.0
+    }
+
+    /// Whether world (x, y, z) lies inside the workspace volume.
+    fn in_workspace_volume(&self, x: f64, y: f64, z: f64) -> bool {
+        let ws = self.config.workspace.bounds;
+        ws.contains_xy(x, y) && z >= ws.z_min_m && z <= ws.z_max_m
     }
 
     /// Every block's pose and local bounding-box half sizes, in world order (sim-only ground

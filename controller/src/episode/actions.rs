@@ -32,9 +32,17 @@ impl Episode {
                 }));
                 arm.drop_index = self.place_index;
                 // The open fingers never land on what stands under them in the heightmap.
-                let fingers = OpenFingers::from_config(&self.config.robot);
-                let floor = self.config.controller.table_height_m
-                    + fingers.floor_height_m(&obs.heightmap, x, y, yaw);
+                // (Only scanned when the check is on.)
+                let controller = &self.config.controller;
+                let floor = (controller.finger_clearance_m >= 0.0).then(|| {
+                    controller.table_height_m
+                        + OpenFingers::from_config(&self.config.robot).floor_height_m(
+                            &obs.heightmap,
+                            x,
+                            y,
+                            yaw,
+                        )
+                });
                 let (tip_z, raised) = arm.grasp_height_clear_of(z, floor);
                 if raised {
                     rec.outcome |= outcome::FINGERS_RAISED;
