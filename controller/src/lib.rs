@@ -8,6 +8,7 @@ pub mod drive;
 pub mod episode;
 pub mod eval;
 pub mod finger_clearance;
+pub mod guarded;
 pub mod ipc_env;
 pub mod ipc_robot;
 pub mod kinematics;

@@ -36,6 +36,9 @@ pub struct PrimitiveConfig {
     pub push_length_m: f64,
     pub push_edge_margin_m: f64,
     pub finger_clearance_m: f64,
+    pub guard_force_n: f64,
+    pub guarded_speed_m_s: f64,
+    pub guard_margin_m: f64,
 }
 
 impl PrimitiveConfig {
@@ -62,6 +65,9 @@ impl PrimitiveConfig {
             push_length_m: c.controller.push_length_m,
             push_edge_margin_m: c.controller.push_edge_margin_m,
             finger_clearance_m: c.controller.finger_clearance_m,
+            guard_force_n: c.controller.guard_force_n,
+            guarded_speed_m_s: c.controller.guarded_speed_m_s,
+            guard_margin_m: c.controller.guard_margin_m,
         }
     }
 }
@@ -104,9 +110,21 @@ pub enum GraspOutcome {
         held: bool,
         width_m: f64,
         protective_stop: bool,
+        /// A guarded descent felt a contact and the fingers closed where it stopped, above
+        /// the planned depth (`controller.guard_force_n`).
+        force_stopped: bool,
         /// Tool pose of the grasp (fingertip centre at the bottom of the descent).
         pose: GraspPose,
     },
+}
+
+/// A planned grasp: the approach and guarded descent, the lift from the bottom, and where
+/// the lift goes (the lift is planned again from wherever a guarded descent stopped).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraspPlan {
+    pub descent: crate::guarded::Descent,
+    pub lift: Segment,
+    pub lift_to: GraspPose,
 }
 
 /// What a place did.
@@ -204,7 +222,7 @@ impl<L: RobotLink> Arm<L> {
         Ok(end)
     }
 
-    fn account(&mut self, t0: u64) {
+    pub(crate) fn account(&mut self, t0: u64) {
         if let Some(s) = self.servo.last_state().copied() {
             self.motion_time_s += s.tick.saturating_sub(t0) as f64 * self.planner.dt_s;
         }
@@ -306,15 +324,17 @@ impl<L: RobotLink> Arm<L> {
         y: f64,
         surface_z: f64,
         yaw: f64,
-    ) -> Result<(GraspPose, [Segment; 3]), InvalidAction> {
+    ) -> Result<(GraspPose, GraspPlan), InvalidAction> {
         // Checked before the height: `max` would turn a NaN surface into the table clearance.
         if !surface_z.is_finite() {
             return Err(InvalidAction::NotFinite);
         }
-        self.plan_grasp_at(start, x, y, self.grasp_height(surface_z), yaw)
+        let z = self.grasp_height(surface_z);
+        self.plan_grasp_at(start, x, y, z, yaw, z)
     }
 
-    /// [`Arm::plan_grasp`] with the fingertips' height `z` given.
+    /// [`Arm::plan_grasp`] with the fingertips' height `z` given, and the height where the
+    /// heightmap predicts their first contact (the guarded descent slows above it).
     fn plan_grasp_at(
         &mut self,
         start: &JointSample,
@@ -322,7 +342,8 @@ impl<L: RobotLink> Arm<L> {
         y: f64,
         z: f64,
         yaw: f64,
-    ) -> Result<(GraspPose, [Segment; 3]), InvalidAction> {
+        first_contact_z: f64,
+    ) -> Result<(GraspPose, GraspPlan), InvalidAction> {
         if ![x, y, z, yaw].iter().all(|v| v.is_finite()) {
             return Err(InvalidAction::NotFinite);
         }
@@ -332,8 +353,8 @@ impl<L: RobotLink> Arm<L> {
         self.plan_either_twin(
             start,
             yaw,
-            |arm, yaw| arm.plan_grasp_yaw(start, x, y, z, yaw),
-            |(_, segs)| &segs[0],
+            |arm, yaw| arm.plan_grasp_yaw(start, x, y, z, yaw, first_contact_z),
+            |(_, plan)| &plan.descent.to_above,
         )
     }
 
@@ -376,7 +397,8 @@ impl<L: RobotLink> Arm<L> {
         y: f64,
         z: f64,
         yaw: f64,
-    ) -> Result<(GraspPose, [Segment; 3]), InvalidAction> {
+        first_contact_z: f64,
+    ) -> Result<(GraspPose, GraspPlan), InvalidAction> {
         let yaw =
             (yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
         let above = GraspPose::new(x, y, z + self.cfg.approach_height_m, yaw);
@@ -396,7 +418,7 @@ impl<L: RobotLink> Arm<L> {
         // from 54.5 to 45.4 %). An unplannable action is refused and excluded instead.
         Ok((
             grasp,
-            self.plan_from_pre_grasp(start, q_above, &grasp, &lift)?,
+            self.plan_from_pre_grasp(start, q_above, &grasp, &lift, first_contact_z)?,
         ))
     }
 
@@ -408,9 +430,10 @@ impl<L: RobotLink> Arm<L> {
         q_above: Joints,
         grasp: &GraspPose,
         lift: &GraspPose,
-    ) -> Result<[Segment; 3], InvalidAction> {
-        let (to_above, descend) = self.plan_approach_and_descent(start, q_above, grasp)?;
-        let b = descend.end().unwrap_or(JointSample::at_rest(q_above));
+        first_contact_z: f64,
+    ) -> Result<GraspPlan, InvalidAction> {
+        let descent = self.plan_descent(start, q_above, grasp, first_contact_z)?;
+        let b = descent.end().unwrap_or(JointSample::at_rest(q_above));
         let up = self
             .planner
             .cartesian_move(&b, lift)
@@ -418,7 +441,11 @@ impl<L: RobotLink> Arm<L> {
                 what: "lift",
                 source,
             })?;
-        Ok([to_above, descend, up])
+        Ok(GraspPlan {
+            descent,
+            lift: up,
+            lift_to: *lift,
+        })
     }
 
     /// The joint-space approach from `start` to the configuration `q_above` (clear of the
@@ -509,39 +536,66 @@ impl<L: RobotLink> Arm<L> {
         if !surface_z.is_finite() {
             return Ok(GraspOutcome::Invalid(InvalidAction::NotFinite));
         }
-        self.grasp_at(x, y, self.grasp_height(surface_z), yaw)
+        self.grasp_at(x, y, self.grasp_height(surface_z), yaw, None)
     }
 
-    /// [`Arm::grasp`] with the fingertips' height `z` given ([`Arm::grasp_height_clear_of`]).
+    /// [`Arm::grasp`] with the fingertips' height `z` given ([`Arm::grasp_height_clear_of`])
+    /// and, where scanned, the highest heightmap point under the open fingers (world z): a
+    /// guarded descent slows down above it.
     pub fn grasp_at(
         &mut self,
         x: f64,
         y: f64,
         z: f64,
         yaw: f64,
+        fingers_floor_z: Option<f64>,
     ) -> Result<GraspOutcome, ServoError> {
         let start = self.servo.start_sample()?;
-        let (pose, [to_above, descend, lift]) = match self.plan_grasp_at(&start, x, y, z, yaw) {
+        let first_contact_z = fingers_floor_z.map_or(z, |f| f.max(z));
+        let (pose, plan) = match self.plan_grasp_at(&start, x, y, z, yaw, first_contact_z) {
             Ok(p) => p,
             Err(e) => return Ok(GraspOutcome::Invalid(e)),
         };
+        let GraspPlan {
+            descent,
+            lift,
+            lift_to,
+        } = plan;
         self.over_bin = false;
         let stopped = |e: MotionEnd| e.stopped();
         let mut contact = false;
-        let done = |contact, held, width_m, protective_stop| GraspOutcome::Done {
+        let mut force_stopped = false;
+        let done = |contact, held, width_m, protective_stop, force_stopped| GraspOutcome::Done {
             contact,
             held,
             width_m,
             protective_stop,
+            force_stopped,
             pose,
         };
         self.servo.set_gripper_target(self.cfg.open_width_m);
-        if stopped(self.play(&to_above, |_| {})?) || stopped(self.play(&descend, |_| {})?) {
-            return Ok(done(false, false, 0.0, true));
+        if stopped(self.play(&descent.to_above, |_| {})?) {
+            return Ok(done(false, false, 0.0, true, false));
         }
+        for part in [&descent.fast, &descent.slow] {
+            let end = self.play_guarded(part, |_| {})?;
+            if end.stopped() {
+                return Ok(done(false, false, 0.0, true, force_stopped));
+            }
+            if end.felt() {
+                force_stopped = true;
+                break;
+            }
+        }
+        // Stopped short of the planned depth: the fingers close where they are and the lift
+        // starts from there.
+        let lift = match force_stopped {
+            true => self.straight_up_to(lift_to.position_m[2], "lift")?,
+            false => lift,
+        };
         let watch = |s: &RobotState, c: &mut bool| *c |= s.gripper_object_detected != 0;
         if stopped(self.gripper_to(0.0, |s| watch(s, &mut contact))?) {
-            return Ok(done(contact, false, 0.0, true));
+            return Ok(done(contact, false, 0.0, true, force_stopped));
         }
         self.servo.clear_tag();
         let blended = match self.cfg.cycle {
@@ -554,7 +608,7 @@ impl<L: RobotLink> Arm<L> {
         };
         let lift = blended.as_ref().map_or(&lift, |(part, _)| part);
         if stopped(self.play(lift, |s| watch(s, &mut contact))?) {
-            return Ok(done(contact, false, 0.0, true));
+            return Ok(done(contact, false, 0.0, true, force_stopped));
         }
         let state = self.servo.sync()?;
         let width = state.gripper_width_m;
@@ -586,11 +640,11 @@ impl<L: RobotLink> Arm<L> {
                 );
             }
             if stopped(ended) {
-                return Ok(done(contact, held, width, true));
+                return Ok(done(contact, held, width, true, force_stopped));
             }
             self.over_bin = true;
         }
-        Ok(done(contact, held, width, false))
+        Ok(done(contact, held, width, false, force_stopped))
     }
 
     /// The fast cycle's lift: cut where the tool is `lift_blend_height_m` above the grasp at
@@ -812,9 +866,14 @@ pub(crate) mod tests {
     }
 
     pub(crate) fn arm_with(cycle: CycleKind) -> Arm<FakeRobot> {
+        let config = arm_config(cycle);
+        Arm::new(FakeRobot::for_config(&config), &config)
+    }
+
+    pub(crate) fn arm_config(cycle: CycleKind) -> Config {
         let mut config = Config::default();
         config.controller.cycle = cycle;
-        Arm::new(FakeRobot::for_config(&config), &config)
+        config
     }
 
     fn tool_xy_z(arm: &Arm<FakeRobot>, q: &Joints) -> (f64, f64, f64) {

@@ -7,6 +7,7 @@
 
 use ipc_types::messages::RobotState;
 
+use crate::guarded::Descent;
 use crate::kinematics::GraspPose;
 use crate::primitives::{Arm, InvalidAction};
 use crate::servo::{MotionEnd, RobotLink, ServoError};
@@ -35,6 +36,9 @@ pub enum PushOutcome {
         /// scene change, as VPG does.
         contact: bool,
         protective_stop: bool,
+        /// A guarded motion (the descent or the stroke) felt a contact: the arm stopped
+        /// there and rose (`controller.guard_force_n`).
+        force_stopped: bool,
     },
 }
 
@@ -45,8 +49,11 @@ pub struct PushPlan {
     pub from: GraspPose,
     /// Tool pose at the end of the push line, at the same height.
     pub to: GraspPose,
-    /// Approach (joint space), descent, push line, rise.
-    pub segments: [Segment; 4],
+    /// Approach (joint space) and guarded descent.
+    pub descent: Descent,
+    /// The push line and the rise at its end.
+    pub along: Segment,
+    pub rise: Segment,
 }
 
 impl<L: RobotLink> Arm<L> {
@@ -110,7 +117,7 @@ impl<L: RobotLink> Arm<L> {
             start,
             direction_rad,
             |arm, yaw| arm.plan_push_yaw(start, [x, y], [x1, y1], z, yaw),
-            |p| &p.segments[0],
+            |p| &p.descent.to_above,
         )
     }
 
@@ -139,9 +146,11 @@ impl<L: RobotLink> Arm<L> {
                 what: "pre-push",
                 source,
             })?;
-        let (to_above, descend) = self.plan_approach_and_descent(start, q_above, &from)?;
+        // The closed fingers stand under the tool: the first contact is at the start cell.
+        let first_contact_z = z - PUSH_CLEARANCE_M;
+        let descent = self.plan_descent(start, q_above, &from, first_contact_z)?;
         let plan = |what| move |source| InvalidAction::Plan { what, source };
-        let bottom = descend.end().unwrap_or(JointSample::at_rest(q_above));
+        let bottom = descent.end().unwrap_or(JointSample::at_rest(q_above));
         let along = self
             .planner
             .cartesian_move(&bottom, &to)
@@ -154,7 +163,9 @@ impl<L: RobotLink> Arm<L> {
         Ok(PushPlan {
             from,
             to,
-            segments: [to_above, descend, along, rise],
+            descent,
+            along,
+            rise,
         })
     }
 
@@ -178,14 +189,15 @@ impl<L: RobotLink> Arm<L> {
         };
         self.over_bin = false;
         let stopped = |e: MotionEnd| e.stopped();
-        let done = |contact, protective_stop| PushOutcome::Done {
+        let done = |contact, protective_stop, force_stopped| PushOutcome::Done {
             contact,
             protective_stop,
+            force_stopped,
         };
         // The closed gripper pushes: closed before the approach, as fingers still closing
         // over the start cell could take hold of an object there.
         if stopped(self.gripper_to(0.0, |_| {})?) {
-            return Ok(done(false, true));
+            return Ok(done(false, true, false));
         }
         // The close held the arm where the plan starts; should the robot report otherwise
         // (it was still moving), plan again from where it is.
@@ -196,27 +208,37 @@ impl<L: RobotLink> Arm<L> {
                 Err(e) => return Ok(PushOutcome::Invalid(e)),
             };
         }
-        let [to_above, descend, along, rise] = &plan.segments;
-        if stopped(self.play(to_above, |_| {})?) {
-            return Ok(done(false, true));
+        if stopped(self.play(&plan.descent.to_above, |_| {})?) {
+            return Ok(done(false, true, false));
         }
         let empty = self.cfg.empty_width_m;
         let mut contact = false;
         let mut watch = |s: &RobotState| {
             contact |= s.gripper_object_detected != 0 || s.gripper_width_m > empty;
         };
-        let mut ended = false;
-        for seg in [descend, along] {
-            if stopped(self.play(seg, &mut watch)?) {
-                ended = true;
+        let mut force_stopped = false;
+        for seg in [&plan.descent.fast, &plan.descent.slow, &plan.along] {
+            let end = self.play_guarded(seg, &mut watch)?;
+            if end.stopped() {
+                return Ok(done(contact, true, false));
+            }
+            if end.felt() {
+                force_stopped = true;
                 break;
             }
         }
         self.servo.clear_tag();
-        if ended || stopped(self.play(rise, &mut watch)?) {
-            return Ok(done(contact, true));
+        // Stopped on a contact: straight up from there to the approach height.
+        let rise = match force_stopped {
+            true => {
+                self.straight_up_to(plan.to.position_m[2] + self.cfg.approach_height_m, "rise")?
+            }
+            false => plan.rise,
+        };
+        if stopped(self.play(&rise, &mut watch)?) {
+            return Ok(done(contact, true, force_stopped));
         }
-        Ok(done(contact, false))
+        Ok(done(contact, false, force_stopped))
     }
 }
 
@@ -247,6 +269,7 @@ mod tests {
             PushOutcome::Done {
                 contact,
                 protective_stop,
+                ..
             } => (*contact, *protective_stop),
             other => panic!("{other:?}"),
         }

@@ -111,6 +111,10 @@ pub struct Servo<L: RobotLink> {
     current_tag: MotionTag,
     /// The last set-point sent (the trajectory continues from here).
     commanded: Option<JointSample>,
+    /// The joint positions of the last set-points sent, oldest first, and how many of them
+    /// belong to the current unbroken stream (a stop or resync breaks it).
+    recent_sent: [Joints; 3],
+    recent_len: usize,
     period_ns: u64,
     state_timeout: Duration,
 }
@@ -125,6 +129,8 @@ impl<L: RobotLink> Servo<L> {
             pending_tag: None,
             current_tag: MotionTag::default(),
             commanded: None,
+            recent_sent: [[0.0; 6]; 3],
+            recent_len: 0,
             period_ns: (period_s * 1e9) as u64,
             state_timeout: Duration::from_secs(3),
         }
@@ -157,7 +163,19 @@ impl<L: RobotLink> Servo<L> {
     /// Forgets the last commanded set-point: the next motion starts from the measured state
     /// (after the robot restarted or a run was interrupted).
     pub fn forget_commanded(&mut self) {
+        self.forget_sent();
+    }
+
+    fn forget_sent(&mut self) {
         self.commanded = None;
+        self.recent_len = 0;
+    }
+
+    /// The last three set-points sent, oldest first, when the robot applied them as one
+    /// unbroken stream: what a motion that must carry on from the current one (a guarded
+    /// stop) continues from, as the robot differences it.
+    pub fn last_three_sent(&self) -> Option<[Joints; 3]> {
+        (self.recent_len >= 3 && self.commanded.is_some()).then_some(self.recent_sent)
     }
 
     /// The robot confirmed that its protective stop is cleared (the dashboard's answer). The
@@ -165,7 +183,7 @@ impl<L: RobotLink> Servo<L> {
     /// next motion would end at once and the arm could not leave (the state after the first
     /// set-point tells the truth again). The motion starts from the measured position.
     pub fn protective_stop_cleared(&mut self) {
-        self.commanded = None;
+        self.forget_sent();
         if let Some(s) = self.state.as_mut() {
             s.protective_stop = 0;
             s.protective_stop_reason = ProtectiveStopReason::None as u32;
@@ -189,7 +207,7 @@ impl<L: RobotLink> Servo<L> {
             .link
             .next_state(None, self.state_timeout)?
             .ok_or(ServoError::RobotSilent(self.state_timeout))?;
-        self.commanded = None;
+        self.forget_sent();
         self.stats.resyncs += 1;
         self.state = Some(s);
         self.sync()
@@ -232,7 +250,7 @@ impl<L: RobotLink> Servo<L> {
                     "robot restarted or reset: resynchronising from its state"
                 );
                 self.stats.resyncs += 1;
-                self.commanded = None;
+                self.forget_sent();
                 fresh = false;
             }
         }
@@ -307,6 +325,8 @@ impl<L: RobotLink> Servo<L> {
             };
             self.link.send(&cmd)?;
             self.commanded = Some(sample);
+            self.recent_sent = [self.recent_sent[1], self.recent_sent[2], sample.q];
+            self.recent_len = (self.recent_len + 1).min(3);
             self.stats.commands += 1;
             let cycle = now.saturating_sub(received_ns);
             self.stats.max_cycle_ns = self.stats.max_cycle_ns.max(cycle);
@@ -351,7 +371,7 @@ impl<L: RobotLink> Servo<L> {
                     "protective stop during the motion"
                 );
                 self.stats.protective_stops += 1;
-                self.commanded = None;
+                self.forget_sent();
                 return Ok(MotionEnd::ProtectiveStop(state.protective_stop_reason));
             }
             if until(&state) {
@@ -403,10 +423,21 @@ pub mod fake {
         /// Lose the object at this tick (a slip).
         pub slip_at_tick: Option<u64>,
         pub finger_speed_m_s: f64,
+        /// A surface the tool presses on: the TCP force rises like a spring under it.
+        pub contact: Option<FakeContact>,
         pub commands: Vec<ServoCommand>,
         restart_at: Option<(u64, Joints)>,
         prev_v: Joints,
         outbox: VecDeque<RobotState>,
+    }
+
+    /// A horizontal surface under the fake robot's tool (no block moves: a spring).
+    #[derive(Debug, Clone)]
+    pub struct FakeContact {
+        pub kin: crate::kinematics::Kinematics,
+        /// Height where the tool point first touches it (m).
+        pub surface_z_m: f64,
+        pub stiffness_n_per_m: f64,
     }
 
     impl FakeRobot {
@@ -436,6 +467,7 @@ pub mod fake {
                 object_width_m: None,
                 slip_at_tick: None,
                 finger_speed_m_s: 0.15,
+                contact: None,
                 commands: Vec::new(),
                 restart_at: None,
                 prev_v: [0.0; 6],
@@ -468,6 +500,11 @@ pub mod fake {
                     s.joint_velocities_rad_s = v;
                     self.prev_v = v;
                 }
+            }
+            if let Some(c) = &self.contact {
+                let tool_z_m = c.kin.fk(&s.joint_positions_rad).translation.vector.z;
+                let depth_m = (c.surface_z_m - tool_z_m).max(0.0);
+                s.tcp_force_n = [0.0, 0.0, c.stiffness_n_per_m * depth_m];
             }
             if self.slip_at_tick.is_some_and(|t| s.tick >= t) {
                 self.object_width_m = None;

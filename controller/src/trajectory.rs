@@ -14,7 +14,7 @@
 //! previous one, so set-points are continuous in position, velocity and acceleration.
 //! Intermediate waypoints of ruckig are never used (offline they abort the process).
 
-use ruckig::{InputParameter, Ruckig, Trajectory};
+use ruckig::{ControlInterface, InputParameter, Ruckig, Trajectory};
 
 use crate::kinematics::{GraspPose, IkError, Joints, Kinematics};
 
@@ -359,6 +359,134 @@ impl Planner {
         })
     }
 
+    /// The quickest stop of a straight-line tool motion towards `target` whose last three
+    /// set-points sent are `sent` (oldest first): the path speed brought to zero with the
+    /// Cartesian limits (ruckig's velocity interface on the path parameter), the tool kept on
+    /// the line and top-down through IK at every tick, so that the next straight line starts
+    /// from a pose it can continue. Never past `target`. Checked across the handover with
+    /// the robot's own finite differences.
+    pub fn stop_on_line(
+        &mut self,
+        sent: [Joints; 3],
+        target: &GraspPose,
+    ) -> Result<Segment, PlanError> {
+        let p0 = self.kin.fk(&sent[2]).translation.vector;
+        let p1 = nalgebra::Vector3::from(target.position_m);
+        let length = (p1 - p0).norm();
+        if !p1.iter().all(|v| v.is_finite()) || !target.yaw_rad.is_finite() {
+            return Err(PlanError::NotFinite);
+        }
+        if length < 1e-6 {
+            return Ok(Segment {
+                samples: vec![JointSample::at_rest(sent[2])],
+                dt_s: self.dt_s,
+            });
+        }
+        let dir = (p1 - p0) / length;
+        let mut along = [0.0; 3];
+        for (k, q) in sent.iter().enumerate() {
+            along[k] = (self.kin.fk(q).translation.vector - p0).dot(&dir);
+        }
+        let dt = self.dt_s;
+        let u_v = (3.0 * along[2] - 4.0 * along[1] + along[0]) / (2.0 * dt) / length;
+        let u_a = (along[2] - 2.0 * along[1] + along[0]) / (dt * dt) / length;
+        // The Cartesian limits do not bound the joints' jerk near the end of a fast line: lower
+        // the deceleration and jerk until the robot's finite differences are within limits.
+        let mut last_err = PlanError::NotAtRest;
+        for scale in [1.0, 0.7, 0.5, 0.35, 0.25] {
+            match self.stop_on_line_scaled(sent, p0, p1, target.yaw_rad, length, (u_v, u_a), scale)
+            {
+                Ok(seg) => return Ok(seg),
+                Err(e) => last_err = e,
+            }
+        }
+        Err(last_err)
+    }
+
+    /// [`Planner::stop_on_line`] with the Cartesian acceleration and jerk scaled by `scale`.
+    #[allow(clippy::too_many_arguments)]
+    fn stop_on_line_scaled(
+        &mut self,
+        sent: [Joints; 3],
+        p0: nalgebra::Vector3<f64>,
+        p1: nalgebra::Vector3<f64>,
+        yaw_rad: f64,
+        length: f64,
+        (u_v, u_a): (f64, f64),
+        scale: f64,
+    ) -> Result<Segment, PlanError> {
+        let dt = self.dt_s;
+        let c = self.cartesian;
+        let inp = &mut self.input1;
+        inp.control_interface = ControlInterface::Velocity;
+        inp.current_position[0] = 0.0;
+        inp.current_velocity[0] = u_v;
+        inp.current_acceleration[0] = u_a;
+        inp.target_velocity[0] = 0.0;
+        inp.target_acceleration[0] = 0.0;
+        inp.max_velocity[0] = (c.speed_m_s / length).max(u_v.abs());
+        inp.max_acceleration[0] = c.acceleration_m_s2 * scale / length;
+        inp.max_jerk[0] = c.jerk_m_s3 * scale / length;
+        let r = self.ruckig1.calculate(inp, &mut self.traj1);
+        self.input1.control_interface = ControlInterface::Position;
+        let duration = planned_duration(r, &self.traj1)?;
+        let n = ((duration / dt) - 1e-9).ceil().max(1.0) as usize;
+        let mut samples = Vec::with_capacity(n);
+        let mut prev = JointSample::at_rest(sent[2]);
+        for k in 1..=n {
+            let u = self.traj1.at_time((k as f64 * dt).min(duration)).0[0].clamp(0.0, 1.0);
+            let p = p0 + (p1 - p0) * u;
+            let pose = GraspPose::new(p.x, p.y, p.z, yaw_rad).isometry();
+            let q = self
+                .kin
+                .ik_nearest(&pose, &prev.q)
+                .map_err(|source| PlanError::Ik { u, source })?;
+            let mut s = JointSample::at_rest(q);
+            for i in 0..6 {
+                s.v[i] = (q[i] - prev.q[i]) / dt;
+            }
+            samples.push(s);
+            prev = s;
+        }
+        if let Some(last) = samples.last_mut() {
+            *last = JointSample::at_rest(last.q);
+        }
+        check_limits_after(sent, &samples, dt, &self.joint)?;
+        Ok(Segment { samples, dt_s: dt })
+    }
+
+    /// The quickest jerk-limited stop of a motion whose last three set-points sent are `sent`
+    /// (oldest first): every joint brought to rest together (ruckig's velocity interface,
+    /// time-synchronised, so a straight-line motion stops close to its line), checked across
+    /// the handover with the robot's own finite differences. A guarded move that felt a
+    /// contact ends with it.
+    pub fn stop_after(&mut self, sent: [Joints; 3]) -> Result<Segment, PlanError> {
+        let from = JointSample::continuing([&sent[0], &sent[1], &sent[2]], self.dt_s);
+        let inp = &mut self.input6;
+        inp.control_interface = ControlInterface::Velocity;
+        inp.current_position.copy_from_slice(&from.q);
+        inp.current_velocity.copy_from_slice(&from.v);
+        inp.current_acceleration.copy_from_slice(&from.a);
+        inp.target_velocity.copy_from_slice(&[0.0; 6]);
+        inp.target_acceleration.copy_from_slice(&[0.0; 6]);
+        let r = self.ruckig.calculate(inp, &mut self.traj);
+        // Every other motion plans positions: the interface goes back before anything else.
+        self.input6.control_interface = ControlInterface::Position;
+        let duration = planned_duration(r, &self.traj)?;
+        let n = ((duration / self.dt_s) - 1e-9).ceil().max(1.0) as usize;
+        let mut samples: Vec<JointSample> = (1..=n)
+            .map(|k| self.joint_sample_at((k as f64 * self.dt_s).min(duration)))
+            .collect();
+        if let Some(last) = samples.last_mut() {
+            *last = JointSample::at_rest(last.q);
+        }
+        check_limits_after(sent, &samples, self.dt_s, &self.joint)?;
+        Ok(Segment {
+            samples,
+            dt_s: self.dt_s,
+        })
+    }
+
     fn joint_sample_at(&self, t: f64) -> JointSample {
         let (p, v, a) = self.traj.at_time(t);
         let mut s = JointSample::default();
@@ -431,6 +559,24 @@ impl Planner {
             return Err(PlanError::NotAtRest);
         }
         self.straight_line([start.q; 3], (0.0, 0.0), target)
+    }
+
+    /// [`Planner::cartesian_move`] no faster than `speed_m_s` along the line (a guarded
+    /// move's slow part); the acceleration and jerk limits stay.
+    pub fn cartesian_move_at_speed(
+        &mut self,
+        start: &JointSample,
+        target: &GraspPose,
+        speed_m_s: f64,
+    ) -> Result<Segment, PlanError> {
+        if !(speed_m_s.is_finite() && speed_m_s > 0.0) {
+            return Err(PlanError::NotFinite);
+        }
+        let limits = self.cartesian;
+        self.cartesian.speed_m_s = speed_m_s.min(limits.speed_m_s);
+        let seg = self.cartesian_move(start, target);
+        self.cartesian = limits;
+        seg
     }
 
     /// A straight-line tool move to rest at `target` that continues a motion already moving

@@ -297,6 +297,7 @@ impl Robot {
             protective_stop_reason: reason,
             late_commands: self.late_commands,
             servo_period_ns: (self.world.config().clock.servo_period_s() * 1e9).round() as u64,
+            tcp_force_n: self.world.tool_contact_force_n(),
         }
     }
 }

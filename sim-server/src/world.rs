@@ -176,6 +176,10 @@ pub fn shape_code(shape: ShapeKind) -> u32 {
     }
 }
 
+fn norm3(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
 fn iso_to_pose(iso: &Isometry3<f64>) -> Pose {
     let t = iso.translation.vector;
     let q = iso.rotation.quaternion();
@@ -213,6 +217,9 @@ pub struct SimWorld {
     tool_length_m: f64,
     /// Blocks [`SimWorld::log_blocks_leaving`] has reported since they were last inside.
     reported_out: std::collections::HashSet<usize>,
+    /// The external contact force on the arm and gripper in the last tick (N, world axes):
+    /// what a real UR's TCP force estimate reports ([`SimWorld::tool_contact_force_n`]).
+    tool_force_n: [f64; 3],
 }
 
 impl SimWorld {
@@ -416,6 +423,7 @@ impl SimWorld {
             sim_time_ns: 0,
             tool_length_m,
             reported_out: Default::default(),
+            tool_force_n: [0.0; 3],
         };
         world.teleport_arm(home);
         Ok(world)
@@ -562,6 +570,7 @@ impl SimWorld {
         let q0 = self.q;
         let n = self.steps_per_tick;
         let mut collision = None;
+        let mut peak_force = [0.0; 3];
         for s in 1..=n {
             let f = s as f64 / n as f64;
             let mut q = [0.0; 6];
@@ -575,7 +584,12 @@ impl SimWorld {
             if collision.is_none() {
                 collision = self.check_collisions();
             }
+            let f = self.external_force_n();
+            if s == 1 || norm3(f) > norm3(peak_force) {
+                peak_force = f;
+            }
         }
+        self.tool_force_n = peak_force;
         let period = self.config.clock.servo_period_s();
         for i in 0..6 {
             self.qd[i] = (q_target[i] - q0[i]) / period;
@@ -721,6 +735,37 @@ impl SimWorld {
             }
         }
         None
+    }
+
+    /// The external contact force on the links, palm and fingers (N, world axes) in the last
+    /// physics step: the vector sum of the normal contact impulses from blocks, table and bin
+    /// over the step. The fingers' squeeze on a held block cancels out in the sum, as it does
+    /// for a wrist force sensor; the weight of what is held does not.
+    fn external_force_n(&self) -> [f64; 3] {
+        let mut sum = [0.0f64; 3];
+        let parts = self
+            .finger_colliders
+            .iter()
+            .copied()
+            .chain(self.rigid_parts.iter().map(|(c, _)| *c));
+        for c in parts {
+            for (pair, _) in self.contacts_of(c) {
+                // The pair's impulse pushes collider1 along -normal and collider2 along it.
+                let sign = if pair.collider1 == c { -1.0 } else { 1.0 };
+                let impulse = pair.total_impulse();
+                for (k, v) in [impulse.x, impulse.y, impulse.z].into_iter().enumerate() {
+                    sum[k] += sign * v as f64 / self.step_dt;
+                }
+            }
+        }
+        sum
+    }
+
+    /// The external contact force on the arm and gripper (N, world axes), the largest of the
+    /// last tick's physics steps: the reading a UR's TCP force estimate gives the controller
+    /// (an ideal one: the real estimate, from joint currents, is noisy to a few newtons).
+    pub fn tool_contact_force_n(&self) -> [f64; 3] {
+        self.tool_force_n
     }
 
     /// Contact pairs of collider `c`, each with the other collider.
@@ -1185,5 +1230,51 @@ mod tests {
         let (mut w, kin) = closed_gripper_over_centre(&Config::default());
         add_plank_under_tool(&mut w);
         assert!(lower_tool_to(&mut w, &kin, 0.2, 0.02).is_none());
+    }
+}
+#[cfg(test)]
+mod probe {
+    use super::*;
+    #[test]
+    fn probe_force_profile() {
+        for step_m in [0.0002, 0.0004, 0.0008, 0.0016] {
+            let config = Config::default();
+            let kin = controller::kinematics::Kinematics::from_config(&config.robot);
+            let mut w = SimWorld::new(&config).unwrap();
+            let above = controller::kinematics::GraspPose::new(0.5, 0.0, 0.2, 0.0).isometry();
+            let target = kin.ik_nearest(&above, &w.joint_positions()).unwrap();
+            let home = w.joint_positions();
+            for k in 1..=300 {
+                let f = k as f64 / 300.0;
+                let q: [f64; 6] = std::array::from_fn(|i| home[i] + (target[i] - home[i]) * f);
+                w.step_tick(q);
+            }
+            w.set_gripper(0.0, config.robot.gripper_force_n);
+            w.run_for(0.5);
+            w.add_object(&SceneObject {
+                shape: ShapeKind::Plank,
+                position_m: [0.5, 0.0, 0.01875],
+                orientation_rpy: [0.0; 3],
+                color: crate::objects::COLORS[0],
+                scale: 1.5,
+            });
+            w.run_for(0.5);
+            let mut z = 0.2;
+            let mut out = vec![];
+            while z > 0.02 {
+                z -= step_m;
+                let pose = controller::kinematics::GraspPose::new(0.5, 0.0, z, 0.0).isometry();
+                let q = kin.ik_nearest(&pose, &w.joint_positions()).unwrap();
+                w.step_tick(q);
+                let f = norm3(w.tool_contact_force_n());
+                if f > 0.1 || !out.is_empty() {
+                    out.push(format!("{:.1}", f));
+                }
+                if out.len() > 30 {
+                    break;
+                }
+            }
+            eprintln!("step {step_m}: {}", out.join(" "));
+        }
     }
 }

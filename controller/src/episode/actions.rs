@@ -31,10 +31,12 @@ impl Episode {
                     stamps: obs.stamps,
                 }));
                 arm.drop_index = self.place_index;
-                // The open fingers never land on what stands under them in the heightmap.
-                // (Only scanned when the check is on.)
+                // The open fingers never land on what stands under them in the heightmap
+                // (the check), and a guarded descent slows down above it: scanned only for
+                // those.
                 let controller = &self.config.controller;
-                let floor = (controller.finger_clearance_m >= 0.0).then(|| {
+                let scan = controller.finger_clearance_m >= 0.0 || arm.guarded();
+                let floor = scan.then(|| {
                     controller.table_height_m
                         + OpenFingers::from_config(&self.config.robot).floor_height_m(
                             &obs.heightmap,
@@ -43,11 +45,12 @@ impl Episode {
                             yaw,
                         )
                 });
-                let (tip_z, raised) = arm.grasp_height_clear_of(z, floor);
+                let checked_floor = floor.filter(|_| controller.finger_clearance_m >= 0.0);
+                let (tip_z, raised) = arm.grasp_height_clear_of(z, checked_floor);
                 if raised {
                     rec.outcome |= outcome::FINGERS_RAISED;
                 }
-                arm.grasp_at(x, y, tip_z, yaw)?
+                arm.grasp_at(x, y, tip_z, yaw, floor)?
             }
         };
         match g {
@@ -56,8 +59,12 @@ impl Episode {
                 contact,
                 held,
                 protective_stop,
+                force_stopped,
                 ..
             } => {
+                if force_stopped {
+                    rec.outcome |= outcome::FORCE_STOPPED;
+                }
                 pending.contact = contact;
                 if contact {
                     rec.outcome |= outcome::CONTACT;
@@ -122,7 +129,11 @@ impl Episode {
             PushOutcome::Done {
                 contact,
                 protective_stop,
+                force_stopped,
             } => {
+                if force_stopped {
+                    rec.outcome |= outcome::FORCE_STOPPED;
+                }
                 if contact {
                     rec.outcome |= outcome::CONTACT;
                 }

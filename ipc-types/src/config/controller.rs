@@ -31,6 +31,19 @@ pub struct ControllerConfig {
     /// as a collision check against the depth image does before a real cell commits to a
     /// grasp. Exploration is unchanged.
     pub reachable_grasps_only: bool,
+    /// Guarded moves: a grasp's or a push's descent, and the push stroke, stop (jerk-limited)
+    /// as soon as the robot's TCP force reading exceeds this (N), and the primitive carries
+    /// on from there: a grasp closes where the fingers stopped, a push rises. Well under
+    /// `robot.collision_force_limit_n`, the protective stop behind it. 0: no guard.
+    pub guard_force_n: f64,
+    /// The last part of a guarded descent, from `guard_margin_m` above the highest of the
+    /// fingertips' target and the heightmap under the fingers, runs no faster than this
+    /// (m/s), so that the stop after a contact ends before the force reaches the robot's
+    /// limit (blocks are rigid: the force rises by about 3 kN per m/s of pressing speed).
+    pub guarded_speed_m_s: f64,
+    /// Where a guarded descent slows down: this far above the first contact the heightmap
+    /// predicts (m).
+    pub guard_margin_m: f64,
     /// How far a push moves the closed fingers along its direction (m), VPG's 10 cm;
     /// shortened where it would leave the workspace.
     pub push_length_m: f64,
@@ -200,6 +213,9 @@ impl Default for ControllerConfig {
             lift_height_m: 0.2,
             finger_clearance_m: -1.0,
             reachable_grasps_only: false,
+            guard_force_n: 0.0,
+            guarded_speed_m_s: 0.025,
+            guard_margin_m: 0.008,
             push_length_m: 0.1,
             push_edge_margin_m: 0.06,
             push_loss_cells: 200,
@@ -259,6 +275,19 @@ impl Section for ControllerConfig {
             "controller.finger_clearance_m",
             self.finger_clearance_m,
             "a finite number ≤ 0.05 m (negative: no check)",
+        );
+        v.require(
+            self.guard_force_n.is_finite() && self.guard_force_n >= 0.0,
+            "controller.guard_force_n",
+            self.guard_force_n,
+            "a finite force ≥ 0 N (0: no guard)",
+        );
+        v.positive("controller.guarded_speed_m_s", self.guarded_speed_m_s);
+        v.require(
+            self.guard_margin_m.is_finite() && self.guard_margin_m >= 0.0,
+            "controller.guard_margin_m",
+            self.guard_margin_m,
+            "a finite distance ≥ 0 m",
         );
         v.require(
             self.push_edge_margin_m.is_finite() && self.push_edge_margin_m >= 0.0,

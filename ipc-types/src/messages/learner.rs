@@ -73,6 +73,9 @@ pub mod outcome {
     /// A grasp whose open fingers would have landed on something in the heightmap: its
     /// descent stopped above it (`controller.finger_clearance_m`).
     pub const FINGERS_RAISED: u32 = 1 << 10;
+    /// A guarded motion felt a contact above `controller.guard_force_n` and stopped there: a
+    /// grasp closed where its fingers stopped, a push rose.
+    pub const FORCE_STOPPED: u32 = 1 << 11;
 }
 
 /// One learning transition (controller → learner).

@@ -69,6 +69,18 @@ pub struct RobotState {
     pub late_commands: u32,
     /// Servo period (ns) the robot runs at.
     pub servo_period_ns: u64,
+    /// The external force on the tool (N, in the base frame's axes), as a UR reports it
+    /// (RTDE `actual_TCP_force`, the force part): what guarded moves stop on. Zero where the
+    /// robot does not report it.
+    pub tcp_force_n: [f64; 3],
+}
+
+impl RobotState {
+    /// The magnitude of [`RobotState::tcp_force_n`] (N).
+    pub fn tcp_force_magnitude_n(&self) -> f64 {
+        let [x, y, z] = self.tcp_force_n;
+        (x * x + y * y + z * z).sqrt()
+    }
 }
 
 /// One servo set-point (controller → robot).
