@@ -947,6 +947,36 @@ mod policy_tests {
     }
 
     #[test]
+    fn a_guarded_grasp_onto_the_block_stops_on_its_top_and_is_flagged() {
+        // As above, one open finger over the 4 cm block; the robot feels the block's top.
+        let (bx, by) = pixel_to_world(&WorkspaceBounds::DEFAULT, 0.002, 112, 112);
+        let run = |guard_force_n: f64| {
+            let mut config = Config::default();
+            config.controller.policy = ControllerPolicy::Scripted;
+            config.controller.guard_force_n = guard_force_n;
+            config.controller.scripted_actions = vec![[bx - 0.05, by, 0.0]];
+            let mut arm = arm(&config);
+            arm.servo.link_mut().contact = Some(crate::servo::fake::FakeContact {
+                kin: crate::kinematics::Kinematics::from_config(&config.robot),
+                surface_z_m: 0.04,
+                stiffness_n_per_m: 20_000.0,
+            });
+            let mut env = OneBlock::default();
+            let (mut ep, _) = Episode::new(&config).unwrap();
+            ep.run(&mut arm, &mut env).unwrap();
+            (lowest_commanded_z(&arm), env.published[0].clone())
+        };
+        let (z, rec) = run(30.0);
+        assert!(z > 0.034 && z < 0.04, "stopped on the block's top: {z}");
+        assert!(rec.outcome & outcome::FORCE_STOPPED != 0);
+        assert!(rec.flags.contains(&"force_stopped".to_string()));
+        // Unguarded, the (fake) robot lets the finger be driven on down.
+        let (z, rec) = run(0.0);
+        assert!(z < 0.01, "{z}");
+        assert!(rec.outcome & outcome::FORCE_STOPPED == 0);
+    }
+
+    #[test]
     fn without_a_reset_service_the_operator_is_asked_and_the_episode_carries_on() {
         let mut config = Config::default();
         config.controller.max_consecutive_failures = 2;

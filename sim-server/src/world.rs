@@ -1231,50 +1231,28 @@ mod tests {
         add_plank_under_tool(&mut w);
         assert!(lower_tool_to(&mut w, &kin, 0.2, 0.02).is_none());
     }
-}
-#[cfg(test)]
-mod probe {
-    use super::*;
+
     #[test]
-    fn probe_force_profile() {
-        for step_m in [0.0002, 0.0004, 0.0008, 0.0016] {
-            let config = Config::default();
-            let kin = controller::kinematics::Kinematics::from_config(&config.robot);
-            let mut w = SimWorld::new(&config).unwrap();
-            let above = controller::kinematics::GraspPose::new(0.5, 0.0, 0.2, 0.0).isometry();
-            let target = kin.ik_nearest(&above, &w.joint_positions()).unwrap();
-            let home = w.joint_positions();
-            for k in 1..=300 {
-                let f = k as f64 / 300.0;
-                let q: [f64; 6] = std::array::from_fn(|i| home[i] + (target[i] - home[i]) * f);
-                w.step_tick(q);
-            }
-            w.set_gripper(0.0, config.robot.gripper_force_n);
-            w.run_for(0.5);
-            w.add_object(&SceneObject {
-                shape: ShapeKind::Plank,
-                position_m: [0.5, 0.0, 0.01875],
-                orientation_rpy: [0.0; 3],
-                color: crate::objects::COLORS[0],
-                scale: 1.5,
-            });
-            w.run_for(0.5);
-            let mut z = 0.2;
-            let mut out = vec![];
-            while z > 0.02 {
-                z -= step_m;
-                let pose = controller::kinematics::GraspPose::new(0.5, 0.0, z, 0.0).isometry();
-                let q = kin.ik_nearest(&pose, &w.joint_positions()).unwrap();
-                w.step_tick(q);
-                let f = norm3(w.tool_contact_force_n());
-                if f > 0.1 || !out.is_empty() {
-                    out.push(format!("{:.1}", f));
-                }
-                if out.len() > 30 {
-                    break;
-                }
-            }
-            eprintln!("step {step_m}: {}", out.join(" "));
+    fn the_tcp_force_reads_a_press_upwards_and_is_zero_in_free_space() {
+        let config = Config::default();
+        let (mut w, kin) = closed_gripper_over_centre(&config);
+        assert!(lower_tool_to(&mut w, &kin, 0.2, 0.05).is_none());
+        assert_eq!(w.tool_contact_force_n(), [0.0; 3], "nothing touched yet");
+        add_plank_under_tool(&mut w);
+        // The closed fingertips 2 mm into the plank's top (3.75 cm): the plank pushes the
+        // tool up, along +z, and hardly sideways.
+        let mut pressed = [0.0; 3];
+        for k in 0..20 {
+            let z = 0.05 - (0.05 - 0.0355) * k as f64 / 19.0;
+            let pose = controller::kinematics::GraspPose::new(0.5, 0.0, z, 0.0).isometry();
+            let q = kin.ik_nearest(&pose, &w.joint_positions()).unwrap();
+            w.step_tick(q);
+            pressed = w.tool_contact_force_n();
         }
+        assert!(pressed[2] > 10.0, "{pressed:?}");
+        assert!(
+            pressed[0].hypot(pressed[1]) < 0.2 * pressed[2],
+            "{pressed:?}"
+        );
     }
 }

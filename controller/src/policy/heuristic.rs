@@ -1,15 +1,23 @@
 //! The geometric heuristic baseline: it sees only the depth heightmap, as the model does.
 
 use ipc_types::messages::Action;
-use ipc_types::yaw_to_rotation;
+use ipc_types::{pixel_to_world, rotation_to_yaw, yaw_to_rotation};
 
 use super::{is_excluded, Context, Decision, Exclusion, Policy};
+use crate::finger_clearance::OpenFingers;
 use crate::observation::Heightmap;
 
 /// Cells above this height (m) belong to an object blob.
 pub const BLOB_HEIGHT_M: f32 = 0.01;
 /// Cells within this much (m) of a blob's highest cell count as its top.
 pub const TOP_TOLERANCE_M: f32 = 0.005;
+/// With the fingers' footprints checked: the open fingers must be able to go at least this
+/// far below the target's top before they land on anything (m), or the blob is passed over.
+pub const MIN_FINGER_DEPTH_M: f64 = 0.01;
+/// With the fingers' footprints checked: a finger depth this large (m, the grasp's own depth
+/// below the surface) is as good as any; among the rotations that reach it, the one nearest
+/// the blob's minor axis wins.
+pub const FULL_FINGER_DEPTH_M: f64 = 0.03;
 
 fn action(rotation_index: u32, row: usize, col: usize) -> Action {
     Action {
@@ -113,10 +121,68 @@ pub fn heuristic_action(
     span_deg: f64,
     excluded: &[Exclusion],
 ) -> Option<HeuristicGrasp> {
+    heuristic_action_with(hm, num_rotations, span_deg, excluded, None)
+}
+
+/// [`heuristic_action`], and with `fingers` the open fingers' footprints checked against the
+/// heightmap, as a real cell with a force-limited arm must: at the blob's top cell, the
+/// rotation whose fingers can go deepest before landing on anything (up to
+/// [`FULL_FINGER_DEPTH_M`]; ties to the one nearest the minor axis), and a blob where no
+/// rotation reaches [`MIN_FINGER_DEPTH_M`] gives way to the next.
+pub fn heuristic_action_with(
+    hm: &Heightmap,
+    num_rotations: u32,
+    span_deg: f64,
+    excluded: &[Exclusion],
+    fingers: Option<&OpenFingers>,
+) -> Option<HeuristicGrasp> {
     blobs(hm)
         .iter()
-        .filter_map(|b| blob_grasp(hm, b, num_rotations, span_deg))
+        .filter_map(|b| {
+            let g = blob_grasp(hm, b, num_rotations, span_deg)?;
+            match fingers {
+                None => Some(g),
+                Some(f) => clear_rotation(hm, g, f, num_rotations, span_deg),
+            }
+        })
         .find(|g| !is_excluded(&g.action, excluded, num_rotations))
+}
+
+/// The grasp `g` turned to the rotation whose open fingers go deepest at its cell (see
+/// [`heuristic_action_with`]); `None` where none goes [`MIN_FINGER_DEPTH_M`] deep.
+fn clear_rotation(
+    hm: &Heightmap,
+    g: HeuristicGrasp,
+    fingers: &OpenFingers,
+    num_rotations: u32,
+    span_deg: f64,
+) -> Option<HeuristicGrasp> {
+    let (row, col) = (g.action.row as usize, g.action.col as usize);
+    let (x, y) = pixel_to_world(&hm.workspace, hm.cell_m, row, col);
+    let top = hm.at(row, col) as f64;
+    let n = num_rotations.max(1);
+    // Angular distance between closing axes (a parallel jaw is the same turned by π).
+    let off_axis = |yaw: f64| {
+        let d = (yaw - g.yaw_rad).rem_euclid(std::f64::consts::PI);
+        d.min(std::f64::consts::PI - d)
+    };
+    let (rot, yaw, depth) = (0..n)
+        .map(|k| {
+            let yaw = rotation_to_yaw(k as usize, n as usize, span_deg);
+            let depth = (top - fingers.floor_height_m(hm, x, y, yaw)).min(FULL_FINGER_DEPTH_M);
+            (k, yaw, depth)
+        })
+        .max_by(|a, b| {
+            // Deeper first; then nearer the minor axis (so a clear scene keeps its choice).
+            (a.2 * 1e3)
+                .round()
+                .total_cmp(&(b.2 * 1e3).round())
+                .then(off_axis(b.1).total_cmp(&off_axis(a.1)))
+        })?;
+    (depth >= MIN_FINGER_DEPTH_M).then_some(HeuristicGrasp {
+        action: action(rot, row, col),
+        yaw_rad: yaw,
+    })
 }
 
 /// The grasp the heuristic takes on one blob.
@@ -157,14 +223,34 @@ fn blob_grasp(
 }
 
 /// The heuristic as a [`Policy`].
-pub struct HeuristicPolicy;
+#[derive(Debug, Clone, Default)]
+pub struct HeuristicPolicy {
+    /// The open fingers whose footprints are checked (see [`heuristic_action_with`]): on an
+    /// arm that cannot press through what its fingers land on (guarded moves or the finger
+    /// clearance check), the heuristic plans around its neighbours.
+    pub fingers: Option<OpenFingers>,
+}
+
+impl HeuristicPolicy {
+    pub fn for_config(config: &ipc_types::Config) -> Self {
+        let c = &config.controller;
+        let honest = c.guard_force_n > 0.0 || c.finger_clearance_m >= 0.0;
+        Self {
+            fingers: honest.then(|| OpenFingers::from_config(&config.robot)),
+        }
+    }
+}
 
 impl Policy for HeuristicPolicy {
     fn choose(&mut self, ctx: &Context, rng: &mut rand::rngs::StdRng) -> Decision {
         let hm = &ctx.obs.heightmap;
-        let g = heuristic_action(hm, ctx.num_rotations, ctx.span_deg, ctx.excluded)
-            // Every blob's grasp failed on this scene: the best one again rather than nothing.
-            .or_else(|| heuristic_action(hm, ctx.num_rotations, ctx.span_deg, &[]));
+        let (n, span) = (ctx.num_rotations, ctx.span_deg);
+        let fingers = self.fingers.as_ref();
+        let g = heuristic_action_with(hm, n, span, ctx.excluded, fingers)
+            // Every blob's grasp failed on this scene (or none has room for the fingers): the
+            // best one again rather than nothing.
+            .or_else(|| heuristic_action_with(hm, n, span, &[], fingers))
+            .or_else(|| heuristic_action(hm, n, span, &[]));
         let action = match g {
             Some(g) => g.action,
             // Nothing above 1 cm (evaluation stops on an empty workspace before this).
@@ -222,6 +308,40 @@ mod tests {
         assert_eq!(g.action.rotation_index, 0);
         let (x, _) = closing(0);
         assert!((x - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn with_the_fingers_checked_a_neighbour_on_the_minor_axis_turns_the_grasp() {
+        let fingers = OpenFingers::from_config(&ipc_types::Config::default().robot);
+        let mut hm = empty();
+        // A 3 cm × 6 cm block (long along y: closed along x) and, 2 cm beside it along x, a
+        // smaller one as tall: an open finger closing along x would land on its top.
+        fill(&mut hm, 95..125, 100..115, 0.04);
+        fill(&mut hm, 100..120, 125..135, 0.04);
+        let plain = heuristic_action(&hm, 16, 180.0, &[]).unwrap();
+        assert_eq!(plain.action.rotation_index, 0, "{plain:?}");
+        let checked = heuristic_action_with(&hm, 16, 180.0, &[], Some(&fingers)).unwrap();
+        assert_eq!(
+            (checked.action.row, checked.action.col),
+            (plain.action.row, plain.action.col),
+            "the same cell"
+        );
+        assert_ne!(checked.action.rotation_index, 0, "turned off the neighbour");
+        let (tx, ty) = pixel_to_world(
+            &hm.workspace,
+            hm.cell_m,
+            checked.action.row as usize,
+            checked.action.col as usize,
+        );
+        assert!(fingers.floor_height_m(&hm, tx, ty, checked.yaw_rad) < 0.04 - MIN_FINGER_DEPTH_M);
+        // Boxed in on every side as tall as itself: no rotation has room, the next blob (the
+        // neighbour, which has room) is taken instead.
+        let mut boxed = empty();
+        fill(&mut boxed, 70..150, 70..150, 0.04);
+        fill(&mut boxed, 104..116, 104..116, 0.045);
+        fill(&mut boxed, 10..20, 10..20, 0.03);
+        let g = heuristic_action_with(&boxed, 16, 180.0, &[], Some(&fingers)).unwrap();
+        assert!(g.action.row < 20 && g.action.col < 20, "{g:?}");
     }
 
     #[test]

@@ -139,7 +139,7 @@ pub fn for_config(config: &Config) -> Box<dyn Policy> {
             reach: reachable::GraspReach::for_config(config),
         }),
         ControllerPolicy::Random => Box::new(random::RandomPolicy),
-        ControllerPolicy::Heuristic => Box::new(heuristic::HeuristicPolicy),
+        ControllerPolicy::Heuristic => Box::new(heuristic::HeuristicPolicy::for_config(config)),
         ControllerPolicy::Scripted => Box::new(scripted::ScriptedPolicy::new(
             c.scripted_actions.clone(),
             c.scripted_primitives.clone(),

@@ -171,7 +171,7 @@ impl Policy for OraclePolicy {
         match planned {
             Some(a) => Decision::baseline(ctx.obs, a),
             // No ground truth (not a simulator) or nothing graspable: the heuristic's choice.
-            None => super::heuristic::HeuristicPolicy.choose(ctx, rng),
+            None => super::heuristic::HeuristicPolicy::default().choose(ctx, rng),
         }
     }
 

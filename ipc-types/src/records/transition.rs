@@ -52,7 +52,7 @@ pub struct TransitionRecord {
 }
 
 /// Names of the outcome bits, in bit order.
-pub const OUTCOME_NAMES: [(u32, &str); 11] = [
+pub const OUTCOME_NAMES: [(u32, &str); 12] = [
     (outcome::CONTACT, "contact"),
     (outcome::HELD, "held"),
     (outcome::PLACED, "placed"),
@@ -64,6 +64,7 @@ pub const OUTCOME_NAMES: [(u32, &str); 11] = [
     (outcome::RESET_AFTER, "reset_after"),
     (outcome::AREA_LOST, "area_lost"),
     (outcome::FINGERS_RAISED, "fingers_raised"),
+    (outcome::FORCE_STOPPED, "force_stopped"),
 ];
 
 impl TransitionRecord {
