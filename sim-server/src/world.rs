@@ -1226,8 +1226,10 @@ mod tests {
             .unwrap();
         assert!(force > config.robot.collision_force_limit_n, "{}", c.detail);
 
-        // With the knob off (the default) the same press goes on.
-        let (mut w, kin) = closed_gripper_over_centre(&Config::default());
+        // With the knob off (as before 2026-12-20) the same press goes on.
+        let mut unbounded = Config::default();
+        unbounded.robot.stop_on_object_force = false;
+        let (mut w, kin) = closed_gripper_over_centre(&unbounded);
         add_plank_under_tool(&mut w);
         assert!(lower_tool_to(&mut w, &kin, 0.2, 0.02).is_none());
     }

@@ -127,8 +127,9 @@ pub fn heuristic_action(
 /// [`heuristic_action`], and with `fingers` the open fingers' footprints checked against the
 /// heightmap, as a real cell with a force-limited arm must: at the blob's top cell, the
 /// rotation whose fingers can go deepest before landing on anything (up to
-/// [`FULL_FINGER_DEPTH_M`]; ties to the one nearest the minor axis), and a blob where no
-/// rotation reaches [`MIN_FINGER_DEPTH_M`] gives way to the next.
+/// [`FULL_FINGER_DEPTH_M`]; ties to the one nearest the minor axis); where that failed on
+/// the unchanged scene, the next such rotation; a blob where no rotation reaches
+/// [`MIN_FINGER_DEPTH_M`] gives way to the next.
 pub fn heuristic_action_with(
     hm: &Heightmap,
     num_rotations: u32,
@@ -138,25 +139,23 @@ pub fn heuristic_action_with(
 ) -> Option<HeuristicGrasp> {
     blobs(hm)
         .iter()
-        .filter_map(|b| {
-            let g = blob_grasp(hm, b, num_rotations, span_deg)?;
-            match fingers {
-                None => Some(g),
-                Some(f) => clear_rotation(hm, g, f, num_rotations, span_deg),
-            }
+        .filter_map(|b| blob_grasp(hm, b, num_rotations, span_deg))
+        .flat_map(|g| match fingers {
+            None => vec![g],
+            Some(f) => clear_rotations(hm, g, f, num_rotations, span_deg),
         })
         .find(|g| !is_excluded(&g.action, excluded, num_rotations))
 }
 
-/// The grasp `g` turned to the rotation whose open fingers go deepest at its cell (see
-/// [`heuristic_action_with`]); `None` where none goes [`MIN_FINGER_DEPTH_M`] deep.
-fn clear_rotation(
+/// The grasp `g` at each rotation whose open fingers go at least [`MIN_FINGER_DEPTH_M`] deep
+/// at its cell, best first (see [`heuristic_action_with`]).
+fn clear_rotations(
     hm: &Heightmap,
     g: HeuristicGrasp,
     fingers: &OpenFingers,
     num_rotations: u32,
     span_deg: f64,
-) -> Option<HeuristicGrasp> {
+) -> Vec<HeuristicGrasp> {
     let (row, col) = (g.action.row as usize, g.action.col as usize);
     let (x, y) = pixel_to_world(&hm.workspace, hm.cell_m, row, col);
     let top = hm.at(row, col) as f64;
@@ -166,23 +165,29 @@ fn clear_rotation(
         let d = (yaw - g.yaw_rad).rem_euclid(std::f64::consts::PI);
         d.min(std::f64::consts::PI - d)
     };
-    let (rot, yaw, depth) = (0..n)
+    let mut turns: Vec<(u32, f64, f64)> = (0..n)
         .map(|k| {
             let yaw = rotation_to_yaw(k as usize, n as usize, span_deg);
             let depth = (top - fingers.floor_height_m(hm, x, y, yaw)).min(FULL_FINGER_DEPTH_M);
             (k, yaw, depth)
         })
-        .max_by(|a, b| {
-            // Deeper first; then nearer the minor axis (so a clear scene keeps its choice).
-            (a.2 * 1e3)
-                .round()
-                .total_cmp(&(b.2 * 1e3).round())
-                .then(off_axis(b.1).total_cmp(&off_axis(a.1)))
-        })?;
-    (depth >= MIN_FINGER_DEPTH_M).then_some(HeuristicGrasp {
-        action: action(rot, row, col),
-        yaw_rad: yaw,
-    })
+        .filter(|t| t.2 >= MIN_FINGER_DEPTH_M)
+        .collect();
+    // Deeper first (to the millimetre); then nearer the minor axis (so a clear scene keeps
+    // its choice).
+    turns.sort_by(|a, b| {
+        (b.2 * 1e3)
+            .round()
+            .total_cmp(&(a.2 * 1e3).round())
+            .then(off_axis(a.1).total_cmp(&off_axis(b.1)))
+    });
+    turns
+        .into_iter()
+        .map(|(rot, yaw, _)| HeuristicGrasp {
+            action: action(rot, row, col),
+            yaw_rad: yaw,
+        })
+        .collect()
 }
 
 /// The grasp the heuristic takes on one blob.
@@ -334,6 +339,14 @@ mod tests {
             checked.action.col as usize,
         );
         assert!(fingers.floor_height_m(&hm, tx, ty, checked.yaw_rad) < 0.04 - MIN_FINGER_DEPTH_M);
+        // That grasp failed on the unchanged scene: the next clear rotation, same cell.
+        let failed = [crate::policy::Exclusion::failed(checked.action)];
+        let again = heuristic_action_with(&hm, 16, 180.0, &failed, Some(&fingers)).unwrap();
+        assert_eq!(
+            (again.action.row, again.action.col),
+            (checked.action.row, checked.action.col)
+        );
+        assert!(!is_excluded(&again.action, &failed, 16), "{again:?}");
         // Boxed in on every side as tall as itself: no rotation has room, the next blob (the
         // neighbour, which has room) is taken instead.
         let mut boxed = empty();

@@ -34,7 +34,8 @@ pub struct ControllerConfig {
     /// Guarded moves: a grasp's or a push's descent, and the push stroke, stop (jerk-limited)
     /// as soon as the robot's TCP force reading exceeds this (N), and the primitive carries
     /// on from there: a grasp closes where the fingers stopped, a push rises. Well under
-    /// `robot.collision_force_limit_n`, the protective stop behind it. 0: no guard.
+    /// `robot.collision_force_limit_n`, the protective stop behind it. 0: no guard (the arm
+    /// before 2026-12-20).
     pub guard_force_n: f64,
     /// The last part of a guarded descent, from `guard_margin_m` above the highest of the
     /// fingertips' target and the heightmap under the fingers, runs no faster than this
@@ -213,7 +214,7 @@ impl Default for ControllerConfig {
             lift_height_m: 0.2,
             finger_clearance_m: -1.0,
             reachable_grasps_only: false,
-            guard_force_n: 0.0,
+            guard_force_n: 30.0,
             guarded_speed_m_s: 0.025,
             guard_margin_m: 0.008,
             push_length_m: 0.1,

@@ -27,8 +27,10 @@ pub struct RobotConfig {
     /// Contact force (N) of an arm link or finger on the table or bin that triggers protective stop.
     pub collision_force_limit_n: f64,
     /// Also protective-stop when a finger or link presses a *block* above
-    /// `collision_force_limit_n`, as a real UR would. Off by default: the grasp descent has
-    /// no force guard yet, so in clutter it stops often (README, "Motion safety").
+    /// `collision_force_limit_n`, as a real UR would (on by default since 2026-12-20, with
+    /// the controller's guarded moves, `controller.guard_force_n`, stopping well before it;
+    /// off: the arm presses blocks with unbounded force, as the figures before then were
+    /// measured: README, "Motion safety").
     pub stop_on_object_force: bool,
     /// Finger stroke: fully open distance between the pads (m).
     pub gripper_max_width_m: f64,
@@ -56,7 +58,7 @@ impl Default for RobotConfig {
             joint_jerk_limit_rad_s3: 50.0,
             home_joint_positions_rad: [0.0, -PI / 2.0, PI / 2.0, -PI / 2.0, -PI / 2.0, 0.0],
             collision_force_limit_n: 150.0,
-            stop_on_object_force: false,
+            stop_on_object_force: true,
             gripper_max_width_m: 0.085,
             gripper_force_n: 20.0,
             gripper_finger_thickness_m: 0.012,
