@@ -106,7 +106,7 @@ fn a_guarded_grasp_onto_a_block_stops_under_the_force_limit_and_carries_on() {
         panic!("{out:?}");
     };
     let peak = arm.servo.link().peak_force_n;
-    eprintln!("guarded peak {peak:.1} N");
+    eprintln!("guarded: peak TCP force {peak:.1} N");
     assert!(force_stopped, "the guard must stop on the plank: {out:?}");
     assert!(!protective_stop, "no protective stop (peak {peak:.0} N)");
     assert!(
@@ -141,6 +141,45 @@ fn a_guarded_grasp_onto_a_block_stops_under_the_force_limit_and_carries_on() {
         ),
         "{out:?}"
     );
-    eprintln!("unguarded peak {:.1} N", arm.servo.link().peak_force_n);
+    eprintln!(
+        "unguarded: peak TCP force {:.1} N, protective stop",
+        arm.servo.link().peak_force_n
+    );
     assert!(arm.servo.link().peak_force_n > limit_n);
+}
+
+#[test]
+fn the_force_a_guarded_stop_reaches_rises_with_the_guarded_speed() {
+    // Blocks are rigid: what the stop reaches grows with the speed the contact is met at.
+    // `cargo test --release -p qpick-system-tests --test guarded_moves -- --nocapture`
+    // prints the table (the README's figures).
+    let mut config = Config::default();
+    config.robot.stop_on_object_force = true;
+    config.controller.guard_force_n = 30.0;
+    let mut peaks = Vec::new();
+    for speed_m_s in [0.025, 0.05, 0.1] {
+        config.controller.guarded_speed_m_s = speed_m_s;
+        let mut arm = arm_over_a_plank(&config);
+        let out = grasp_onto_the_plank(&mut arm, Some(PLANK_TOP_M));
+        let peak = arm.servo.link().peak_force_n;
+        let stopped = matches!(
+            out,
+            GraspOutcome::Done {
+                protective_stop: true,
+                ..
+            }
+        );
+        eprintln!(
+            "guarded speed {speed_m_s} m/s: peak TCP force {peak:.1} N, protective stop {stopped}"
+        );
+        peaks.push((peak, stopped));
+    }
+    assert!(
+        peaks[0].0 < peaks[1].0 && peaks[1].0 < peaks[2].0,
+        "{peaks:?}"
+    );
+    assert!(
+        !peaks[0].1,
+        "the default speed stops under the limit: {peaks:?}"
+    );
 }
