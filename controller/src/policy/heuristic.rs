@@ -252,8 +252,10 @@ impl Policy for HeuristicPolicy {
         let (n, span) = (ctx.num_rotations, ctx.span_deg);
         let fingers = self.fingers.as_ref();
         let g = heuristic_action_with(hm, n, span, ctx.excluded, fingers)
-            // Every blob's grasp failed on this scene (or none has room for the fingers): the
-            // best one again rather than nothing.
+            // Every clear grasp failed on this scene (or none has room for the fingers): the
+            // plain choice where it has not failed, then the best one again rather than
+            // nothing.
+            .or_else(|| heuristic_action(hm, n, span, ctx.excluded))
             .or_else(|| heuristic_action_with(hm, n, span, &[], fingers))
             .or_else(|| heuristic_action(hm, n, span, &[]));
         let action = match g {
