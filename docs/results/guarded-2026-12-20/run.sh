@@ -4,7 +4,9 @@
 # forces over 150 N, guarded descents and pushes that stop at 30 N and carry on), beside
 # their figures without it (docs/results/eval-2026-12-15b/heuristic-flat and the README's
 # shipped-model table) and with the stop but no guard
-# (docs/results/eval-2026-12-15c/heuristic-flat-object-force-stop). 2026-12-20, 2-core machine.
+# (docs/results/eval-2026-12-15c/heuristic-flat-object-force-stop). 2026-12-20, 2-core machine,
+# at 6dc3fe9: the heuristic was not adapted to the guard yet (since 365876d it adapts whenever
+# the guard is on, so this heuristic row cannot be re-run at later commits).
 set -euo pipefail
 out=docs/results/guarded-2026-12-20
 q=${QPICK:-./target/release/qpick}
