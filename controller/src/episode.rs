@@ -775,6 +775,7 @@ mod tests {
 #[cfg(test)]
 mod policy_tests {
     use super::*;
+    use crate::primitives::tests::lowest_commanded_z;
     use crate::primitives::GraspOutcome;
     use crate::servo::fake::FakeRobot;
     use ipc_types::{yaw_to_rotation, WorkspaceBounds};
@@ -889,23 +890,6 @@ mod policy_tests {
         assert_eq!(stats.invalid, 1);
         assert_eq!(p[2].target.unwrap()[2], 0.0, "empty table");
         assert_eq!(arm.servo.stats().protective_stops, 0);
-    }
-
-    /// The lowest tool-point z the arm was commanded to (m).
-    fn lowest_commanded_z(arm: &Arm<FakeRobot>) -> f64 {
-        arm.servo
-            .link()
-            .commands
-            .iter()
-            .map(|c| {
-                arm.planner
-                    .kin
-                    .fk(&c.joint_positions_rad)
-                    .translation
-                    .vector
-                    .z
-            })
-            .fold(f64::INFINITY, f64::min)
     }
 
     #[test]

@@ -218,7 +218,7 @@ impl<L: RobotLink> Arm<L> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::primitives::tests::{arm_config, assert_within_robot_limits};
+    use crate::primitives::tests::{arm_config, assert_within_robot_limits, lowest_commanded_z};
     use crate::primitives::GraspOutcome;
     use crate::push::PushOutcome;
     use crate::servo::fake::{FakeContact, FakeRobot};
@@ -235,22 +235,6 @@ mod tests {
             stiffness_n_per_m: 20_000.0,
         });
         Arm::new(robot, &config)
-    }
-
-    fn lowest_tool_z(arm: &Arm<FakeRobot>) -> f64 {
-        arm.servo
-            .link()
-            .commands
-            .iter()
-            .map(|c| {
-                arm.planner
-                    .kin
-                    .fk(&c.joint_positions_rad)
-                    .translation
-                    .vector
-                    .z
-            })
-            .fold(f64::INFINITY, f64::min)
     }
 
     #[test]
@@ -271,7 +255,7 @@ mod tests {
             assert!(force_stopped && !protective_stop, "{cycle:?}: {g:?}");
             // Stopped within a few millimetres of the surface (30 N at 20 N/mm is 1.5 mm),
             // far above the planned bottom; every set-point within the robot's limits.
-            let low = lowest_tool_z(&arm);
+            let low = lowest_commanded_z(&arm);
             assert!(low > 0.05 - 0.006 && low < 0.05, "{cycle:?}: lowest {low}");
             assert_within_robot_limits(&arm.servo.link().commands);
             let top = arm.servo.last_state().unwrap();
@@ -301,7 +285,7 @@ mod tests {
             ),
             "{g:?}"
         );
-        assert!((lowest_tool_z(&arm) - 0.02).abs() < 1e-6);
+        assert!((lowest_commanded_z(&arm) - 0.02).abs() < 1e-6);
         // Below the predicted first contact (4 cm) plus the margin, the tool never moves
         // faster than the guarded speed.
         let dt = arm.planner.dt_s;
@@ -346,7 +330,7 @@ mod tests {
             ),
             "{out:?}"
         );
-        let low = lowest_tool_z(&arm);
+        let low = lowest_commanded_z(&arm);
         assert!(low > 0.04 - 0.006, "lowest {low}");
         assert_within_robot_limits(&arm.servo.link().commands);
     }

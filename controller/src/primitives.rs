@@ -876,6 +876,23 @@ pub(crate) mod tests {
         config
     }
 
+    /// The lowest tool-point z the arm was commanded to (m).
+    pub(crate) fn lowest_commanded_z(arm: &Arm<FakeRobot>) -> f64 {
+        arm.servo
+            .link()
+            .commands
+            .iter()
+            .map(|c| {
+                arm.planner
+                    .kin
+                    .fk(&c.joint_positions_rad)
+                    .translation
+                    .vector
+                    .z
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
     fn tool_xy_z(arm: &Arm<FakeRobot>, q: &Joints) -> (f64, f64, f64) {
         let p = arm.planner.kin.fk(q).translation.vector;
         (p.x, p.y, p.z)
