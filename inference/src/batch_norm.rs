@@ -1,5 +1,7 @@
-//! Batch norm in training mode as one candle custom op, forward and backward, with the ReLU
-//! that follows it fused in.
+//! Batch norm as one candle custom op, forward and backward, with the ReLU that follows it
+//! fused in: in training mode ([`batch_norm_train`]) and in inference mode ([`batch_norm_relu`],
+//! for a batch norm that no convolution before it can absorb: DenseNet's pre-activation
+//! `norm → relu → conv`).
 //!
 //! candle-nn's `BatchNorm::forward_train` is about a dozen tensor ops (a transposed copy, two
 //! means, broadcasts, a square root, the affine) and as many again backward, each allocating;
@@ -303,6 +305,101 @@ pub(crate) fn batch_norm_train(x: &Tensor, bn: &BatchNorm, relu: bool) -> Result
     )
 }
 
+/// `relu?(bn.forward_t(x, train))` in one pass over the map: [`batch_norm_train`] in training
+/// mode; in inference mode a per-channel `x·s + t` with `s = γ/√(var + ε)` and
+/// `t = β − mean·s` from the running statistics (candle-nn's is five broadcast passes and as
+/// many buffers). `s` and `t` are candle ops of γ and β, so gradients reach them either way.
+/// Under [`crate::conv::with_candle_reference`] it is candle-nn's, the reference it is tested
+/// against.
+pub(crate) fn batch_norm_relu(
+    x: &Tensor,
+    bn: &BatchNorm,
+    train: bool,
+    relu: bool,
+) -> Result<Tensor> {
+    if crate::conv::is_candle_reference() {
+        let y = candle_core::ModuleT::forward_t(bn, x, train)?;
+        return if relu { y.relu() } else { Ok(y) };
+    }
+    if train {
+        return batch_norm_train(x, bn, relu);
+    }
+    let Some((gamma, beta)) = bn.weight_and_bias().filter(|_| x.dtype() == DType::F32) else {
+        let y = candle_core::ModuleT::forward_t(bn, x, false)?;
+        return if relu { y.relu() } else { Ok(y) };
+    };
+    let scale = (gamma / (bn.running_var() + bn.eps())?.sqrt()?)?;
+    let shift = (beta - (bn.running_mean() * &scale)?)?;
+    x.contiguous()?.apply_op3(
+        &scale.contiguous()?,
+        &shift.contiguous()?,
+        ChannelAffineOp { relu },
+    )
+}
+
+/// `relu?(x·s[c] + t[c])` per channel of a contiguous `(B, C, H, W)` map, split over the
+/// machine's cores by planes.
+struct ChannelAffineOp {
+    relu: bool,
+}
+
+impl CustomOp3 for ChannelAffineOp {
+    fn name(&self) -> &'static str {
+        "qpick-channel-affine"
+    }
+
+    fn cpu_fwd(
+        &self,
+        sx: &CpuStorage,
+        lx: &Layout,
+        s_scale: &CpuStorage,
+        l_scale: &Layout,
+        s_shift: &CpuStorage,
+        l_shift: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        use rayon::prelude::*;
+        let (_, channels, hw) = map_dims(lx.dims(), l_scale.dims(), l_shift.dims())?;
+        let x = f32_slice(sx, lx, "input")?;
+        let scale = f32_slice(s_scale, l_scale, "scale")?;
+        let shift = f32_slice(s_shift, l_shift, "shift")?;
+        let relu = self.relu;
+        let mut y = vec![0f32; x.len()];
+        y.par_chunks_mut(hw)
+            .zip(x.par_chunks(hw))
+            .enumerate()
+            .for_each(|(plane, (dst, src))| {
+                let (s, t) = (scale[plane % channels], shift[plane % channels]);
+                match relu {
+                    true => dst
+                        .iter_mut()
+                        .zip(src)
+                        .for_each(|(d, &v)| *d = (v * s + t).max(0.0)),
+                    false => dst.iter_mut().zip(src).for_each(|(d, &v)| *d = v * s + t),
+                }
+            });
+        Ok((CpuStorage::F32(y), lx.shape().clone()))
+    }
+
+    /// Through the ReLU, then `dx = g·s`, `ds = Σ g·x`, `dt = Σ g` per channel (candle ops:
+    /// inference-mode batch norm is trained through only in tests and experiments).
+    fn bwd(
+        &self,
+        x: &Tensor,
+        scale: &Tensor,
+        _shift: &Tensor,
+        res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let g = crate::ops::through_relu(grad, res, self.relu)?;
+        let c = scale.elem_count();
+        let per_channel = |t: &Tensor| t.transpose(0, 1)?.flatten_from(1)?.sum(1);
+        let dx = g.broadcast_mul(&scale.reshape((1, c, 1, 1))?)?;
+        let dscale = per_channel(&(&g * x)?)?;
+        let dshift = per_channel(&g)?;
+        Ok((Some(dx), Some(dscale), Some(dshift)))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -365,6 +462,39 @@ mod tests {
             }
             assert!(max_abs(ours_bn.running_mean(), theirs_bn.running_mean()) <= 1e-6);
             assert!(max_abs(ours_bn.running_var(), theirs_bn.running_var()) <= 1e-5);
+        }
+    }
+
+    #[test]
+    fn inference_mode_values_and_gradients_match_candle_nn() {
+        let dev = Device::Cpu;
+        for (b, c, h, w, relu) in [
+            (1, 3, 5, 7, false),
+            (2, 16, 9, 11, true),
+            (3, 64, 4, 4, true),
+        ] {
+            // random_batch_norm's running statistics are away from (0, 1), so they are used.
+            let (ours_bn, gamma, beta) = random_batch_norm(c, &dev);
+            let theirs_bn = twin(&ours_bn, &gamma, &beta);
+            let x =
+                Var::from_tensor(&Tensor::randn(0.5f32, 2.0, (b, c, h, w), &dev).unwrap()).unwrap();
+            let probe = Tensor::randn(0f32, 1.0, (b, c, h, w), &dev).unwrap();
+            let ours = batch_norm_relu(x.as_tensor(), &ours_bn, false, relu).unwrap();
+            let theirs = candle_core::ModuleT::forward_t(&theirs_bn, x.as_tensor(), false).unwrap();
+            let theirs = if relu { theirs.relu().unwrap() } else { theirs };
+            assert!(max_abs(&ours, &theirs) <= 1e-5, "values {:?}", (b, c, h, w));
+            let grads = |y: &Tensor| (y * &probe).unwrap().sum_all().unwrap().backward().unwrap();
+            let (g_ours, g_theirs) = (grads(&ours), grads(&theirs));
+            for (v, what) in [(&x, "input"), (&gamma, "γ"), (&beta, "β")] {
+                let (a, t) = (g_ours.get(v.as_tensor()), g_theirs.get(v.as_tensor()));
+                let (a, t) = (a.expect(what), t.expect(what));
+                let scale = max_abs(t, &t.zeros_like().unwrap());
+                assert!(
+                    max_abs(a, t) <= 1e-4 * scale.max(1.0),
+                    "{what} gradient {:?}",
+                    (b, c, h, w)
+                );
+            }
         }
     }
 

@@ -741,7 +741,8 @@ thread_local! {
 }
 
 /// Runs `f` with every convolution of this thread computed by candle's own ops (conv2d, then
-/// batch norm, then ReLU): the reference the fast path is checked against.
+/// batch norm, then ReLU), and every batch norm of `batch_norm::batch_norm_relu` by candle-nn:
+/// the reference the fast path is checked against.
 pub fn with_candle_reference<T>(f: impl FnOnce() -> T) -> T {
     let before = CANDLE_REFERENCE.with(|c| c.replace(true));
     let out = f();
@@ -750,7 +751,7 @@ pub fn with_candle_reference<T>(f: impl FnOnce() -> T) -> T {
 }
 
 /// Whether [`with_candle_reference`] is in force on this thread.
-fn is_candle_reference() -> bool {
+pub(crate) fn is_candle_reference() -> bool {
     CANDLE_REFERENCE.with(|c| c.get())
 }
 

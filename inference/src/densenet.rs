@@ -34,10 +34,12 @@
 use std::collections::HashSet;
 use std::path::Path;
 
-use crate::conv::conv2d;
+use crate::batch_norm::batch_norm_relu;
+use crate::conv::{conv2d, conv_bn_relu_inference};
+use crate::ops::add_relu;
 use anyhow::Context;
 use candle_core::safetensors::Load;
-use candle_core::{Device, ModuleT, Result, Tensor};
+use candle_core::{Device, Result, Tensor};
 use candle_nn::{batch_norm, BatchNorm, BatchNormConfig, Conv2d, Conv2dConfig, VarBuilder, VarMap};
 
 use crate::backbone::QNetwork;
@@ -242,6 +244,15 @@ pub fn avg_pool2x2(x: &Tensor) -> Result<Tensor> {
 // Building blocks.
 // ---------------------------------------------------------------------------------------------
 
+/// `relu?(bn(conv(x)))`: in inference the batch norm folded into the convolution, in training
+/// the one-pass training-mode batch norm after it.
+fn conv_bn(x: &Tensor, conv: &Conv2d, bn: &BatchNorm, train: bool, relu: bool) -> Result<Tensor> {
+    match train {
+        true => batch_norm_relu(&conv2d(x, conv)?, bn, true, relu),
+        false => conv_bn_relu_inference(x, conv, bn, relu),
+    }
+}
+
 /// ResNet basic block at constant width `c`: `relu(bn2(conv2(relu(bn1(conv1 x)))) + x)`.
 #[derive(Debug, Clone)]
 struct ResidualBlock {
@@ -262,12 +273,9 @@ impl ResidualBlock {
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        let y = self
-            .bn1
-            .forward_t(&conv2d(x, &self.conv1)?, train)?
-            .relu()?;
-        let y = self.bn2.forward_t(&conv2d(&y, &self.conv2)?, train)?;
-        (y + x)?.relu()
+        let y = conv_bn(x, &self.conv1, &self.bn1, train, true)?;
+        let y = conv_bn(&y, &self.conv2, &self.bn2, train, false)?;
+        add_relu(&y, x)
     }
 }
 
@@ -292,8 +300,8 @@ impl DenseLayer {
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        let y = conv2d(&self.norm1.forward_t(x, train)?.relu()?, &self.conv1)?;
-        conv2d(&self.norm2.forward_t(&y, train)?.relu()?, &self.conv2)
+        let y = conv2d(&batch_norm_relu(x, &self.norm1, train, true)?, &self.conv1)?;
+        conv2d(&batch_norm_relu(&y, &self.norm2, train, true)?, &self.conv2)
     }
 }
 
@@ -314,7 +322,7 @@ impl Transition {
 
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         avg_pool2x2(&conv2d(
-            &self.norm.forward_t(x, train)?.relu()?,
+            &batch_norm_relu(x, &self.norm, train, true)?,
             &self.conv,
         )?)
     }
@@ -374,10 +382,7 @@ impl Trunk {
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        let x = self
-            .norm0
-            .forward_t(&conv2d(x, &self.conv0)?, train)?
-            .relu()?;
+        let x = conv_bn(x, &self.conv0, &self.norm0, train, true)?;
         let mut x = max_pool2d(&x, 3, 2, 1)?;
         for (i, layers) in self.blocks.iter().enumerate() {
             for layer in layers {
@@ -388,7 +393,7 @@ impl Trunk {
                 x = t.forward(&x, train)?;
             }
         }
-        self.norm5.forward_t(&x, train)
+        batch_norm_relu(&x, &self.norm5, train, false)
     }
 }
 
@@ -414,12 +419,8 @@ impl Head {
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        let x = self
-            .norm0
-            .forward_t(&conv2d(x, &self.conv0)?.relu()?, train)?;
-        let x = self
-            .norm1
-            .forward_t(&conv2d(&x, &self.conv1)?.relu()?, train)?;
+        let x = batch_norm_relu(&conv2d(x, &self.conv0)?.relu()?, &self.norm0, train, false)?;
+        let x = batch_norm_relu(&conv2d(&x, &self.conv1)?.relu()?, &self.norm1, train, false)?;
         conv2d(&x, &self.conv2)
     }
 }

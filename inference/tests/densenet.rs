@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{VarBuilder, VarMap};
+use inference::conv::with_candle_reference;
 use inference::densenet::{
     avg_pool2x2, bilinear_matrix, load_pretrained, max_pool2d, upsample_bilinear2d,
     DenseNet121QNet, STEM_CONV,
@@ -353,6 +354,52 @@ fn output_shape_running_stats_and_gradient_flow() {
     .unwrap();
     let b = net3.forward(&x_other_depth, false).unwrap();
     assert_eq!(to_vec(&a), to_vec(&b));
+}
+
+/// The fused convolutions and batch norms against candle's own ops, in inference mode (running
+/// statistics away from their initial values) and in training mode.
+#[test]
+fn fused_ops_give_candle_s_values_in_both_modes() {
+    let dev = Device::Cpu;
+    let (varmap, net) = build(true);
+    let x = Tensor::randn(0f32, 1.0, (2, 4, 64, 64), &dev).unwrap();
+    for _ in 0..3 {
+        net.forward(&x, true).unwrap();
+    }
+    let rel = |a: &Tensor, b: &Tensor| {
+        let (a, b) = (to_vec(a), to_vec(b));
+        let scale = b.iter().fold(0f64, |m, v| m.max(v.abs())).max(1e-6);
+        a.iter()
+            .zip(&b)
+            .fold(0f64, |m, (x, y)| m.max((x - y).abs()))
+            / scale
+    };
+    let ours = net.forward(&x, false).unwrap();
+    let theirs = with_candle_reference(|| net.forward(&x, false)).unwrap();
+    assert!(
+        rel(&ours, &theirs) <= 1e-4,
+        "inference: {}",
+        rel(&ours, &theirs)
+    );
+    let mean_before = to_vec(&get_var(
+        &varmap,
+        "features.denseblock2.denselayer3.norm1.running_mean",
+    ));
+    let ours = net.forward(&x, true).unwrap();
+    let mean_ours = to_vec(&get_var(
+        &varmap,
+        "features.denseblock2.denselayer3.norm1.running_mean",
+    ));
+    let theirs = with_candle_reference(|| net.forward(&x, true)).unwrap();
+    assert!(
+        rel(&ours, &theirs) <= 1e-4,
+        "training: {}",
+        rel(&ours, &theirs)
+    );
+    assert_ne!(
+        mean_ours, mean_before,
+        "training mode updates the running statistics"
+    );
 }
 
 // ------------------------------------------------------------------------------------------
