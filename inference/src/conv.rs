@@ -80,13 +80,35 @@ fn matmul(
     n: usize,
     accumulate: bool,
 ) {
-    assert!(dst.len() >= m * n && a.len() >= m * k && b.len() >= k * n);
+    matmul_into(dst, n, a, a_t, b, b_t, m, k, n, accumulate)
+}
+
+/// [`matmul`] into rows of `dst` that are `dst_row_stride ≥ n` apart: a band of output columns
+/// written in place.
+#[allow(clippy::too_many_arguments)]
+fn matmul_into(
+    dst: &mut [f32],
+    dst_row_stride: usize,
+    a: &[f32],
+    a_t: bool,
+    b: &[f32],
+    b_t: bool,
+    m: usize,
+    k: usize,
+    n: usize,
+    accumulate: bool,
+) {
+    let ld = dst_row_stride;
+    assert!(ld >= n && a.len() >= m * k && b.len() >= k * n);
+    assert!(m == 0 || dst.len() >= (m - 1) * ld + n);
     if m == 0 || n == 0 {
         return;
     }
     if k == 0 {
         if !accumulate {
-            dst[..m * n].fill(0.0);
+            dst.chunks_mut(ld)
+                .take(m)
+                .for_each(|row| row[..n].fill(0.0));
         }
         return;
     }
@@ -100,24 +122,28 @@ fn matmul(
     } else {
         (n as isize, 1)
     };
-    // SAFETY: every index gemm touches is below m·k of `a`, k·n of `b` and m·n of `dst` for the
-    // strides above, and those bounds are asserted; `dst` is borrowed mutably, so it aliases
-    // neither input.
+    // gemm is column-major at heart: its microkernel runs down unit-stride columns of `dst` and
+    // of its left operand. So the row-major product is handed over as its transpose,
+    // `dstᵀ (n×m) = op(b)ᵀ · op(a)ᵀ`: the pixels of a convolution, `n`, become the unit-stride
+    // dimension, the im2col matrix is read in place and only the small weight matrix is packed.
+    // SAFETY: every index gemm touches is below m·k of `a`, k·n of `b` and (m−1)·ld + n of
+    // `dst` for the strides above, and those bounds are asserted; `dst` is borrowed mutably, so
+    // it aliases neither input.
     unsafe {
         gemm::gemm(
-            m,
             n,
+            m,
             k,
             dst.as_mut_ptr(),
+            ld as isize,
             1,
-            n as isize,
             accumulate,
-            a.as_ptr(),
-            a_cs,
-            a_rs,
             b.as_ptr(),
-            b_cs,
             b_rs,
+            b_cs,
+            a.as_ptr(),
+            a_rs,
+            a_cs,
             1.0,
             1.0,
             false,
@@ -331,6 +357,62 @@ fn sum_into(dst: &mut [f32], parts: &[Vec<f32>]) {
     }
 }
 
+/// Bytes of im2col a band of output rows may take: the band's columns stay in the core's L2
+/// cache (512 KiB here) between im2col writing them and gemm reading them, instead of going
+/// out to memory and back (a whole image's im2col is 0.9–14 MB on the networks here).
+const COL_BAND_BYTES: usize = 256 * 1024;
+
+/// Output rows per im2col band (at least one).
+fn rows_per_col_band(g: &Geometry) -> usize {
+    (COL_BAND_BYTES / (4 * g.col_rows() * g.out_w()).max(1)).max(1)
+}
+
+/// `relu?(W ⋆ x + b)` for the output rows `rows` of one image, into `dst`: its `(O, rows·OW)`
+/// values with output channels `dst_row_stride` apart. im2col and gemm take a cache-sized band
+/// of rows at a time (`col` is the band's scratch), the bias and ReLU applied while the band's
+/// outputs are still in cache.
+#[allow(clippy::too_many_arguments)]
+fn forward_rows(
+    g: &Geometry,
+    img: &[f32],
+    w: &[f32],
+    bias: &[f32],
+    relu: bool,
+    rows: Range<usize>,
+    dst: &mut [f32],
+    dst_row_stride: usize,
+    col: &mut Vec<f32>,
+) {
+    let (kk, ow) = (g.col_rows(), g.out_w());
+    let per = rows_per_col_band(g);
+    for start in rows.clone().step_by(per) {
+        let band = start..(start + per).min(rows.end);
+        let np = band.len() * ow;
+        col.resize(kk * np, 0.0);
+        im2col_rows(g, img, col, band.clone());
+        let out = &mut dst[(start - rows.start) * ow..];
+        matmul_into(
+            out,
+            dst_row_stride,
+            w,
+            false,
+            col,
+            false,
+            g.c_out,
+            kk,
+            np,
+            false,
+        );
+        for (co, b) in bias.iter().enumerate() {
+            let plane = &mut out[co * dst_row_stride..][..np];
+            match relu {
+                true => plane.iter_mut().for_each(|v| *v = (*v + b).max(0.0)),
+                false => plane.iter_mut().for_each(|v| *v += b),
+            }
+        }
+    }
+}
+
 /// One image's forward over row bands, one thread each: `dst` `(O, OH·OW)`.
 fn forward_image_banded(
     g: &Geometry,
@@ -340,7 +422,7 @@ fn forward_image_banded(
     relu: bool,
     dst: &mut [f32],
 ) {
-    let (kk, p, ow) = (g.col_rows(), g.out_pixels(), g.out_w());
+    let (p, ow) = (g.out_pixels(), g.out_w());
     let bands = row_bands(g.out_h());
     let mut tiles: Vec<Vec<f32>> = bands
         .iter()
@@ -348,10 +430,17 @@ fn forward_image_banded(
         .collect();
     for_bands(&bands, &mut tiles, |rows, tile| {
         let np = rows.len() * ow;
-        let mut col = vec![0f32; kk * np];
-        im2col_rows(g, img, &mut col, rows.clone());
-        matmul(tile, w, false, &col, false, g.c_out, kk, np, false);
-        bias_relu(tile, bias, np, relu);
+        forward_rows(
+            g,
+            img,
+            w,
+            bias,
+            relu,
+            rows.clone(),
+            tile,
+            np,
+            &mut Vec::new(),
+        );
     });
     for (rows, tile) in bands.iter().zip(&tiles) {
         let np = rows.len() * ow;
@@ -477,19 +566,16 @@ impl CustomOp3 for Conv2dOp {
             for_batch_chunks(g.batch, g.c_out * p, &mut out, |first, n, part| {
                 // A 1×1 convolution's im2col is the image itself.
                 let pointwise = g.k == 1 && g.stride == 1 && g.pad == 0;
-                let mut col = vec![0f32; if pointwise { 0 } else { kk * p }];
+                let mut col = Vec::new();
                 for j in 0..n {
                     let img = &x[(first + j) * img_len..][..img_len];
-                    let b = match pointwise {
-                        true => img,
-                        false => {
-                            im2col(&g, img, &mut col);
-                            &col
-                        }
-                    };
                     let dst = &mut part[j * g.c_out * p..(j + 1) * g.c_out * p];
-                    matmul(dst, w, false, b, false, g.c_out, kk, p, false);
-                    bias_relu(dst, bias, p, self.relu);
+                    if pointwise {
+                        matmul(dst, w, false, img, false, g.c_out, kk, p, false);
+                        bias_relu(dst, bias, p, self.relu);
+                    } else {
+                        forward_rows(&g, img, w, bias, self.relu, 0..g.out_h(), dst, p, &mut col);
+                    }
                 }
             });
         }
@@ -955,6 +1041,35 @@ mod tests {
                 max_rel_err(grads.get(wt.as_tensor()).unwrap(), &dw) <= 1e-4,
                 "weight gradient"
             );
+        }
+    }
+
+    #[test]
+    fn a_batch_in_several_cache_bands_of_output_rows_matches_the_definition() {
+        let dev = Device::Cpu;
+        // Wide inputs with many channels: one output row per band, and four per band with
+        // the last of 13 rows alone; two images (the batch path).
+        for (c, o, h, w, k, stride, pad, per) in
+            [(64, 8, 19, 70, 3, 1, 1, 1), (40, 5, 25, 90, 3, 2, 1, 4)]
+        {
+            let g = Geometry::new(&[2, c, h, w], &[o, c, k, k], stride, pad).unwrap();
+            assert_eq!(rows_per_col_band(&g), per, "{g:?}");
+            let x = Tensor::randn(0f32, 1.0, (2, c, h, w), &dev).unwrap();
+            let wt = Tensor::randn(0f32, 1.0, (o, c, k, k), &dev).unwrap();
+            let bias = Tensor::randn(0f32, 1.0, o, &dev).unwrap();
+            let cfg = Conv2dConfig {
+                padding: pad,
+                stride,
+                ..Default::default()
+            };
+            let layer = Conv2d::new(wt.clone(), Some(bias.clone()), cfg);
+            let ours = conv2d(&x, &layer).unwrap();
+            let probe = Tensor::zeros(ours.dims(), DType::F32, &dev).unwrap();
+            let (reference, _, _) = naive(&x, &wt, &probe, stride, pad);
+            let reference = reference
+                .broadcast_add(&bias.reshape((1, o, 1, 1)).unwrap())
+                .unwrap();
+            assert!(max_rel_err(&ours, &reference) <= 1e-4, "{g:?}");
         }
     }
 
