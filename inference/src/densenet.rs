@@ -24,12 +24,10 @@
 //! bottom/right up to the next multiple (so every 2×2 average pool sees an even size and its
 //! gradient is exact) and the output is cropped back to `H × W`.
 //!
-//! # Ops candle 0.11 lacks (implemented here, differentiable, tested against finite differences)
-//! * [`max_pool2d`]: k×k, stride s, padding p max-pool (the stem's 3×3/2/1) as a separable max
-//!   over strided slices of a −∞-padded input; candle's own backward only supports k = s.
+//! # Ops candle 0.11 lacks (differentiable, tested against finite differences)
+//! * [`max_pool2d`] and [`avg_pool2x2`]: in [`crate::pool`], re-exported here.
 //! * [`upsample_bilinear2d`]: bilinear resize (align_corners = false, PyTorch's convention) as
 //!   two matmuls with interpolation matrices; candle's own has no backward.
-//! * [`avg_pool2x2`]: candle's 2×2/2 average pool, refusing odd sizes (its gradient is wrong there).
 
 use std::collections::HashSet;
 use std::path::Path;
@@ -37,6 +35,7 @@ use std::path::Path;
 use crate::batch_norm::batch_norm_relu;
 use crate::conv::{conv2d, conv_bn_relu_inference};
 use crate::ops::add_relu;
+pub use crate::pool::{avg_pool2x2, max_pool2d, pad_with_value};
 use anyhow::Context;
 use candle_core::safetensors::Load;
 use candle_core::{Device, Result, Tensor};
@@ -94,98 +93,6 @@ fn conv(
 // Differentiable ops candle lacks.
 // ---------------------------------------------------------------------------------------------
 
-/// Pads `x` along `dim` with `left`/`right` entries of a constant `value` (differentiable).
-pub fn pad_with_value(
-    x: &Tensor,
-    dim: usize,
-    left: usize,
-    right: usize,
-    value: f64,
-) -> Result<Tensor> {
-    if left == 0 && right == 0 {
-        return Ok(x.clone());
-    }
-    let mut parts = Vec::with_capacity(3);
-    let mut dims = x.dims().to_vec();
-    if left > 0 {
-        dims[dim] = left;
-        parts.push(Tensor::full(value, dims.as_slice(), x.device())?.to_dtype(x.dtype())?);
-    }
-    parts.push(x.clone());
-    if right > 0 {
-        dims[dim] = right;
-        parts.push(Tensor::full(value, dims.as_slice(), x.device())?.to_dtype(x.dtype())?);
-    }
-    Tensor::cat(&parts, dim)
-}
-
-/// `x[.., start + i*stride, ..]` for `i in 0..count` along `dim` (differentiable).
-/// Requires `start + count * stride <= x.dim(dim)`.
-fn strided_slice(
-    x: &Tensor,
-    dim: usize,
-    start: usize,
-    count: usize,
-    stride: usize,
-) -> Result<Tensor> {
-    let x = x.narrow(dim, start, count * stride)?;
-    if stride == 1 {
-        return Ok(x);
-    }
-    let mut split = x.dims().to_vec();
-    split[dim] = count;
-    split.insert(dim + 1, stride);
-    x.reshape(split.as_slice())?
-        .narrow(dim + 1, 0, 1)?
-        .squeeze(dim + 1)
-}
-
-/// Output length of a pooling window over `len` (floor mode, as PyTorch).
-fn pool_out_len(len: usize, kernel: usize, stride: usize, padding: usize) -> Result<usize> {
-    if kernel == 0 || stride == 0 || len + 2 * padding < kernel {
-        candle_core::bail!(
-            "max_pool2d: window {kernel} (stride {stride}, padding {padding}) does not fit a size of {len}"
-        );
-    }
-    Ok((len + 2 * padding - kernel) / stride + 1)
-}
-
-/// Max over `kernel` strided slices along `dim` of an already padded tensor.
-fn max_pool_1d(
-    xp: &Tensor,
-    dim: usize,
-    kernel: usize,
-    stride: usize,
-    out: usize,
-) -> Result<Tensor> {
-    let mut acc = strided_slice(xp, dim, 0, out, stride)?;
-    for k in 1..kernel {
-        acc = acc.maximum(&strided_slice(xp, dim, k, out, stride)?)?;
-    }
-    Ok(acc)
-}
-
-/// Differentiable 2-D max-pool of `(B, C, H, W)`: square window `kernel`, `stride`, zero-cost
-/// `padding` (padded cells are −∞, as PyTorch's `MaxPool2d(kernel, stride, padding)`), floor mode.
-///
-/// Computed as a separable max over strided slices, so candle's autograd differentiates it for any
-/// kernel/stride (its own `max_pool2d` backward requires kernel = stride). The gradient goes to
-/// the window's maximum; exact ties share it.
-pub fn max_pool2d(x: &Tensor, kernel: usize, stride: usize, padding: usize) -> Result<Tensor> {
-    let (_b, _c, h, w) = x.dims4()?;
-    if padding * 2 > kernel {
-        candle_core::bail!("max_pool2d: padding {padding} must be at most half of kernel {kernel}");
-    }
-    let ho = pool_out_len(h, kernel, stride, padding)?;
-    let wo = pool_out_len(w, kernel, stride, padding)?;
-    // Right/bottom padding so that every strided slice fits (the extra cells are never selected).
-    let need = |len: usize, out: usize| (kernel - 1 + out * stride).saturating_sub(len + padding);
-    let xp = pad_with_value(x, 3, padding, need(w, wo), f64::NEG_INFINITY)?;
-    let xp = max_pool_1d(&xp, 3, kernel, stride, wo)?;
-    let xp = pad_with_value(&xp, 2, padding, need(h, ho), f64::NEG_INFINITY)?;
-    max_pool_1d(&xp, 2, kernel, stride, ho)
-}
-
 /// Bilinear interpolation matrix `(out_len, in_len)`, align_corners = false, PyTorch's convention
 /// (`src = (dst + 0.5) * in/out − 0.5`, clamped at 0; the upper neighbour clamped to `in − 1`).
 pub fn bilinear_matrix(in_len: usize, out_len: usize) -> Vec<f64> {
@@ -226,18 +133,6 @@ pub fn upsample_bilinear2d(x: &Tensor, out_h: usize, out_w: usize) -> Result<Ten
         .contiguous()?
         .matmul(&y.contiguous()?)?;
     y.reshape((b, c, out_h, out_w))
-}
-
-/// 2×2 average pool, stride 2 (DenseNet's transitions), refusing odd sizes: candle's avg-pool
-/// gradient is only right when the size is divisible by the kernel.
-pub fn avg_pool2x2(x: &Tensor) -> Result<Tensor> {
-    let (_b, _c, h, w) = x.dims4()?;
-    if h % 2 != 0 || w % 2 != 0 {
-        candle_core::bail!(
-            "avg_pool2x2 needs even sizes, got {h}×{w} (pad the input to a multiple of 32)"
-        );
-    }
-    x.avg_pool2d(2)
 }
 
 // ---------------------------------------------------------------------------------------------

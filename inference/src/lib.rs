@@ -11,6 +11,7 @@ pub mod model;
 pub mod node;
 pub mod ops;
 pub mod optim;
+pub mod pool;
 pub mod push_head;
 pub mod refine;
 pub mod rotation;
