@@ -476,13 +476,14 @@ fn weight_grad_image_banded(g: &Geometry, img: &[f32], dy: &[f32], dw: &mut [f32
     sum_over_bands(g, dy, dw, |rows, dy_band, np, part| {
         let mut col = vec![0f32; kk * np];
         im2col_rows(g, img, &mut col, rows.clone());
-        matmul(part, dy_band, false, &col, true, g.c_out, np, kk, false);
+        matmul(part, dy_band, false, &col, true, g.c_out, np, kk, true);
     });
 }
 
 /// Adds into `dst` the sum over row bands of `f(rows, dy_band, band_pixels, part)`, each band
-/// on its own thread writing a zeroed part of `dst`'s size; `dy_band` is the band's columns
-/// of the output gradient `dy` `(O, OH·OW)`, contiguous.
+/// on its own thread adding into a zeroed part of `dst`'s size, a cache-sized band of rows
+/// ([`rows_per_col_band`]) at a time; `dy_band` is the rows' columns of the output gradient
+/// `dy` `(O, OH·OW)`, contiguous.
 fn sum_over_bands(
     g: &Geometry,
     dy: &[f32],
@@ -492,9 +493,14 @@ fn sum_over_bands(
     let (p, ow) = (g.out_pixels(), g.out_w());
     let bands = row_bands(g.out_h());
     let mut parts: Vec<Vec<f32>> = bands.iter().map(|_| vec![0f32; dst.len()]).collect();
+    let per = rows_per_col_band(g);
     for_bands(&bands, &mut parts, |rows, part| {
-        let dy_band = gather_rows(dy, g.c_out, p, ow, rows);
-        f(rows, &dy_band, rows.len() * ow, part);
+        // The thread's band in cache-sized bands, as the forward's.
+        for start in rows.clone().step_by(per) {
+            let band = start..(start + per).min(rows.end);
+            let dy_band = gather_rows(dy, g.c_out, p, ow, &band);
+            f(&band, &dy_band, band.len() * ow, part);
+        }
     });
     sum_into(dst, &parts);
 }
