@@ -122,28 +122,24 @@ fn matmul_into(
     } else {
         (n as isize, 1)
     };
-    // gemm is column-major at heart: its microkernel runs down unit-stride columns of `dst` and
-    // of its left operand. So the row-major product is handed over as its transpose,
-    // `dstᵀ (n×m) = op(b)ᵀ · op(a)ᵀ`: the pixels of a convolution, `n`, become the unit-stride
-    // dimension, the im2col matrix is read in place and only the small weight matrix is packed.
     // SAFETY: every index gemm touches is below m·k of `a`, k·n of `b` and (m−1)·ld + n of
     // `dst` for the strides above, and those bounds are asserted; `dst` is borrowed mutably, so
     // it aliases neither input.
     unsafe {
         gemm::gemm(
-            n,
             m,
+            n,
             k,
             dst.as_mut_ptr(),
-            ld as isize,
             1,
+            ld as isize,
             accumulate,
-            b.as_ptr(),
-            b_rs,
-            b_cs,
             a.as_ptr(),
-            a_rs,
             a_cs,
+            a_rs,
+            b.as_ptr(),
+            b_cs,
+            b_rs,
             1.0,
             1.0,
             false,
