@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Issue 13 (2026-12-20, the 2-core VM, nothing else running): the light network beside PyTorch
+# (three sittings of five interleaved rounds each), then the bench rows with densenet121 of the
+# build before this session's convolution work (QPICK_BEFORE, optional) and of this one,
+# alternating over three rounds, and the training-iteration rows of both. Summary:
+# `python3 docs/results/conv-2026-12-20/summarize.py`.
+set -euo pipefail
+out=docs/results/conv-2026-12-20
+q=${QPICK:-./target/release/qpick}
+before=${QPICK_BEFORE:-}
+for s in 1 2 3; do
+  python3 inference/benches/torch_peer.py --qpick "$q" --rounds 5 --out $out/torch-peer-$s.md
+done
+for r in 1 2 3; do
+  if [ -n "$before" ]; then "$before" bench --quick --full --only fcn --json > $out/bench-before-$r.json; fi
+  "$q" bench --quick --full --only fcn --json > $out/bench-after-$r.json
+done
+if [ -n "$before" ]; then "$before" bench --quick --only training --json > $out/bench-training-before.json; fi
+"$q" bench --quick --only training --json > $out/bench-training-after.json
