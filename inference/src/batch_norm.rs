@@ -420,81 +420,66 @@ mod tests {
         .unwrap()
     }
 
+    /// Ours ([`batch_norm_relu`]) and candle-nn's on twin layers for one `(B, C, H, W)` map:
+    /// values within `tol`, the input's, γ's and β's gradients within 1e-4 of the largest.
+    /// Returns (ours, candle-nn's) for their running statistics.
+    fn check_against_candle_nn(
+        (b, c, h, w): (usize, usize, usize, usize),
+        train: bool,
+        relu: bool,
+        tol: f32,
+    ) -> (BatchNorm, BatchNorm) {
+        let dev = Device::Cpu;
+        // random_batch_norm's running statistics are away from (0, 1), so inference uses them.
+        let (ours_bn, gamma, beta) = random_batch_norm(c, &dev);
+        let theirs_bn = twin(&ours_bn, &gamma, &beta);
+        let x = Var::from_tensor(&Tensor::randn(0.5f32, 2.0, (b, c, h, w), &dev).unwrap()).unwrap();
+        let probe = Tensor::randn(0f32, 1.0, (b, c, h, w), &dev).unwrap();
+        let ours = batch_norm_relu(x.as_tensor(), &ours_bn, train, relu).unwrap();
+        let theirs = candle_core::ModuleT::forward_t(&theirs_bn, x.as_tensor(), train).unwrap();
+        let theirs = if relu { theirs.relu().unwrap() } else { theirs };
+        assert!(
+            max_abs(&ours, &theirs) <= tol,
+            "values {:?}",
+            (b, c, h, w, train)
+        );
+        let grads = |y: &Tensor| (y * &probe).unwrap().sum_all().unwrap().backward().unwrap();
+        let (g_ours, g_theirs) = (grads(&ours), grads(&theirs));
+        for (v, what) in [(&x, "input"), (&gamma, "γ"), (&beta, "β")] {
+            let (a, t) = (g_ours.get(v.as_tensor()), g_theirs.get(v.as_tensor()));
+            let (a, t) = (a.expect(what), t.expect(what));
+            let scale = max_abs(t, &t.zeros_like().unwrap());
+            assert!(
+                max_abs(a, t) <= 1e-4 * scale.max(1.0),
+                "{what} gradient {:?}",
+                (b, c, h, w, train)
+            );
+        }
+        (ours_bn, theirs_bn)
+    }
+
     #[test]
     fn values_gradients_and_running_statistics_match_candle_nn() {
-        let dev = Device::Cpu;
-        for (b, c, h, w, relu) in [
-            (1, 3, 5, 7, false),
-            (1, 32, 28, 28, true),
-            (3, 4, 6, 2, true),
-            (2, 16, 9, 11, false),
+        for (shape, relu) in [
+            ((1, 3, 5, 7), false),
+            ((1, 32, 28, 28), true),
+            ((3, 4, 6, 2), true),
+            ((2, 16, 9, 11), false),
         ] {
-            let (ours_bn, gamma, beta) = random_batch_norm(c, &dev);
-            let theirs_bn = twin(&ours_bn, &gamma, &beta);
-            let x =
-                Var::from_tensor(&Tensor::randn(0.5f32, 2.0, (b, c, h, w), &dev).unwrap()).unwrap();
-            let probe = Tensor::randn(0f32, 1.0, (b, c, h, w), &dev).unwrap();
-            let ours = batch_norm_train(x.as_tensor(), &ours_bn, relu).unwrap();
-            let theirs = candle_core::ModuleT::forward_t(&theirs_bn, x.as_tensor(), true).unwrap();
-            let theirs = if relu { theirs.relu().unwrap() } else { theirs };
-            assert!(max_abs(&ours, &theirs) <= 1e-4, "values {:?}", (b, c, h, w));
-            let g_ours = (&ours * &probe)
-                .unwrap()
-                .sum_all()
-                .unwrap()
-                .backward()
-                .unwrap();
-            let g_theirs = (&theirs * &probe)
-                .unwrap()
-                .sum_all()
-                .unwrap()
-                .backward()
-                .unwrap();
-            for (v, what) in [(&x, "input"), (&gamma, "γ"), (&beta, "β")] {
-                let (a, t) = (g_ours.get(v.as_tensor()), g_theirs.get(v.as_tensor()));
-                let (a, t) = (a.expect(what), t.expect(what));
-                let scale = max_abs(t, &t.zeros_like().unwrap());
-                assert!(
-                    max_abs(a, t) <= 1e-4 * scale.max(1.0),
-                    "{what} gradient {:?}",
-                    (b, c, h, w)
-                );
-            }
-            assert!(max_abs(ours_bn.running_mean(), theirs_bn.running_mean()) <= 1e-6);
-            assert!(max_abs(ours_bn.running_var(), theirs_bn.running_var()) <= 1e-5);
+            let (ours, theirs) = check_against_candle_nn(shape, true, relu, 1e-4);
+            assert!(max_abs(ours.running_mean(), theirs.running_mean()) <= 1e-6);
+            assert!(max_abs(ours.running_var(), theirs.running_var()) <= 1e-5);
         }
     }
 
     #[test]
     fn inference_mode_values_and_gradients_match_candle_nn() {
-        let dev = Device::Cpu;
-        for (b, c, h, w, relu) in [
-            (1, 3, 5, 7, false),
-            (2, 16, 9, 11, true),
-            (3, 64, 4, 4, true),
+        for (shape, relu) in [
+            ((1, 3, 5, 7), false),
+            ((2, 16, 9, 11), true),
+            ((3, 64, 4, 4), true),
         ] {
-            // random_batch_norm's running statistics are away from (0, 1), so they are used.
-            let (ours_bn, gamma, beta) = random_batch_norm(c, &dev);
-            let theirs_bn = twin(&ours_bn, &gamma, &beta);
-            let x =
-                Var::from_tensor(&Tensor::randn(0.5f32, 2.0, (b, c, h, w), &dev).unwrap()).unwrap();
-            let probe = Tensor::randn(0f32, 1.0, (b, c, h, w), &dev).unwrap();
-            let ours = batch_norm_relu(x.as_tensor(), &ours_bn, false, relu).unwrap();
-            let theirs = candle_core::ModuleT::forward_t(&theirs_bn, x.as_tensor(), false).unwrap();
-            let theirs = if relu { theirs.relu().unwrap() } else { theirs };
-            assert!(max_abs(&ours, &theirs) <= 1e-5, "values {:?}", (b, c, h, w));
-            let grads = |y: &Tensor| (y * &probe).unwrap().sum_all().unwrap().backward().unwrap();
-            let (g_ours, g_theirs) = (grads(&ours), grads(&theirs));
-            for (v, what) in [(&x, "input"), (&gamma, "γ"), (&beta, "β")] {
-                let (a, t) = (g_ours.get(v.as_tensor()), g_theirs.get(v.as_tensor()));
-                let (a, t) = (a.expect(what), t.expect(what));
-                let scale = max_abs(t, &t.zeros_like().unwrap());
-                assert!(
-                    max_abs(a, t) <= 1e-4 * scale.max(1.0),
-                    "{what} gradient {:?}",
-                    (b, c, h, w)
-                );
-            }
+            check_against_candle_nn(shape, false, relu, 1e-5);
         }
     }
 
