@@ -399,13 +399,7 @@ fn forward_rows(
             np,
             false,
         );
-        for (co, b) in bias.iter().enumerate() {
-            let plane = &mut out[co * dst_row_stride..][..np];
-            match relu {
-                true => plane.iter_mut().for_each(|v| *v = (*v + b).max(0.0)),
-                false => plane.iter_mut().for_each(|v| *v += b),
-            }
-        }
+        bias_relu(out, bias, np, dst_row_stride, relu);
     }
 }
 
@@ -446,9 +440,11 @@ fn forward_image_banded(
     }
 }
 
-/// Adds the bias per output plane of `out` (planes of `p` values) and applies the ReLU.
-fn bias_relu(out: &mut [f32], bias: &[f32], p: usize, relu: bool) {
-    for (plane, b) in out.chunks_mut(p).zip(bias) {
+/// Adds the bias to the first `n` values of each output plane of `out` (planes `stride` apart)
+/// and applies the ReLU.
+fn bias_relu(out: &mut [f32], bias: &[f32], n: usize, stride: usize, relu: bool) {
+    for (co, b) in bias.iter().enumerate() {
+        let plane = &mut out[co * stride..][..n];
         match relu {
             true => plane.iter_mut().for_each(|v| *v = (*v + b).max(0.0)),
             false => plane.iter_mut().for_each(|v| *v += b),
@@ -574,7 +570,7 @@ impl CustomOp3 for Conv2dOp {
                     let dst = &mut part[j * g.c_out * p..(j + 1) * g.c_out * p];
                     if pointwise {
                         matmul(dst, w, false, img, false, g.c_out, kk, p, false);
-                        bias_relu(dst, bias, p, self.relu);
+                        bias_relu(dst, bias, p, p, self.relu);
                     } else {
                         forward_rows(&g, img, w, bias, self.relu, 0..g.out_h(), dst, p, &mut col);
                     }
