@@ -218,7 +218,9 @@ impl<L: RobotLink> Arm<L> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::primitives::tests::{arm_config, assert_within_robot_limits, lowest_commanded_z};
+    use crate::primitives::tests::{
+        arm_config, assert_within_robot_limits, commanded_z, lowest_commanded_z,
+    };
     use crate::primitives::GraspOutcome;
     use crate::push::PushOutcome;
     use crate::servo::fake::{FakeContact, FakeRobot};
@@ -289,18 +291,7 @@ mod tests {
         // Below the predicted first contact (4 cm) plus the margin, the tool never moves
         // faster than the guarded speed.
         let dt = arm.planner.dt_s;
-        let cmds = &arm.servo.link().commands;
-        let zs: Vec<f64> = cmds
-            .iter()
-            .map(|c| {
-                arm.planner
-                    .kin
-                    .fk(&c.joint_positions_rad)
-                    .translation
-                    .vector
-                    .z
-            })
-            .collect();
+        let zs = commanded_z(&arm);
         let slow_from = 0.04 + arm.cfg.guard_margin_m;
         let fastest_low = zs
             .windows(2)
@@ -311,7 +302,7 @@ mod tests {
             fastest_low <= arm.cfg.guarded_speed_m_s * 1.01,
             "{fastest_low} m/s under the slow-down height"
         );
-        assert_within_robot_limits(cmds);
+        assert_within_robot_limits(&arm.servo.link().commands);
     }
 
     #[test]

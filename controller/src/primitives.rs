@@ -876,21 +876,22 @@ pub(crate) mod tests {
         config
     }
 
+    /// The tool-point z of every set-point the arm was commanded to (m), in order.
+    pub(crate) fn commanded_z(arm: &Arm<FakeRobot>) -> Vec<f64> {
+        let fk = |c: &ipc_types::messages::ServoCommand| {
+            arm.planner
+                .kin
+                .fk(&c.joint_positions_rad)
+                .translation
+                .vector
+                .z
+        };
+        arm.servo.link().commands.iter().map(fk).collect()
+    }
+
     /// The lowest tool-point z the arm was commanded to (m).
     pub(crate) fn lowest_commanded_z(arm: &Arm<FakeRobot>) -> f64 {
-        arm.servo
-            .link()
-            .commands
-            .iter()
-            .map(|c| {
-                arm.planner
-                    .kin
-                    .fk(&c.joint_positions_rad)
-                    .translation
-                    .vector
-                    .z
-            })
-            .fold(f64::INFINITY, f64::min)
+        commanded_z(arm).into_iter().fold(f64::INFINITY, f64::min)
     }
 
     fn tool_xy_z(arm: &Arm<FakeRobot>, q: &Joints) -> (f64, f64, f64) {

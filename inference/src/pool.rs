@@ -76,9 +76,10 @@ impl Window {
         (at, best)
     }
 
-    fn check(&self, dims: &[usize]) -> Result<usize> {
+    /// The `(B, C)` of a map this window fits, or an error naming both.
+    fn check(&self, dims: &[usize]) -> Result<(usize, usize)> {
         match dims {
-            &[b, c, h, w] if h == self.h && w == self.w => Ok(b * c),
+            &[b, c, h, w] if h == self.h && w == self.w => Ok((b, c)),
             _ => candle_core::bail!(
                 "max_pool2d: map {dims:?} for a window over {}×{}",
                 self.h,
@@ -99,10 +100,10 @@ impl CustomOp1 for MaxPoolOp {
     fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
         use rayon::prelude::*;
         let win = self.0;
-        let planes = win.check(l.dims())?;
+        let (b, c) = win.check(l.dims())?;
         let x = crate::ops::contiguous_f32(s, l, "max_pool2d", "input")?;
         let (hw, out_hw) = (win.h * win.w, win.oh * win.ow);
-        let mut y = vec![0f32; planes * out_hw];
+        let mut y = vec![0f32; b * c * out_hw];
         y.par_chunks_mut(out_hw.max(1))
             .zip(x.par_chunks(hw.max(1)))
             .for_each(|(dst, plane)| {
@@ -112,9 +113,6 @@ impl CustomOp1 for MaxPoolOp {
                     }
                 }
             });
-        let &[b, c, ..] = l.dims() else {
-            unreachable!("checked above")
-        };
         Ok((CpuStorage::F32(y), Shape::from((b, c, win.oh, win.ow))))
     }
 
@@ -141,8 +139,8 @@ impl CustomOp2 for MaxPoolGradOp {
     ) -> Result<(CpuStorage, Shape)> {
         use rayon::prelude::*;
         let win = self.0;
-        let planes = win.check(lx.dims())?;
-        if lg.dims() != [lx.dims()[0], lx.dims()[1], win.oh, win.ow] {
+        let (b, c) = win.check(lx.dims())?;
+        if lg.dims() != [b, c, win.oh, win.ow] {
             candle_core::bail!(
                 "max_pool2d backward: gradient {:?} for input {:?}",
                 lg.dims(),
@@ -152,7 +150,7 @@ impl CustomOp2 for MaxPoolGradOp {
         let x = crate::ops::contiguous_f32(sx, lx, "max_pool2d", "input")?;
         let g = crate::ops::contiguous_f32(sg, lg, "max_pool2d", "gradient")?;
         let (hw, out_hw) = (win.h * win.w, win.oh * win.ow);
-        let mut dx = vec![0f32; planes * hw];
+        let mut dx = vec![0f32; b * c * hw];
         dx.par_chunks_mut(hw.max(1))
             .zip(x.par_chunks(hw.max(1)).zip(g.par_chunks(out_hw.max(1))))
             .for_each(|(dst, (plane, grad))| {
