@@ -12,6 +12,7 @@ pub mod model;
 pub mod oracle;
 pub mod random;
 pub mod reachable;
+pub mod robust;
 pub mod scripted;
 
 use ipc_types::config::{Config, ControllerPolicy};
@@ -137,6 +138,7 @@ pub fn for_config(config: &Config) -> Box<dyn Policy> {
     match c.policy {
         ControllerPolicy::Model => Box::new(model::ModelPolicy {
             reach: reachable::GraspReach::for_config(config),
+            smoothing_cells: (c.greedy_q_smoothing_m / config.workspace.cell_m).round() as usize,
         }),
         ControllerPolicy::Random => Box::new(random::RandomPolicy),
         ControllerPolicy::Heuristic => Box::new(heuristic::HeuristicPolicy::for_config(config)),

@@ -14,6 +14,9 @@ pub struct ModelPolicy {
     /// Greedy grasps must reach deep enough between what stands under the fingers
     /// (`controller.reachable_grasps_only`); `None`: every grasp may be chosen.
     pub reach: Option<GraspReach>,
+    /// Greedy choices judge each pixel by its maps' mean over ± this many cells
+    /// (`controller.greedy_q_smoothing_m`, [`super::robust`]); 0: by its own Q.
+    pub smoothing_cells: usize,
 }
 
 impl Policy for ModelPolicy {
@@ -21,11 +24,30 @@ impl Policy for ModelPolicy {
         if ctx.epsilon > 0.0 && rng.random_bool(ctx.epsilon.clamp(0.0, 1.0)) {
             return explore(ctx.obs, rng);
         }
-        match &self.reach {
-            Some(reach) => greedy_where(ctx.obs, ctx.excluded, |a| reach.reaches(ctx.obs, a)),
-            None => greedy(ctx.obs, ctx.excluded),
+        let allowed = |a: &Action| self.reach.as_ref().is_none_or(|r| r.reaches(ctx.obs, a));
+        if self.smoothing_cells > 0 {
+            if let Some(d) = greedy_smoothed(ctx.obs, ctx.excluded, self.smoothing_cells, allowed) {
+                return d;
+            }
         }
+        greedy_where(ctx.obs, ctx.excluded, allowed)
     }
+}
+
+/// The best action of the maps averaged over ± `radius_cells` around each pixel
+/// ([`super::robust::box_mean_maps`]) among those not excluded and `allowed`; scored by its
+/// own Q. `None` when the proposal carries no maps or nothing is left.
+pub fn greedy_smoothed(
+    obs: &Observation,
+    excluded: &[Exclusion],
+    radius_cells: usize,
+    allowed: impl Fn(&Action) -> bool,
+) -> Option<Decision> {
+    let hm = &obs.heightmap;
+    let smoothed = super::robust::box_mean_maps(&obs.qmaps, hm.rows, hm.cols, radius_cells);
+    let rotations = obs.proposal.num_rotations.max(1);
+    best_outside(obs, &smoothed, excluded, rotations, &allowed)
+        .map(|action| Decision::baseline(obs, action))
 }
 
 /// The proposal's best action, or — when it is excluded — the best of the Q-maps outside the
@@ -49,7 +71,7 @@ pub fn greedy_where(
     };
     let rotations = p.num_rotations.max(1);
     let action = if is_excluded(&best, excluded, rotations) || !allowed(&best) {
-        best_outside(obs, excluded, rotations, &allowed).unwrap_or(best)
+        best_outside(obs, &obs.qmaps, excluded, rotations, &allowed).unwrap_or(best)
     } else {
         best
     };
@@ -63,9 +85,11 @@ pub fn greedy_where(
     }
 }
 
-/// The highest finite Q of the maps whose action is not excluded and is `allowed`.
+/// The action of the highest finite value of `values` (the maps, or maps derived from them,
+/// laid out as `obs.qmaps`) that is not excluded and is `allowed`.
 fn best_outside(
     obs: &Observation,
+    values: &[f32],
     excluded: &[Exclusion],
     rotations: u32,
     allowed: &impl Fn(&Action) -> bool,
@@ -73,11 +97,11 @@ fn best_outside(
     let hm = &obs.heightmap;
     let n = hm.rows * hm.cols;
     let per_primitive = rotations as usize * n;
-    if n == 0 || obs.qmaps.len() != obs.num_primitives() as usize * per_primitive {
+    if n == 0 || values.len() != obs.num_primitives() as usize * per_primitive {
         return None;
     }
     let mut best: Option<(f32, Action)> = None;
-    for (i, &q) in obs.qmaps.iter().enumerate() {
+    for (i, &q) in values.iter().enumerate() {
         if !q.is_finite() || best.is_some_and(|(b, _)| q <= b) {
             continue;
         }

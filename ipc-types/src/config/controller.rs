@@ -31,6 +31,11 @@ pub struct ControllerConfig {
     /// as a collision check against the depth image does before a real cell commits to a
     /// grasp. Exploration is unchanged.
     pub reachable_grasps_only: bool,
+    /// The model's greedy choice judges each pixel by the mean of its Q-map over ± this
+    /// distance (m, a square window), so the chosen grasp is one whose neighbours are good
+    /// too: robust to a few millimetres of position error at an object's edge. The learner
+    /// and the recorded Q are unchanged; exploration is unchanged. 0: each pixel's own Q.
+    pub greedy_q_smoothing_m: f64,
     /// Guarded moves: a grasp's or a push's descent, and the push stroke, stop (jerk-limited)
     /// as soon as the robot's TCP force reading exceeds this (N), and the primitive carries
     /// on from there: a grasp closes where the fingers stopped, a push rises. Well under
@@ -214,6 +219,7 @@ impl Default for ControllerConfig {
             lift_height_m: 0.2,
             finger_clearance_m: -1.0,
             reachable_grasps_only: false,
+            greedy_q_smoothing_m: 0.0,
             guard_force_n: 30.0,
             guarded_speed_m_s: 0.025,
             guard_margin_m: 0.008,
@@ -276,6 +282,13 @@ impl Section for ControllerConfig {
             "controller.finger_clearance_m",
             self.finger_clearance_m,
             "a finite number ≤ 0.05 m (negative: no check)",
+        );
+        v.require(
+            self.greedy_q_smoothing_m.is_finite()
+                && (0.0..=0.05).contains(&self.greedy_q_smoothing_m),
+            "controller.greedy_q_smoothing_m",
+            self.greedy_q_smoothing_m,
+            "a distance in [0, 0.05] m (0: no smoothing)",
         );
         v.require(
             self.guard_force_n.is_finite() && self.guard_force_n >= 0.0,
