@@ -38,6 +38,7 @@ use ipc_types::records::session::{
 use ipc_types::time::monotonic_ns;
 
 use crate::checkpoint;
+use crate::mirror;
 use crate::model::{HeightmapData, QModel, SplitMix64};
 use crate::optim::{SgdMomentum, SgdParams};
 
@@ -433,14 +434,32 @@ impl Learner {
             }
             return Ok(None);
         };
+        // A grasp is trained on the mirrored scene half the time (the coin drawn from the
+        // learner's own generator, so a resumed run draws the same ones).
+        let mirrored =
+            self.config.mirror_augmentation && e.primitive == 0 && self.rng.next_u64() & 1 == 1;
+        let (hm, rotation, row) = match mirrored {
+            // An action out of range stays as it is: the model refuses it below.
+            true if (e.row as usize) < hm.rows
+                && (e.rotation as usize) < model.num_rotations()
+                && mirror::spans_mirror(model.rotations.span_deg) =>
+            {
+                (
+                    mirror::mirrored_heightmap(&hm),
+                    mirror::mirrored_rotation(e.rotation as usize, model.num_rotations()),
+                    mirror::mirrored_row(e.row as usize, hm.rows),
+                )
+            }
+            _ => (hm, e.rotation as usize, e.row as usize),
+        };
         // An action the network cannot score (out of range, or a pixel outside the view of its
         // rotation) is remembered but not trained on: a bad message must not stop the learner.
         let step = match model.train_step(
             &mut self.optimizer,
             hm.view(),
             e.primitive as usize,
-            e.rotation as usize,
-            e.row as usize,
+            rotation,
+            row,
             e.col as usize,
             e.label,
         ) {

@@ -7,6 +7,7 @@ pub mod conv;
 pub mod densenet;
 pub mod learner;
 pub mod light;
+pub mod mirror;
 pub mod model;
 pub mod node;
 pub mod ops;

@@ -24,6 +24,10 @@ pub struct LearningConfig {
     /// frozen at arrival. Off by default: it took a training iteration from 0.39 s to 1.25 s
     /// on the 2-core machine (README).
     pub refresh_replay_targets: bool,
+    /// Each grasp update trains, with probability ½, on the scene mirrored across the
+    /// workspace's centre line along x (y → −y) with the mirrored grasp and the same label
+    /// (`inference::mirror`): the physics is symmetric there, the network's views are not.
+    pub mirror_augmentation: bool,
     /// Write a numbered checkpoint every this many iterations (the latest is written every iteration).
     pub checkpoint_every: u32,
     /// Session directory the learner persists into (empty: none).
@@ -41,6 +45,7 @@ impl Default for LearningConfig {
             replay_updates_per_iteration: 1,
             replay_bias_exponent: 2.0,
             refresh_replay_targets: false,
+            mirror_augmentation: false,
             checkpoint_every: 100,
             session_dir: String::new(),
         }
