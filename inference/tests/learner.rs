@@ -378,3 +378,53 @@ fn an_untrainable_transition_is_never_the_replays_favourite() {
     assert_eq!(inference::learner::finite_surprise(f32::NAN), 0.0);
     assert_eq!(inference::learner::finite_surprise(-0.25), 0.25);
 }
+
+#[test]
+fn with_mirror_augmentation_a_grasp_trains_on_both_sides_and_a_bad_one_still_does_not() {
+    let cfg = LearningConfig {
+        mirror_augmentation: true,
+        replay_updates_per_iteration: 0,
+        ..Default::default()
+    };
+    let model = QModel::new(&ModelConfig::default(), 40, 40).unwrap();
+    let mut l = Learner::open(&cfg, &model, serde_json::Value::Null).unwrap();
+    // A scene that is not its own mirror image: a block above the centre line.
+    let mut hm = HeightmapData::uniform(40, 40, 60, 0.0);
+    for r in 5..12 {
+        for c in 14..24 {
+            hm.depth[r * 40 + c] = 0.03;
+        }
+    }
+    l.observe_heightmap(100, hm.clone()).unwrap();
+    let held = |it: u64, rotation: u32| Transition {
+        action: action(rotation, 8, 18),
+        outcome: outcome::CONTACT | outcome::HELD | outcome::PLACED,
+        ..transition(it, 100, 1.0)
+    };
+    for it in 0..60 {
+        l.receive(&held(it, 3)).unwrap();
+        assert_eq!(l.train_next(&model).unwrap(), Some(it));
+    }
+    assert_eq!(l.ack().trained_updates, 60);
+    // Trained on the grasp and on its mirror image, both are near the label.
+    let mirrored = inference::mirror::mirrored_heightmap(&hm);
+    let q = |hm: &HeightmapData, rotation: usize, row: usize| {
+        model
+            .q_at(hm.view(), 0, rotation, row, 18, false)
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap()[0]
+    };
+    let (own, mirror) = (q(&hm, 3, 8), q(&mirrored, 13, 31));
+    // (Without the augmentation the mirrored grasp scores 0.66 here.)
+    assert!(
+        (own - 1.0).abs() < 0.2 && (mirror - 1.0).abs() < 0.2,
+        "Q {own} and mirrored {mirror}"
+    );
+    // Out of range on either side: kept, never trained.
+    let mut wild = transition(60, 100, 0.0);
+    wild.action = action(99, 1000, 0);
+    l.receive(&wild).unwrap();
+    assert_eq!(l.train_next(&model).unwrap(), Some(60));
+    assert_eq!(l.ack().trained_updates, 60);
+}
