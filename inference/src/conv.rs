@@ -162,6 +162,16 @@ fn im2col_rows(g: &Geometry, x: &[f32], col: &mut [f32], rows: Range<usize>) {
     if g.stride == g.k && g.pad == 0 {
         return patches_rows(g, x, col, rows);
     }
+    if g.stride == 1 && ow == g.w && g.pad < g.w {
+        return same_rows(g, x, col, rows);
+    }
+    im2col_rows_by_row(g, x, col, rows)
+}
+
+/// [`im2col_rows`] one output row at a time: the general case.
+fn im2col_rows_by_row(g: &Geometry, x: &[f32], col: &mut [f32], rows: Range<usize>) {
+    let ow = g.out_w();
+    let band = rows.len() * ow;
     for c in 0..g.c_in {
         let plane = &x[c * g.h * g.w..(c + 1) * g.h * g.w];
         for ky in 0..g.k {
@@ -182,22 +192,74 @@ fn im2col_rows(g: &Geometry, x: &[f32], col: &mut [f32], rows: Range<usize>) {
     }
 }
 
+/// [`im2col_rows`] of a stride-1 convolution that keeps the width (k = 2·pad + 1, the 3×3
+/// blocks): an im2col row's band is the input's rows shifted by `kx − pad` elements, so it is
+/// one copy of consecutive input rows, then the `|kx − pad|` cells at each row's edge that
+/// read across into the neighbouring row are zeroed. One copy per (channel, ky, kx) where
+/// copying row by row made a call per output row: for 28-pixel rows that was most of im2col.
+fn same_rows(g: &Geometry, x: &[f32], col: &mut [f32], rows: Range<usize>) {
+    let w = g.w;
+    let band = rows.len() * w;
+    for c in 0..g.c_in {
+        let plane = &x[c * g.h * w..(c + 1) * g.h * w];
+        for ky in 0..g.k {
+            // The band's rows whose input row is inside the image (stride 1: consecutive).
+            let iy_of = |oy: usize| (oy + ky) as isize - g.pad as isize;
+            let valid: Vec<usize> = (0..rows.len())
+                .filter(|&i| (0..g.h as isize).contains(&iy_of(rows.start + i)))
+                .collect();
+            for kx in 0..g.k {
+                let dst = &mut col[((c * g.k + ky) * g.k + kx) * band..][..band];
+                let (Some(&i0), Some(&i1)) = (valid.first(), valid.last()) else {
+                    dst.fill(0.0);
+                    continue;
+                };
+                dst[..i0 * w].fill(0.0);
+                dst[(i1 + 1) * w..].fill(0.0);
+                let seg = &mut dst[i0 * w..(i1 + 1) * w];
+                let shift = kx as isize - g.pad as isize;
+                // seg[d] = plane[base + d], where that is inside the plane.
+                let base = iy_of(rows.start + i0) * w as isize + shift;
+                let lo = (-base).clamp(0, seg.len() as isize) as usize;
+                let hi =
+                    (plane.len() as isize - base).clamp(lo as isize, seg.len() as isize) as usize;
+                seg[..lo].fill(0.0);
+                seg[hi..].fill(0.0);
+                let from = (base + lo as isize) as usize;
+                seg[lo..hi].copy_from_slice(&plane[from..from + (hi - lo)]);
+                // The cells that read across a row's edge are the padding.
+                // (Element by element: `fill` of one or two cells is a memset call.)
+                let edge = shift.unsigned_abs();
+                let cells = match shift < 0 {
+                    true => 0..edge,
+                    false => w - edge..w,
+                };
+                for row in seg.chunks_exact_mut(w) {
+                    for cell in cells.clone() {
+                        row[cell] = 0.0;
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// [`im2col_rows`] of a convolution whose kernel tiles the input (stride = k, no padding: the
-/// stem's 4×4 patches): each input row is read once and dealt out to its `k` im2col rows,
-/// instead of `k` strided passes over it.
+/// stem's 4×4 patches): each im2col row is written in order, reading every k-th value of an
+/// input row (which stays in L1 for its k reads); scattering each patch to its k rows instead
+/// spent most of the stem's im2col on index arithmetic and bounds checks.
 fn patches_rows(g: &Geometry, x: &[f32], col: &mut [f32], rows: Range<usize>) {
     let (ow, k) = (g.out_w(), g.k);
     let band = rows.len() * ow;
     for c in 0..g.c_in {
         let plane = &x[c * g.h * g.w..(c + 1) * g.h * g.w];
         for ky in 0..k {
-            for (i, oy) in rows.clone().enumerate() {
-                let iy = oy * k + ky;
-                let src = &plane[iy * g.w..][..ow * k];
-                let first = ((c * k + ky) * k) * band + i * ow;
-                for (ox, patch) in src.chunks_exact(k).enumerate() {
-                    for (kx, &v) in patch.iter().enumerate() {
-                        col[first + kx * band + ox] = v;
+            for kx in 0..k {
+                let dst = &mut col[((c * k + ky) * k + kx) * band..][..band];
+                for (d, oy) in dst.chunks_exact_mut(ow).zip(rows.clone()) {
+                    let src = &plane[(oy * k + ky) * g.w..][..ow * k];
+                    for (v, patch) in d.iter_mut().zip(src.chunks_exact(k)) {
+                        *v = patch[kx];
                     }
                 }
             }
@@ -1068,6 +1130,28 @@ mod tests {
                 .broadcast_add(&bias.reshape((1, o, 1, 1)).unwrap())
                 .unwrap();
             assert!(max_rel_err(&ours, &reference) <= 1e-4, "{g:?}");
+        }
+    }
+
+    #[test]
+    fn same_width_im2col_matches_the_row_by_row_copy_on_every_band() {
+        // Stride 1 and k = 2·pad + 1: the single-copy path, against the general one, for
+        // every band of output rows (first, middle, last, whole image, one row).
+        for (c, h, w, k, pad) in [
+            (3, 7, 5, 3, 1),
+            (2, 9, 6, 5, 2),
+            (2, 4, 4, 1, 0),
+            (1, 3, 1, 3, 1),
+        ] {
+            let g = Geometry::new(&[1, c, h, w], &[1, c, k, k], 1, pad).unwrap();
+            let x: Vec<f32> = (0..c * h * w).map(|i| i as f32 + 1.0).collect();
+            for rows in [0..h, 0..1, h - 1..h, 1..h.min(4), 2.min(h - 1)..h] {
+                let n = g.col_rows() * rows.len() * w;
+                let (mut fast, mut slow) = (vec![f32::NAN; n], vec![f32::NAN; n]);
+                im2col_rows(&g, &x, &mut fast, rows.clone());
+                im2col_rows_by_row(&g, &x, &mut slow, rows.clone());
+                assert_eq!(fast, slow, "{g:?} rows {rows:?}");
+            }
         }
     }
 
