@@ -157,12 +157,10 @@ fn im2col(g: &Geometry, x: &[f32], col: &mut [f32]) {
 
 /// im2col of the output rows `rows` of one image into `col` `(C·k·k, rows·OW)`.
 fn im2col_rows(g: &Geometry, x: &[f32], col: &mut [f32], rows: Range<usize>) {
-    let ow = g.out_w();
-    let band = rows.len() * ow;
     if g.stride == g.k && g.pad == 0 {
         return patches_rows(g, x, col, rows);
     }
-    if g.stride == 1 && ow == g.w && g.pad < g.w {
+    if g.stride == 1 && g.out_w() == g.w && g.pad < g.w {
         return same_rows(g, x, col, rows);
     }
     im2col_rows_by_row(g, x, col, rows)
