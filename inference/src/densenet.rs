@@ -360,8 +360,33 @@ impl DenseNet121QNet {
     }
 }
 
+/// Views per pass in inference: the 16 rotations go through the network in groups of this many
+/// (batch norm in inference mode treats each view alone, so the Q-maps are the same). A group's
+/// largest map (64 channels at 112², 4 views) is 13 MB, under the 32 MiB the heap serves itself
+/// (`ipc_types::heap`): all 16 at once made 51 MB maps that came fresh from the kernel on every
+/// call, and clearing their pages was a tenth of the forward pass (`perf record`, 2026-12-21).
+pub const INFERENCE_VIEWS_PER_PASS: usize = 4;
+
 impl QNetwork for DenseNet121QNet {
     fn forward(&self, input: &Tensor, train: bool) -> Result<Tensor> {
+        let b = input.dim(0)?;
+        if !train && b > INFERENCE_VIEWS_PER_PASS {
+            let parts = (0..b)
+                .step_by(INFERENCE_VIEWS_PER_PASS)
+                .map(|first| {
+                    let n = INFERENCE_VIEWS_PER_PASS.min(b - first);
+                    self.forward_views(&input.narrow(0, first, n)?, false)
+                })
+                .collect::<Result<Vec<_>>>()?;
+            return Tensor::cat(&parts, 0);
+        }
+        self.forward_views(input, train)
+    }
+}
+
+impl DenseNet121QNet {
+    /// The network on one batch of views.
+    fn forward_views(&self, input: &Tensor, train: bool) -> Result<Tensor> {
         let (_b, c, h, w) = input.dims4()?;
         if c != 4 {
             candle_core::bail!(

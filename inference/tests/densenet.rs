@@ -570,3 +570,24 @@ fn avg_pool_refuses_odd_sizes_and_gradient_matches_finite_differences() {
     assert!(avg_pool2x2(&rand_tensor(&mut rng, &[1, 1, 7, 4])).is_err());
     assert!(avg_pool2x2(&rand_tensor(&mut rng, &[1, 1, 4, 5])).is_err());
 }
+
+#[test]
+fn inference_in_groups_of_views_gives_each_view_s_own_q_map() {
+    // More views than one inference pass takes: the groups (4 + 2) give what each view alone
+    // gives; training mode takes the batch whole (its batch norm sees every view).
+    let dev = Device::Cpu;
+    let (_varmap, net) = build(true);
+    let n = inference::densenet::INFERENCE_VIEWS_PER_PASS + 2;
+    let x = Tensor::randn(0f32, 1.0, (n, 4, 32, 32), &dev).unwrap();
+    let all = net.forward(&x, false).unwrap();
+    assert_eq!(all.dims(), &[n, 1, 32, 32]);
+    for v in 0..n {
+        let alone = to_vec(&net.forward(&x.narrow(0, v, 1).unwrap(), false).unwrap());
+        let grouped = to_vec(&all.narrow(0, v, 1).unwrap());
+        let worst = alone
+            .iter()
+            .zip(&grouped)
+            .fold(0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(worst <= 1e-5, "view {v}: {worst}");
+    }
+}
