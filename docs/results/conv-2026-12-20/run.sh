@@ -3,9 +3,10 @@
 # (three sittings of five interleaved rounds each), then the bench rows with densenet121 of the
 # build before this session's convolution work (QPICK_BEFORE, optional) and of this one,
 # alternating over three rounds, and the training-iteration rows of both. Summary:
-# `python3 docs/results/conv-2026-12-20/summarize.py`.
+# `python3 docs/results/conv-2026-12-20/summarize.py [DIR]`. OUT=DIR writes a later sitting's files elsewhere.
 set -euo pipefail
-out=docs/results/conv-2026-12-20
+out=${OUT:-docs/results/conv-2026-12-20}
+mkdir -p "$out"
 q=${QPICK:-./target/release/qpick}
 before=${QPICK_BEFORE:-}
 for s in 1 2 3; do

@@ -1,10 +1,11 @@
-"""Medians over rounds of the bench rows in this folder (run.sh), before and after, and their ratio."""
+"""Medians over rounds of the bench rows in this folder (run.sh), or in the folder given, before and after, and their ratio."""
 import glob
 import json
 import os
 import statistics
+import sys
 
-HERE = os.path.dirname(os.path.abspath(__file__))
+HERE = sys.argv[1] if len(sys.argv) > 1 else os.path.dirname(os.path.abspath(__file__))
 
 
 def rows(pattern):
