@@ -11,7 +11,7 @@
 /// chosen either.
 pub fn box_mean_maps(maps: &[f32], rows: usize, cols: usize, radius_cells: usize) -> Vec<f32> {
     let n = rows * cols;
-    if n == 0 || maps.len() % n != 0 {
+    if n == 0 || !maps.len().is_multiple_of(n) {
         return maps.to_vec();
     }
     let mut out = vec![0f32; maps.len()];
