@@ -252,8 +252,24 @@ fn patches_rows(g: &Geometry, x: &[f32], col: &mut [f32], rows: Range<usize>) {
     for c in 0..g.c_in {
         let plane = &x[c * g.h * g.w..(c + 1) * g.h * g.w];
         for ky in 0..k {
-            for kx in 0..k {
-                let dst = &mut col[((c * k + ky) * k + kx) * band..][..band];
+            let dst = &mut col[((c * k + ky) * k) * band..][..k * band];
+            if k == 4 {
+                // The stem's 4×4: each input row read once, its four phases dealt out.
+                let (d0, rest) = dst.split_at_mut(band);
+                let (d1, rest) = rest.split_at_mut(band);
+                let (d2, d3) = rest.split_at_mut(band);
+                let bands = d0.chunks_exact_mut(ow).zip(d1.chunks_exact_mut(ow));
+                let bands = bands.zip(d2.chunks_exact_mut(ow).zip(d3.chunks_exact_mut(ow)));
+                for (((r0, r1), (r2, r3)), oy) in bands.zip(rows.clone()) {
+                    let src = &plane[(oy * k + ky) * g.w..][..ow * k];
+                    let outs = r0.iter_mut().zip(r1.iter_mut()).zip(r2.iter_mut().zip(r3));
+                    for (((a, b), (c, d)), p) in outs.zip(src.chunks_exact(4)) {
+                        (*a, *b, *c, *d) = (p[0], p[1], p[2], p[3]);
+                    }
+                }
+                continue;
+            }
+            for (kx, dst) in dst.chunks_exact_mut(band).enumerate() {
                 for (d, oy) in dst.chunks_exact_mut(ow).zip(rows.clone()) {
                     let src = &plane[(oy * k + ky) * g.w..][..ow * k];
                     for (v, patch) in d.iter_mut().zip(src.chunks_exact(k)) {
@@ -1145,6 +1161,24 @@ mod tests {
             let x: Vec<f32> = (0..c * h * w).map(|i| i as f32 + 1.0).collect();
             for rows in [0..h, 0..1, h - 1..h, 1..h.min(4), 2.min(h - 1)..h] {
                 let n = g.col_rows() * rows.len() * w;
+                let (mut fast, mut slow) = (vec![f32::NAN; n], vec![f32::NAN; n]);
+                im2col_rows(&g, &x, &mut fast, rows.clone());
+                im2col_rows_by_row(&g, &x, &mut slow, rows.clone());
+                assert_eq!(fast, slow, "{g:?} rows {rows:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn tiled_im2col_matches_the_row_by_row_copy_on_every_band() {
+        // Stride = k, no padding (the stem's patches, k = 4 its own path), against the
+        // general copy; widths that leave a remainder column unread.
+        for (c, h, w, k) in [(4, 16, 18, 4), (2, 8, 9, 4), (3, 9, 7, 3), (2, 6, 6, 2)] {
+            let g = Geometry::new(&[1, c, h, w], &[1, c, k, k], k, 0).unwrap();
+            let x: Vec<f32> = (0..c * h * w).map(|i| i as f32 + 1.0).collect();
+            let oh = g.out_h();
+            for rows in [0..oh, 0..1, oh - 1..oh, 1..oh] {
+                let n = g.col_rows() * rows.len() * g.out_w();
                 let (mut fast, mut slow) = (vec![f32::NAN; n], vec![f32::NAN; n]);
                 im2col_rows(&g, &x, &mut fast, rows.clone());
                 im2col_rows_by_row(&g, &x, &mut slow, rows.clone());
