@@ -163,7 +163,53 @@ fn im2col_rows(g: &Geometry, x: &[f32], col: &mut [f32], rows: Range<usize>) {
     if g.stride == 1 && g.out_w() == g.w && g.pad < g.w {
         return same_rows(g, x, col, rows);
     }
+    if g.stride > 1 {
+        return strided_rows(g, x, col, rows);
+    }
     im2col_rows_by_row(g, x, col, rows)
+}
+
+/// [`im2col_rows`] of a strided convolution (the light network's 3×3/2, densenet's 7×7/2 stem):
+/// each input row is split once into its `stride` phases (every stride-th value), and each
+/// kernel column's output row is then one contiguous copy out of a phase, where a strided
+/// gather per kernel column read the row `k` times element by element.
+fn strided_rows(g: &Geometry, x: &[f32], col: &mut [f32], rows: Range<usize>) {
+    let (ow, s) = (g.out_w(), g.stride);
+    let band = rows.len() * ow;
+    let phase_len = g.w.div_ceil(s);
+    let mut phases = vec![0f32; s * phase_len];
+    for c in 0..g.c_in {
+        let plane = &x[c * g.h * g.w..(c + 1) * g.h * g.w];
+        for ky in 0..g.k {
+            let first_row = ((c * g.k + ky) * g.k) * band;
+            for (i, oy) in rows.clone().enumerate() {
+                let iy = (oy * s + ky) as isize - g.pad as isize;
+                let dst_row = |kx: usize| first_row + kx * band + i * ow;
+                if iy < 0 || iy >= g.h as isize {
+                    for kx in 0..g.k {
+                        col[dst_row(kx)..][..ow].fill(0.0);
+                    }
+                    continue;
+                }
+                let src = &plane[iy as usize * g.w..][..g.w];
+                for (p, phase) in phases.chunks_exact_mut(phase_len).enumerate() {
+                    for (d, v) in phase.iter_mut().zip(src.iter().skip(p).step_by(s)) {
+                        *d = *v;
+                    }
+                }
+                for kx in 0..g.k {
+                    let dst = &mut col[dst_row(kx)..][..ow];
+                    let (first, last, start) = row_span(g.w, ow, kx, s, g.pad);
+                    dst[..first].fill(0.0);
+                    dst[last..].fill(0.0);
+                    if first < last {
+                        let phase = &phases[(start % s) * phase_len + start / s..];
+                        dst[first..last].copy_from_slice(&phase[..last - first]);
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// [`im2col_rows`] one output row at a time: the general case.
@@ -1175,6 +1221,30 @@ mod tests {
         // general copy; widths that leave a remainder column unread.
         for (c, h, w, k) in [(4, 16, 18, 4), (2, 8, 9, 4), (3, 9, 7, 3), (2, 6, 6, 2)] {
             let g = Geometry::new(&[1, c, h, w], &[1, c, k, k], k, 0).unwrap();
+            let x: Vec<f32> = (0..c * h * w).map(|i| i as f32 + 1.0).collect();
+            let oh = g.out_h();
+            for rows in [0..oh, 0..1, oh - 1..oh, 1..oh] {
+                let n = g.col_rows() * rows.len() * g.out_w();
+                let (mut fast, mut slow) = (vec![f32::NAN; n], vec![f32::NAN; n]);
+                im2col_rows(&g, &x, &mut fast, rows.clone());
+                im2col_rows_by_row(&g, &x, &mut slow, rows.clone());
+                assert_eq!(fast, slow, "{g:?} rows {rows:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn strided_im2col_matches_the_row_by_row_copy_on_every_band() {
+        // Strides 2 and 3 with padding, odd and even widths: densenet's 7×7/2 stem, the
+        // light network's 3×3/2, and shapes that leave the last phase short.
+        for (c, h, w, k, stride, pad) in [
+            (2, 15, 14, 7, 2, 3),
+            (3, 9, 9, 3, 2, 1),
+            (2, 10, 11, 3, 3, 1),
+            (1, 6, 5, 5, 2, 2),
+            (2, 7, 8, 2, 2, 0),
+        ] {
+            let g = Geometry::new(&[1, c, h, w], &[1, c, k, k], stride, pad).unwrap();
             let x: Vec<f32> = (0..c * h * w).map(|i| i as f32 + 1.0).collect();
             let oh = g.out_h();
             for rows in [0..oh, 0..1, oh - 1..oh, 1..oh] {
