@@ -1193,43 +1193,49 @@ mod tests {
         }
     }
 
+    /// A convolution's im2col (whatever path it takes) against the general row-by-row copy, on
+    /// the whole image and on first, last, single and trailing bands of output rows; unwritten
+    /// cells would stay NaN and fail the comparison.
+    fn assert_im2col_matches_row_by_row(
+        c: usize,
+        h: usize,
+        w: usize,
+        k: usize,
+        stride: usize,
+        pad: usize,
+    ) {
+        let g = Geometry::new(&[1, c, h, w], &[1, c, k, k], stride, pad).unwrap();
+        let x: Vec<f32> = (0..c * h * w).map(|i| i as f32 + 1.0).collect();
+        let oh = g.out_h();
+        for rows in [0..oh, 0..1, oh - 1..oh, 1..oh, 1..oh.min(4)] {
+            let n = g.col_rows() * rows.len() * g.out_w();
+            let (mut fast, mut slow) = (vec![f32::NAN; n], vec![f32::NAN; n]);
+            im2col_rows(&g, &x, &mut fast, rows.clone());
+            im2col_rows_by_row(&g, &x, &mut slow, rows.clone());
+            assert_eq!(fast, slow, "{g:?} rows {rows:?}");
+        }
+    }
+
     #[test]
     fn same_width_im2col_matches_the_row_by_row_copy_on_every_band() {
-        // Stride 1 and k = 2·pad + 1: the single-copy path, against the general one, for
-        // every band of output rows (first, middle, last, whole image, one row).
+        // Stride 1 and k = 2·pad + 1: the single-copy path (a width of 1 with padding 1 takes
+        // the general one).
         for (c, h, w, k, pad) in [
             (3, 7, 5, 3, 1),
             (2, 9, 6, 5, 2),
             (2, 4, 4, 1, 0),
             (1, 3, 1, 3, 1),
         ] {
-            let g = Geometry::new(&[1, c, h, w], &[1, c, k, k], 1, pad).unwrap();
-            let x: Vec<f32> = (0..c * h * w).map(|i| i as f32 + 1.0).collect();
-            for rows in [0..h, 0..1, h - 1..h, 1..h.min(4), 2.min(h - 1)..h] {
-                let n = g.col_rows() * rows.len() * w;
-                let (mut fast, mut slow) = (vec![f32::NAN; n], vec![f32::NAN; n]);
-                im2col_rows(&g, &x, &mut fast, rows.clone());
-                im2col_rows_by_row(&g, &x, &mut slow, rows.clone());
-                assert_eq!(fast, slow, "{g:?} rows {rows:?}");
-            }
+            assert_im2col_matches_row_by_row(c, h, w, k, 1, pad);
         }
     }
 
     #[test]
     fn tiled_im2col_matches_the_row_by_row_copy_on_every_band() {
-        // Stride = k, no padding (the stem's patches, k = 4 its own path), against the
-        // general copy; widths that leave a remainder column unread.
+        // Stride = k, no padding (the stem's patches, k = 4 its own path); widths that leave a
+        // remainder column unread.
         for (c, h, w, k) in [(4, 16, 18, 4), (2, 8, 9, 4), (3, 9, 7, 3), (2, 6, 6, 2)] {
-            let g = Geometry::new(&[1, c, h, w], &[1, c, k, k], k, 0).unwrap();
-            let x: Vec<f32> = (0..c * h * w).map(|i| i as f32 + 1.0).collect();
-            let oh = g.out_h();
-            for rows in [0..oh, 0..1, oh - 1..oh, 1..oh] {
-                let n = g.col_rows() * rows.len() * g.out_w();
-                let (mut fast, mut slow) = (vec![f32::NAN; n], vec![f32::NAN; n]);
-                im2col_rows(&g, &x, &mut fast, rows.clone());
-                im2col_rows_by_row(&g, &x, &mut slow, rows.clone());
-                assert_eq!(fast, slow, "{g:?} rows {rows:?}");
-            }
+            assert_im2col_matches_row_by_row(c, h, w, k, k, 0);
         }
     }
 
@@ -1242,18 +1248,8 @@ mod tests {
             (3, 9, 9, 3, 2, 1),
             (2, 10, 11, 3, 3, 1),
             (1, 6, 5, 5, 2, 2),
-            (2, 7, 8, 2, 2, 0),
         ] {
-            let g = Geometry::new(&[1, c, h, w], &[1, c, k, k], stride, pad).unwrap();
-            let x: Vec<f32> = (0..c * h * w).map(|i| i as f32 + 1.0).collect();
-            let oh = g.out_h();
-            for rows in [0..oh, 0..1, oh - 1..oh, 1..oh] {
-                let n = g.col_rows() * rows.len() * g.out_w();
-                let (mut fast, mut slow) = (vec![f32::NAN; n], vec![f32::NAN; n]);
-                im2col_rows(&g, &x, &mut fast, rows.clone());
-                im2col_rows_by_row(&g, &x, &mut slow, rows.clone());
-                assert_eq!(fast, slow, "{g:?} rows {rows:?}");
-            }
+            assert_im2col_matches_row_by_row(c, h, w, k, stride, pad);
         }
     }
 
