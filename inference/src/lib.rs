@@ -5,6 +5,7 @@ mod batch_norm;
 pub mod checkpoint;
 pub mod conv;
 pub mod densenet;
+mod im2col;
 pub mod learner;
 pub mod light;
 pub mod mirror;
