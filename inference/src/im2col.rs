@@ -156,23 +156,23 @@ fn same_rows(g: &Geometry, x: &[f32], col: &mut [f32], rows: Range<usize>) {
     for c in 0..g.c_in {
         let plane = &x[c * g.h * w..(c + 1) * g.h * w];
         for ky in 0..g.k {
-            // The band's rows whose input row is inside the image (stride 1: consecutive).
-            let iy_of = |oy: usize| (oy + ky) as isize - g.pad as isize;
-            let valid: Vec<usize> = (0..rows.len())
-                .filter(|&i| (0..g.h as isize).contains(&iy_of(rows.start + i)))
-                .collect();
+            // The band's rows whose input row oy + ky − pad is inside the image: those with
+            // pad − ky ≤ oy < h + pad − ky (stride 1: consecutive), as band indices i0..i1.
+            let first_oy = (g.pad.saturating_sub(ky)).clamp(rows.start, rows.end);
+            let end_oy = (g.h + g.pad).saturating_sub(ky).clamp(first_oy, rows.end);
+            let (i0, i1) = (first_oy - rows.start, end_oy - rows.start);
             for kx in 0..g.k {
                 let dst = &mut col[((c * g.k + ky) * g.k + kx) * band..][..band];
-                let (Some(&i0), Some(&i1)) = (valid.first(), valid.last()) else {
-                    dst.fill(0.0);
-                    continue;
-                };
                 dst[..i0 * w].fill(0.0);
-                dst[(i1 + 1) * w..].fill(0.0);
-                let seg = &mut dst[i0 * w..(i1 + 1) * w];
+                dst[i1 * w..].fill(0.0);
+                if i0 == i1 {
+                    continue;
+                }
+                let seg = &mut dst[i0 * w..i1 * w];
                 let shift = kx as isize - g.pad as isize;
                 // seg[d] = plane[base + d], where that is inside the plane.
-                let base = iy_of(rows.start + i0) * w as isize + shift;
+                let first_iy = first_oy + ky - g.pad;
+                let base = (first_iy * w) as isize + shift;
                 let lo = (-base).clamp(0, seg.len() as isize) as usize;
                 let hi =
                     (plane.len() as isize - base).clamp(lo as isize, seg.len() as isize) as usize;

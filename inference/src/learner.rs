@@ -440,10 +440,7 @@ impl Learner {
             self.config.mirror_augmentation && e.primitive == 0 && self.rng.next_u64() & 1 == 1;
         let (hm, rotation, row) = match mirrored {
             // An action out of range stays as it is: the model refuses it below.
-            true if (e.row as usize) < hm.rows
-                && (e.rotation as usize) < model.num_rotations()
-                && mirror::spans_mirror(model.rotations.span_deg) =>
-            {
+            true if (e.row as usize) < hm.rows && (e.rotation as usize) < model.num_rotations() => {
                 (
                     mirror::mirrored_heightmap(&hm),
                     mirror::mirrored_rotation(e.rotation as usize, model.num_rotations()),

@@ -32,12 +32,8 @@ pub fn mirrored_heightmap(hm: &HeightmapData) -> HeightmapData {
     }
 }
 
-/// Whether rotations over `span_deg` hold every mirrored yaw (180° or 360°).
-pub fn spans_mirror(span_deg: f64) -> bool {
-    span_deg == 180.0 || span_deg == 360.0
-}
-
-/// The grasp rotation of yaw −ψ_i (rotations over 180° or 360°, [`spans_mirror`]).
+/// The grasp rotation of yaw −ψ_i, for rotations over 180° or 360° (the spans
+/// `model.rotation_span_deg` accepts).
 pub fn mirrored_rotation(rotation: usize, num_rotations: usize) -> usize {
     (num_rotations - rotation % num_rotations) % num_rotations
 }

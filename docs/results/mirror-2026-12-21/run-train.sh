@@ -3,7 +3,7 @@
 # (configs/experiments/guarded*.toml) with mirror augmentation (learning.mirror_augmentation),
 # seed pairs as given, one after another, 3,000 iterations each; each shipped to
 # models/experiments/qpick-mirror-sK, its robot time summarised, then all evaluated on the flat
-# suite (2 runs per scene), two at a time. Resumable:
+# suite (2 runs per scene, run-eval.sh), two at a time. Resumable:
 # `qpick train --config configs/experiments/mirror-seedK.toml --session runs/mirror-sK --iterations 3000 --resume`.
 # Usage: run-train.sh SEED [SEED …]
 set -euo pipefail
@@ -14,13 +14,4 @@ for s in "$@"; do
   "$q" ship --session runs/mirror-s$s --name qpick-mirror-s$s --out models/experiments
   "$q" cycle-time --session runs/mirror-s$s > $out/cycle-time-training-mirror-s$s.txt
 done
-ev() {
-  "$q" eval --config configs/experiments/mirror-seed$1.toml --model models/experiments/qpick-mirror-s$1 \
-    --suite scenes/flat --runs 2 --out $out/mirror-s$1-flat > /dev/null 2>&1
-}
-set -- "$@"
-while [ $# -gt 0 ]; do
-  ev "$1" & p1=$!; shift
-  if [ $# -gt 0 ]; then ev "$1" & p2=$!; shift; wait $p2; fi
-  wait $p1
-done
+bash "$(dirname "$0")/run-eval.sh" flat "$@"
