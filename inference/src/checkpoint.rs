@@ -16,7 +16,7 @@ use ipc_types::records::checkpoint::{checkpoint_paths, meta_to_json, read_meta, 
 use crate::model::QModel;
 use crate::optim::SgdMomentum;
 
-const MOMENTUM_PREFIX: &str = "optimizer.momentum.";
+pub(crate) const MOMENTUM_PREFIX: &str = "optimizer.momentum.";
 
 /// Writes a checkpoint atomically (temporary files renamed into place, sidecar last).
 pub fn save(

@@ -3,6 +3,7 @@
 pub mod backbone;
 mod batch_norm;
 pub mod checkpoint;
+pub mod checkpoint_average;
 pub mod conv;
 pub mod densenet;
 mod im2col;

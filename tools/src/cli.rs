@@ -161,6 +161,10 @@ pub enum Cmd {
         name: String,
         #[arg(long, default_value = "models")]
         out: PathBuf,
+        /// Ship the uniform mean of the last K kept checkpoints (`checkpoints/iter_*`; weights
+        /// and BatchNorm statistics) in place of the latest one.
+        #[arg(long, default_value_t = 1)]
+        average_last: usize,
     },
     /// Table I per class, as markdown, from `qpick eval --json` outputs (suite = file stem).
     Report {
@@ -599,8 +603,13 @@ pub fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Ship { session, name, out } => {
-            for p in crate::ship::ship(&session, &name, &out)? {
+        Cmd::Ship {
+            session,
+            name,
+            out,
+            average_last,
+        } => {
+            for p in crate::ship::ship(&session, &name, &out, average_last)? {
                 println!("wrote {}", p.display());
             }
             Ok(())

@@ -1,7 +1,9 @@
 //! `qpick ship --session runs/NAME --name NAME`: copies a session's latest checkpoint into
 //! `models/` with the training log it was learned from (`NAME.training.csv`, one row per
 //! iteration) and a model card (`NAME.model.json`) whose training figures are computed from
-//! that log here, never typed in.
+//! that log here, never typed in. With `--average-last K` (K > 1) the model shipped is the
+//! uniform mean of the session's last K kept checkpoints
+//! ([`inference::checkpoint_average`]), and the card names their iterations.
 
 use std::path::{Path, PathBuf};
 
@@ -12,6 +14,8 @@ use ipc_types::records::checkpoint::{checkpoint_paths, read_meta};
 use ipc_types::records::session::LATEST_CHECKPOINT;
 use ipc_types::records::training_log::{read_training_csv, training_csv};
 use ipc_types::records::transition::{read_transitions, TRANSITIONS_FILE};
+
+use inference::checkpoint_average::{average_checkpoints, last_kept};
 
 use crate::training_log::{figures, TrainingFigures};
 
@@ -26,6 +30,9 @@ pub struct ModelCard {
     pub rotation_span_deg: f64,
     pub use_depth: bool,
     pub pad_rotations: bool,
+    /// The kept checkpoints whose mean was shipped (absent: the latest checkpoint as it was).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub averaged_checkpoint_iterations: Vec<u64>,
     /// The session's config, as trained (every knob).
     pub config: serde_json::Value,
     /// Computed from `training_log` (`qpick plot --training-log` prints the same).
@@ -70,9 +77,19 @@ pub fn median_gap_s(stamps_ns: &[u64]) -> Option<f64> {
     Some(gaps[gaps.len() / 2])
 }
 
-pub fn ship(session: &Path, name: &str, out_dir: &Path) -> Result<Vec<PathBuf>> {
+/// Ships `session` as `out_dir/name.*`: its latest checkpoint when `average_last` is 1, the
+/// mean of its last `average_last` kept checkpoints otherwise.
+pub fn ship(
+    session: &Path,
+    name: &str,
+    out_dir: &Path,
+    average_last: usize,
+) -> Result<Vec<PathBuf>> {
     if name.is_empty() || name.contains(['/', '\\']) {
         bail!("--name {name:?}: expected a plain file name such as qpick-light");
+    }
+    if average_last == 0 {
+        bail!("--average-last 0: expected 1 (the latest checkpoint) or more");
     }
     let stem = session.join(LATEST_CHECKPOINT);
     let (weights, sidecar) = checkpoint_paths(&stem);
@@ -101,16 +118,35 @@ pub fn ship(session: &Path, name: &str, out_dir: &Path) -> Result<Vec<PathBuf>> 
     let card_path = out_dir.join(format!("{name}.model.json"));
     std::fs::write(&log, &csv).with_context(|| format!("cannot write {}", log.display()))?;
     let rows = read_training_csv(&log)?;
-    std::fs::copy(&weights, &model)
-        .with_context(|| format!("cannot copy {} to {}", weights.display(), model.display()))?;
-    std::fs::copy(&sidecar, &model_json).with_context(|| {
-        format!(
-            "cannot copy {} to {}",
-            sidecar.display(),
-            model_json.display()
-        )
-    })?;
-    let meta = read_meta(&stem)?;
+    let (meta, averaged) = if average_last == 1 {
+        std::fs::copy(&weights, &model)
+            .with_context(|| format!("cannot copy {} to {}", weights.display(), model.display()))?;
+        std::fs::copy(&sidecar, &model_json).with_context(|| {
+            format!(
+                "cannot copy {} to {}",
+                sidecar.display(),
+                model_json.display()
+            )
+        })?;
+        (read_meta(&stem)?, Vec::new())
+    } else {
+        let stems = last_kept(session, average_last)?;
+        let meta = average_checkpoints(&stems, &out_dir.join(name))?;
+        let latest = read_meta(&stem)?;
+        if latest.iteration != meta.iteration {
+            bail!(
+                "{}: the latest checkpoint is at iteration {} but the newest kept one at {}: average a finished run (learning.checkpoint_every divides its iterations)",
+                session.display(),
+                latest.iteration,
+                meta.iteration
+            );
+        }
+        let iterations = stems
+            .iter()
+            .filter_map(|s| read_meta(s).ok())
+            .map(|m| m.iteration);
+        (meta, iterations.collect())
+    };
     let config_text = std::fs::read_to_string(session.join("config.toml")).unwrap_or_default();
     let config = toml::from_str::<toml::Value>(&config_text)
         .ok()
@@ -127,15 +163,20 @@ pub fn ship(session: &Path, name: &str, out_dir: &Path) -> Result<Vec<PathBuf>> 
         rotation_span_deg: meta.rotation_span_deg,
         use_depth: meta.use_depth,
         pad_rotations: meta.pad_rotations,
+        averaged_checkpoint_iterations: averaged,
         config,
         training: figures(&rows),
         median_iteration_wall_s: median_gap_s(&stamps),
         commit: git_head(),
         shipped_utc: utc_now(),
         command: format!(
-            "qpick ship --session {} --name {name} --out {}",
+            "qpick ship --session {} --name {name} --out {}{}",
             session.display(),
-            out_dir.display()
+            out_dir.display(),
+            match average_last {
+                1 => String::new(),
+                k => format!(" --average-last {k}"),
+            }
         ),
     };
     std::fs::write(&card_path, serde_json::to_string_pretty(&card)? + "\n")
@@ -159,9 +200,13 @@ mod tests {
     fn a_session_without_a_checkpoint_is_refused_naming_it() {
         let dir = std::env::temp_dir().join(format!("ship-{}", std::process::id()));
         let _ = std::fs::create_dir_all(&dir);
-        let e = ship(&dir, "m", &dir.join("out")).unwrap_err().to_string();
+        let e = ship(&dir, "m", &dir.join("out"), 1)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("no checkpoint"), "{e}");
-        assert!(ship(&dir, "a/b", &dir).is_err());
+        assert!(ship(&dir, "a/b", &dir, 1).is_err());
+        let e = ship(&dir, "m", &dir, 0).unwrap_err().to_string();
+        assert!(e.contains("--average-last 0"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
