@@ -1,8 +1,10 @@
-//! Rough per-stage timing of the light backbone: `cargo run --release -p inference --example profile_light`.
+//! Rough per-stage timing of a backbone's 16-view inference and training step:
+//! `cargo run --release -p inference --example profile_light [light|refine-bounded|unet|densenet121]`
+//! (the light network when no backbone is named; views padded as the shipped config).
 use std::time::Instant;
 
 use inference::QModel;
-use ipc_types::config::ModelConfig;
+use ipc_types::config::{Backbone, ModelConfig};
 
 /// CPU time (user + system) of this process so far, in ms (from /proc/self/stat).
 fn cpu_ms() -> f64 {
@@ -16,7 +18,20 @@ fn cpu_ms() -> f64 {
 
 fn main() -> anyhow::Result<()> {
     ipc_types::heap::keep_freed_memory();
-    let model = QModel::new(&ModelConfig::default(), 224, 224)?;
+    let backbone = match std::env::args().nth(1).as_deref() {
+        None | Some("light") => Backbone::Light,
+        Some("refine-bounded") => Backbone::RefineBounded,
+        Some("unet") => Backbone::Unet,
+        Some("densenet121") => Backbone::Densenet121,
+        Some(other) => anyhow::bail!(
+            "unknown backbone {other:?}: expected light, refine-bounded, unet or densenet121"
+        ),
+    };
+    let config = ModelConfig {
+        backbone,
+        ..ModelConfig::default()
+    };
+    let model = QModel::new(&config, 224, 224)?;
     let mut best = f64::MAX;
     let hm = inference::HeightmapData {
         rows: 224,
@@ -27,8 +42,8 @@ fn main() -> anyhow::Result<()> {
     let idx: Vec<usize> = (0..16).collect();
     for _ in 0..10 {
         let t0 = Instant::now();
-        let planes = model.normalised_planes(hm.view());
-        let batch = model.rotated_batch(&planes, &idx)?;
+        let pixels = model.normalised_pixels(hm.view());
+        let batch = model.rotated_batch(&pixels, &idx)?;
         let t1 = Instant::now();
         let out = model.forward(&batch, false)?;
         let v = inference::ops::to_vec_f32(&out)?;

@@ -6,6 +6,7 @@ pub mod checkpoint;
 pub mod checkpoint_average;
 pub mod conv;
 pub mod densenet;
+pub mod depth_to_space;
 mod im2col;
 pub mod learner;
 pub mod light;

@@ -248,23 +248,23 @@ impl QModel {
         self.rotations.num_rotations
     }
 
-    /// Normalised channel planes `(4, rows, cols)` of a heightmap (depth 0 when not used).
-    pub fn normalised_planes(&self, hm: HeightmapRef) -> Vec<f32> {
+    /// Normalised pixels `(rows, cols, 4)` of a heightmap: each pixel's R, G, B and depth side
+    /// by side (depth 0 when not used), the layout [`Rotations::rotate_input`] gathers from.
+    pub fn normalised_pixels(&self, hm: HeightmapRef) -> Vec<f32> {
         let n = hm.rows * hm.cols;
-        let mut planes = vec![0f32; 4 * n];
-        for (k, rgb) in hm.color.chunks_exact(3).take(n).enumerate() {
+        let mut pixels = vec![0f32; 4 * n];
+        let colors = hm.color.chunks_exact(3).take(n);
+        for ((px, rgb), &d) in pixels.chunks_exact_mut(4).zip(colors).zip(hm.depth) {
             for ch in 0..3 {
-                planes[ch * n + k] = normalise_color(rgb[ch], ch);
+                px[ch] = normalise_color(rgb[ch], ch);
             }
-        }
-        for (k, &d) in hm.depth.iter().take(n).enumerate() {
-            planes[3 * n + k] = if self.use_depth {
+            px[3] = if self.use_depth {
                 normalise_depth(d)
             } else {
                 0.0
             };
         }
-        planes
+        pixels
     }
 
     /// Normalised value of an empty cell per channel (what lies outside the rotated view).
@@ -283,7 +283,7 @@ impl QModel {
     }
 
     /// The rotated input batch `(len, 4, view_rows, view_cols)` for the given rotations.
-    pub fn rotated_batch(&self, planes: &[f32], indices: &[usize]) -> Result<Tensor> {
+    pub fn rotated_batch(&self, pixels: &[f32], indices: &[usize]) -> Result<Tensor> {
         let (rows, cols) = (self.rotations.view_rows, self.rotations.view_cols);
         let per = 4 * rows * cols;
         let mut data = vec![0f32; indices.len() * per];
@@ -292,7 +292,7 @@ impl QModel {
         // The rotations over rayon's pool (the machine's cores); pure gathers, no contention.
         data.par_chunks_mut(per)
             .zip(indices.par_iter())
-            .for_each(|(out, &i)| rot.rotate_input(i, planes, 4, &fill, out));
+            .for_each(|(out, &i)| rot.rotate_input(i, pixels, 4, &fill, out));
         Tensor::from_vec(data, (indices.len(), 4, rows, cols), &Device::Cpu)
     }
 
@@ -317,10 +317,10 @@ impl QModel {
     /// Q-maps of all rotations (one batch, BatchNorm in eval mode), mapped back and masked.
     pub fn infer(&self, hm: HeightmapRef) -> anyhow::Result<QMaps> {
         self.check_size(&hm)?;
-        let planes = self.normalised_planes(hm);
+        let pixels = self.normalised_pixels(hm);
         let r = self.num_rotations();
         let indices: Vec<usize> = (0..r).collect();
-        let batch = self.rotated_batch(&planes, &indices)?;
+        let batch = self.rotated_batch(&pixels, &indices)?;
         let out = self.forward(&batch, false)?;
         let p = out.dim(1)?;
         anyhow::ensure!(
@@ -380,8 +380,8 @@ impl QModel {
                 indices.push(t);
             }
         }
-        let planes = self.normalised_planes(hm);
-        let batch = self.rotated_batch(&planes, &indices)?;
+        let pixels = self.normalised_pixels(hm);
+        let batch = self.rotated_batch(&pixels, &indices)?;
         let out = self.forward(&batch, train)?;
         let mut qs = Vec::new();
         for (b, &i) in indices.iter().enumerate() {

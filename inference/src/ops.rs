@@ -117,6 +117,66 @@ impl candle_core::CustomOp2 for AddReluOp {
     }
 }
 
+/// `q + bound·tanh(raw)` of two tensors of one shape in one pass, split over the cores (the
+/// `refine-bounded` backbone's join of its light map and its correction); its backward: the
+/// gradient to `q`, and `g·bound·(1 − tanh²(raw))` to `raw`. candle's tanh, scale and add are
+/// three single-threaded passes over the 16 full-resolution maps. Under
+/// [`crate::conv::with_candle_reference`] it is those candle ops.
+pub(crate) fn add_bounded(q: &Tensor, raw: &Tensor, bound: f64) -> Result<Tensor> {
+    if q.dtype() != DType::F32 || q.dims() != raw.dims() || crate::conv::is_candle_reference() {
+        return q + (raw.tanh()? * bound)?;
+    }
+    q.contiguous()?
+        .apply_op2(&raw.contiguous()?, AddBoundedOp { bound })
+}
+
+struct AddBoundedOp {
+    bound: f64,
+}
+
+impl candle_core::CustomOp2 for AddBoundedOp {
+    fn name(&self) -> &'static str {
+        "qpick-add-bounded"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s_q: &candle_core::CpuStorage,
+        l_q: &candle_core::Layout,
+        s_raw: &candle_core::CpuStorage,
+        l_raw: &candle_core::Layout,
+    ) -> Result<(candle_core::CpuStorage, candle_core::Shape)> {
+        use rayon::prelude::*;
+        let q = contiguous_f32(s_q, l_q, "add_bounded", "map")?;
+        let raw = contiguous_f32(s_raw, l_raw, "add_bounded", "correction")?;
+        if q.len() != raw.len() {
+            candle_core::bail!("add_bounded: {:?} and {:?}", l_q.dims(), l_raw.dims());
+        }
+        let bound = self.bound as f32;
+        let mut out = vec![0f32; q.len()];
+        const CHUNK: usize = 1 << 14;
+        out.par_chunks_mut(CHUNK)
+            .zip(q.par_chunks(CHUNK).zip(raw.par_chunks(CHUNK)))
+            .for_each(|(o, (q, r))| {
+                for ((o, q), r) in o.iter_mut().zip(q).zip(r) {
+                    *o = q + r.tanh() * bound;
+                }
+            });
+        Ok((candle_core::CpuStorage::F32(out), l_q.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        _q: &Tensor,
+        raw: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let slope = ((1.0 - raw.tanh()?.sqr()?)? * self.bound)?;
+        Ok((Some(grad.clone()), Some((grad * slope)?)))
+    }
+}
+
 /// Zero-pads the last two axes of `(B, C, H, W)` up to multiples of `stride` (a backbone's
 /// input, so every halving divides evenly); [`crop_to`] undoes it on the output.
 pub fn pad_to_multiple(x: &Tensor, stride: usize) -> Result<Tensor> {
@@ -384,6 +444,28 @@ mod tests {
                 .backward()
                 .unwrap();
             for v in [&a, &b] {
+                let (x, y) = (
+                    g1.get(v.as_tensor()).unwrap(),
+                    g2.get(v.as_tensor()).unwrap(),
+                );
+                assert!(max_abs_diff(x, y) <= 1e-6);
+            }
+        }
+    }
+
+    #[test]
+    fn add_bounded_matches_candles_tanh_scale_add_in_values_and_gradients() {
+        let dev = Device::Cpu;
+        for shape in [(2usize, 1usize, 130usize, 131usize), (1, 1, 5, 7)] {
+            let q = Var::from_tensor(&Tensor::randn(0f32, 1.0, shape, &dev).unwrap()).unwrap();
+            let raw = Var::from_tensor(&Tensor::randn(0f32, 2.0, shape, &dev).unwrap()).unwrap();
+            let probe = Tensor::randn(0f32, 1.0, shape, &dev).unwrap();
+            let run = || add_bounded(q.as_tensor(), raw.as_tensor(), 0.1).unwrap();
+            let (ours, theirs) = (run(), crate::conv::with_candle_reference(run));
+            assert!(max_abs_diff(&ours, &theirs) <= 1e-6);
+            let grads = |y: &Tensor| (y * &probe).unwrap().sum_all().unwrap().backward().unwrap();
+            let (g1, g2) = (grads(&ours), grads(&theirs));
+            for v in [&q, &raw] {
                 let (x, y) = (
                     g1.get(v.as_tensor()).unwrap(),
                     g2.get(v.as_tensor()).unwrap(),

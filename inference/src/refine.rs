@@ -80,11 +80,11 @@ impl QNetwork for RefineQNet {
         let e2 = self.enc2.forward_relu(&x, train)?;
         let d4 = self.up4.forward(&trunk.features, &trunk.stem, train)?;
         let d2 = self.up2.forward(&d4, &e2, train)?;
-        let mut correction = depth_to_space2(&pointwise(&d2, &self.fine)?)?;
-        if let Some(b) = self.bound {
-            correction = (correction.tanh()? * b)?;
-        }
-        let grasp = (&trunk.q + correction)?;
+        let correction = depth_to_space2(&pointwise(&d2, &self.fine)?)?;
+        let grasp = match self.bound {
+            Some(b) => crate::ops::add_bounded(&trunk.q, &correction, b)?,
+            None => (&trunk.q + correction)?,
+        };
         crop_to(&trunk.with_push_channels(grasp)?, h, w)
     }
 }

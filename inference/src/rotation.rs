@@ -185,13 +185,70 @@ impl Rotations {
             .then(|| (i + self.num_rotations / 2) % self.num_rotations)
     }
 
-    /// Rotates `channels` planes of `rows · cols` (channel-major) into rotation `i`, writing
-    /// `channels` planes of `view_rows · view_cols` into `out`. Points outside the heightmap
-    /// read `fill[channel]`.
+    /// Rotates a heightmap of `channels` values per pixel (`pixels`: `rows · cols` pixels,
+    /// the channels of each side by side) into rotation `i`, writing `channels` planes of
+    /// `view_rows · view_cols` (channel-major, the network's layout) into `out`. Points outside
+    /// the heightmap read `fill[channel]`.
     pub fn rotate_input(
         &self,
         i: usize,
-        planes: &[f32],
+        pixels: &[f32],
+        channels: usize,
+        fill: &[f32],
+        out: &mut [f32],
+    ) {
+        match channels {
+            1 => self.rotate_pixels::<1>(i, pixels, fill, out),
+            4 => self.rotate_pixels::<4>(i, pixels, fill, out),
+            _ => self.rotate_pixels_any(i, pixels, channels, fill, out),
+        }
+    }
+
+    /// [`Self::rotate_input`] for `C` channels known at compile time: a tap's channels are one
+    /// short contiguous read (the planes apart were four cache misses per tap), and each
+    /// value is summed in [`Taps::sample`]'s order, so the views are bit-identical to it.
+    fn rotate_pixels<const C: usize>(
+        &self,
+        i: usize,
+        pixels: &[f32],
+        fill: &[f32],
+        out: &mut [f32],
+    ) {
+        let n = self.rows * self.cols;
+        let v = self.view_rows * self.view_cols;
+        assert!(pixels.len() >= C * n && out.len() >= C * v && fill.len() >= C);
+        let (planes, _) = out.split_at_mut(C * v);
+        let planes: [&mut [f32]; C] = {
+            let mut rest = planes;
+            std::array::from_fn(|_| {
+                let (head, tail) = std::mem::take(&mut rest).split_at_mut(v);
+                rest = tail;
+                head
+            })
+        };
+        let pixel = |k: u32| -> &[f32; C] {
+            let at = k as usize * C;
+            pixels[at..at + C].try_into().expect("C values")
+        };
+        for (p, taps) in self.forward[i].iter().enumerate() {
+            if taps.index[0] == u32::MAX {
+                for ch in 0..C {
+                    planes[ch][p] = fill[ch];
+                }
+                continue;
+            }
+            let [a, b, c, d] = taps.index.map(pixel);
+            let w = taps.weight;
+            for ch in 0..C {
+                planes[ch][p] = w[0] * a[ch] + w[1] * b[ch] + w[2] * c[ch] + w[3] * d[ch];
+            }
+        }
+    }
+
+    fn rotate_pixels_any(
+        &self,
+        i: usize,
+        pixels: &[f32],
         channels: usize,
         fill: &[f32],
         out: &mut [f32],
@@ -199,18 +256,18 @@ impl Rotations {
         let n = self.rows * self.cols;
         let v = self.view_rows * self.view_cols;
         assert!(
-            planes.len() >= channels * n && out.len() >= channels * v && fill.len() >= channels
+            pixels.len() >= channels * n && out.len() >= channels * v && fill.len() >= channels
         );
-        // Pixel-major: each tap is read once for all channels.
         for (p, taps) in self.forward[i].iter().enumerate() {
-            if taps.index[0] == u32::MAX {
-                for ch in 0..channels {
-                    out[ch * v + p] = fill[ch];
-                }
-            } else {
-                for ch in 0..channels {
-                    out[ch * v + p] = taps.sample(&planes[ch * n..(ch + 1) * n]);
-                }
+            for ch in 0..channels {
+                out[ch * v + p] = match taps.index[0] {
+                    u32::MAX => fill[ch],
+                    _ => {
+                        let at = |j: usize| pixels[taps.index[j] as usize * channels + ch];
+                        let w = taps.weight;
+                        w[0] * at(0) + w[1] * at(1) + w[2] * at(2) + w[3] * at(3)
+                    }
+                };
             }
         }
     }
@@ -375,5 +432,38 @@ mod tests {
         let full = Rotations::new(16, 360.0, 8, 8);
         assert_eq!(full.twin(3), Some(11));
         assert_eq!(full.twin(12), Some(4));
+    }
+
+    #[test]
+    fn interleaved_channels_rotate_each_as_its_own_plane_bit_for_bit() {
+        let (rows, cols) = (30, 23);
+        let rot = Rotations::padded(16, 180.0, rows, cols);
+        let v = rot.view_rows * rot.view_cols;
+        let n = rows * cols;
+        let plane = |ch: usize| -> Vec<f32> {
+            (0..n)
+                .map(|k| ((k * 7 + ch * 13) % 31) as f32 * 0.37 - 4.0)
+                .collect()
+        };
+        let planes: Vec<Vec<f32>> = (0..5).map(plane).collect();
+        let fill = [0.5, -1.0, 2.0, 3.0, -0.25];
+        for channels in [4, 5] {
+            let pixels: Vec<f32> = (0..n)
+                .flat_map(|k| planes[..channels].iter().map(move |p| p[k]))
+                .collect();
+            for i in [0, 3, 11] {
+                let mut out = vec![f32::NAN; channels * v];
+                rot.rotate_input(i, &pixels, channels, &fill, &mut out);
+                for ch in 0..channels {
+                    let mut own = vec![f32::NAN; v];
+                    rot.rotate_input(i, &planes[ch], 1, &fill[ch..], &mut own);
+                    let same = own
+                        .iter()
+                        .zip(&out[ch * v..(ch + 1) * v])
+                        .all(|(a, b)| a.to_bits() == b.to_bits());
+                    assert!(same, "{channels} channels, rotation {i}, channel {ch}");
+                }
+            }
+        }
     }
 }

@@ -18,10 +18,11 @@
 //! more than the trunk); a 1×1 convolution of a concatenation is written as the sum of the two
 //! 1×1 convolutions.
 
-use candle_core::{ModuleT, Result, Tensor};
+use candle_core::{Result, Tensor};
 use candle_nn::{BatchNorm, Conv2d, VarBuilder};
 
 use crate::backbone::QNetwork;
+pub use crate::depth_to_space::depth_to_space2;
 use crate::light::{bn, conv, ConvBn, Residual};
 use crate::ops::{crop_to, pad_to_multiple};
 
@@ -45,20 +46,6 @@ impl Default for UnetSize {
 
 /// Input sides are padded to a multiple of this (three halvings).
 pub const UNET_STRIDE: usize = 8;
-
-/// `(B, 4·C, h, w)` → `(B, C, 2h, 2w)`; channel `4c + 2·dy + dx` lands at `(2y + dy, 2x + dx)`,
-/// the inverse of a 2×2 stride-2 convolution's im2col layout. Differentiable (reshape and permute).
-pub fn depth_to_space2(x: &Tensor) -> Result<Tensor> {
-    let (b, c4, h, w) = x.dims4()?;
-    if c4 % 4 != 0 {
-        candle_core::bail!("depth_to_space2: {c4} channels is not a multiple of 4");
-    }
-    let c = c4 / 4;
-    x.reshape((b, c, 2, 2, h, w))?
-        .permute(vec![0, 1, 4, 2, 5, 3])?
-        .contiguous()?
-        .reshape((b, c, 2 * h, 2 * w))
-}
 
 /// A 1×1 convolution as one batched matmul, `(Cout, C) · (B, C, h·w)`: the same values as
 /// candle's `conv2d`, with a matmul's backward instead of its transposed-convolution loop
@@ -107,10 +94,7 @@ impl Up {
     pub(crate) fn forward(&self, coarse: &Tensor, skip: &Tensor, train: bool) -> Result<Tensor> {
         let up = depth_to_space2(&pointwise(coarse, &self.unpatch)?)?;
         let y = (up + pointwise(skip, &self.skip)?)?;
-        match train {
-            true => crate::batch_norm::batch_norm_train(&y, &self.bn, true),
-            false => self.bn.forward_t(&y, false)?.relu(),
-        }
+        crate::batch_norm::batch_norm_relu(&y, &self.bn, train, true)
     }
 }
 

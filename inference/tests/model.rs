@@ -61,8 +61,8 @@ fn one_gradient_step_at_one_pixel_moves_q_there_toward_the_target_and_barely_els
     // Q of the whole map of that rotation, unrotated, train-mode (batch statistics) so the
     // BatchNorm running-stat update of the step does not blur the comparison.
     let map = |m: &QModel| -> Vec<f32> {
-        let planes = m.normalised_planes(hm.view());
-        let batch = m.rotated_batch(&planes, &[rot]).unwrap();
+        let pixels = m.normalised_pixels(hm.view());
+        let batch = m.rotated_batch(&pixels, &[rot]).unwrap();
         let out = inference::ops::to_vec_f32(&m.forward(&batch, true).unwrap()).unwrap();
         let mut back = vec![0f32; rows * cols];
         m.rotations.unrotate_map(rot, &out, &mut back);
@@ -212,12 +212,17 @@ fn wrong_heightmap_size_is_an_error_not_a_panic() {
     assert!(err.contains("expects 48×48"), "{err}");
 }
 
-#[test]
-fn the_shipped_models_q_maps_are_unchanged_by_the_fast_convolutions() {
+/// The fast ops (convolutions, batch norms, depth-to-space, the bounded join) against candle's
+/// own on a shipped model's Q-maps: the same values within 1e-4 of their scale and the same
+/// best grasp.
+fn q_maps_match_candle_s(name: &str) {
     use inference::optim::SgdParams;
-    let stem = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/qpick-light");
+    let stem = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../models")
+        .join(name);
     let meta = ipc_types::records::checkpoint::read_meta(&stem).unwrap();
     let config = ModelConfig {
+        backbone: meta.backbone,
         pad_rotations: meta.pad_rotations,
         ..ModelConfig::default()
     };
@@ -244,12 +249,23 @@ fn the_shipped_models_q_maps_are_unchanged_by_the_fast_convolutions() {
         .fold(0f32, |m, (a, b)| m.max((a - b).abs()));
     assert!(
         worst <= 1e-4 * scale.max(1.0),
-        "max |Δq| {worst} (scale {scale})"
+        "{name}: max |Δq| {worst} (scale {scale})"
     );
     assert_eq!(
         fast.best().map(|b| (b.rotation, b.row, b.col)),
-        reference.best().map(|b| (b.rotation, b.row, b.col))
+        reference.best().map(|b| (b.rotation, b.row, b.col)),
+        "{name}"
     );
+}
+
+#[test]
+fn the_shipped_models_q_maps_are_unchanged_by_the_fast_convolutions() {
+    q_maps_match_candle_s("qpick-light");
+}
+
+#[test]
+fn the_shipped_refine_bounded_models_q_maps_are_unchanged_by_the_fast_ops() {
+    q_maps_match_candle_s("qpick");
 }
 
 #[test]

@@ -649,9 +649,9 @@ pub fn fcn_rows(
         Ok(())
     })?;
     // The network alone on a prepared batch of rotated views: what the PyTorch peer times.
-    let planes = model.normalised_planes(data.view());
+    let pixels = model.normalised_pixels(data.view());
     let indices: Vec<usize> = (0..r as usize).collect();
-    let batch = model.rotated_batch(&planes, &indices)?;
+    let batch = model.rotated_batch(&pixels, &indices)?;
     let network = time_us(1, samples, || {
         std::hint::black_box(model.forward(&batch, false)?);
         Ok(())
