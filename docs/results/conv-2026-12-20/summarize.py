@@ -16,7 +16,7 @@ def rows(pattern):
 
 for label, before_glob, after_glob in [
     ("fcn rows (--quick --full --only fcn)", "bench-before-*.json", "bench-after-*.json"),
-    ("training rows (--quick --only training)", "bench-training-before.json", "bench-training-after.json"),
+    ("training rows (--quick --only training)", "bench-training-before*.json", "bench-training-after*.json"),
 ]:
     nb, before = rows(before_glob)
     na, after = rows(after_glob)
