@@ -63,6 +63,21 @@ pub(crate) fn through_relu(grad: &Tensor, res: &Tensor, relu: bool) -> Result<Te
     .contiguous()
 }
 
+/// `f(a[i], b[i])` for every i of two equal-length slices, in chunks over the machine's cores.
+fn zip_map(a: &[f32], b: &[f32], f: impl Fn(f32, f32) -> f32 + Sync) -> Vec<f32> {
+    use rayon::prelude::*;
+    const CHUNK: usize = 1 << 15;
+    let mut out = vec![0f32; a.len()];
+    out.par_chunks_mut(CHUNK)
+        .zip(a.par_chunks(CHUNK).zip(b.par_chunks(CHUNK)))
+        .for_each(|(o, (a, b))| {
+            for ((o, &a), &b) in o.iter_mut().zip(a).zip(b) {
+                *o = f(a, b);
+            }
+        });
+    out
+}
+
 /// `relu(a + b)` of two tensors of one shape in one pass (a residual block's join), and its
 /// backward: the gradient, where the output is positive, to both. candle's add then ReLU is
 /// two passes and two buffers, each op through candle's own thread pool.
@@ -87,21 +102,12 @@ impl candle_core::CustomOp2 for AddReluOp {
         s_b: &candle_core::CpuStorage,
         l_b: &candle_core::Layout,
     ) -> Result<(candle_core::CpuStorage, candle_core::Shape)> {
-        use rayon::prelude::*;
         let a = contiguous_f32(s_a, l_a, "add_relu", "left operand")?;
         let b = contiguous_f32(s_b, l_b, "add_relu", "right operand")?;
         if a.len() != b.len() {
             candle_core::bail!("add_relu: {:?} and {:?}", l_a.dims(), l_b.dims());
         }
-        let mut out = vec![0f32; a.len()];
-        const CHUNK: usize = 1 << 15;
-        out.par_chunks_mut(CHUNK)
-            .zip(a.par_chunks(CHUNK).zip(b.par_chunks(CHUNK)))
-            .for_each(|(o, (a, b))| {
-                for ((o, a), b) in o.iter_mut().zip(a).zip(b) {
-                    *o = (a + b).max(0.0);
-                }
-            });
+        let out = zip_map(a, b, |a, b| (a + b).max(0.0));
         Ok((candle_core::CpuStorage::F32(out), l_a.shape().clone()))
     }
 
@@ -146,22 +152,13 @@ impl candle_core::CustomOp2 for AddBoundedOp {
         s_raw: &candle_core::CpuStorage,
         l_raw: &candle_core::Layout,
     ) -> Result<(candle_core::CpuStorage, candle_core::Shape)> {
-        use rayon::prelude::*;
         let q = contiguous_f32(s_q, l_q, "add_bounded", "map")?;
         let raw = contiguous_f32(s_raw, l_raw, "add_bounded", "correction")?;
         if q.len() != raw.len() {
             candle_core::bail!("add_bounded: {:?} and {:?}", l_q.dims(), l_raw.dims());
         }
         let bound = self.bound as f32;
-        let mut out = vec![0f32; q.len()];
-        const CHUNK: usize = 1 << 14;
-        out.par_chunks_mut(CHUNK)
-            .zip(q.par_chunks(CHUNK).zip(raw.par_chunks(CHUNK)))
-            .for_each(|(o, (q, r))| {
-                for ((o, q), r) in o.iter_mut().zip(q).zip(r) {
-                    *o = q + r.tanh() * bound;
-                }
-            });
+        let out = zip_map(q, raw, |q, r| q + r.tanh() * bound);
         Ok((candle_core::CpuStorage::F32(out), l_q.shape().clone()))
     }
 

@@ -200,7 +200,22 @@ impl Rotations {
         match channels {
             1 => self.rotate_pixels::<1>(i, pixels, fill, out),
             4 => self.rotate_pixels::<4>(i, pixels, fill, out),
-            _ => self.rotate_pixels_any(i, pixels, channels, fill, out),
+            _ => {
+                let (n, v) = (self.rows * self.cols, self.view_rows * self.view_cols);
+                assert!(pixels.len() >= channels * n && out.len() >= channels * v);
+                for (p, taps) in self.forward[i].iter().enumerate() {
+                    for ch in 0..channels {
+                        out[ch * v + p] = match taps.index[0] {
+                            u32::MAX => fill[ch],
+                            _ => {
+                                let at = |j: usize| pixels[taps.index[j] as usize * channels + ch];
+                                let w = taps.weight;
+                                w[0] * at(0) + w[1] * at(1) + w[2] * at(2) + w[3] * at(3)
+                            }
+                        };
+                    }
+                }
+            }
         }
     }
 
@@ -241,33 +256,6 @@ impl Rotations {
             let w = taps.weight;
             for ch in 0..C {
                 planes[ch][p] = w[0] * a[ch] + w[1] * b[ch] + w[2] * c[ch] + w[3] * d[ch];
-            }
-        }
-    }
-
-    fn rotate_pixels_any(
-        &self,
-        i: usize,
-        pixels: &[f32],
-        channels: usize,
-        fill: &[f32],
-        out: &mut [f32],
-    ) {
-        let n = self.rows * self.cols;
-        let v = self.view_rows * self.view_cols;
-        assert!(
-            pixels.len() >= channels * n && out.len() >= channels * v && fill.len() >= channels
-        );
-        for (p, taps) in self.forward[i].iter().enumerate() {
-            for ch in 0..channels {
-                out[ch * v + p] = match taps.index[0] {
-                    u32::MAX => fill[ch],
-                    _ => {
-                        let at = |j: usize| pixels[taps.index[j] as usize * channels + ch];
-                        let w = taps.weight;
-                        w[0] * at(0) + w[1] * at(1) + w[2] * at(2) + w[3] * at(3)
-                    }
-                };
             }
         }
     }
