@@ -391,8 +391,12 @@ fn fused_ops_give_candle_s_values_in_both_modes() {
         "features.denseblock2.denselayer3.norm1.running_mean",
     ));
     let theirs = with_candle_reference(|| net.forward(&x, true)).unwrap();
+    // In training mode every one of the 120 batch norms re-normalises by its batch's own
+    // statistics, summed in another order by the fused op than by candle's, so rounding grows
+    // with depth: on random weights and inputs it exceeded 1e-4 in 3 of 15 runs, at most
+    // 1.9e-4 (2026-12-21, before and after that day's changes). A wrong op is off by order one.
     assert!(
-        rel(&ours, &theirs) <= 1e-4,
+        rel(&ours, &theirs) <= 1e-3,
         "training: {}",
         rel(&ours, &theirs)
     );
