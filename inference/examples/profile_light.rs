@@ -1,5 +1,5 @@
 //! Rough per-stage timing of a backbone's 16-view inference and training step:
-//! `cargo run --release -p inference --example profile_light [light|refine-bounded|unet|densenet121]`
+//! `cargo run --release -p inference --example profile_light [BACKBONE]` (as `model.backbone` names it)
 //! (the light network when no backbone is named; views padded as the shipped config).
 use std::time::Instant;
 
@@ -18,14 +18,11 @@ fn cpu_ms() -> f64 {
 
 fn main() -> anyhow::Result<()> {
     ipc_types::heap::keep_freed_memory();
-    let backbone = match std::env::args().nth(1).as_deref() {
-        None | Some("light") => Backbone::Light,
-        Some("refine-bounded") => Backbone::RefineBounded,
-        Some("unet") => Backbone::Unet,
-        Some("densenet121") => Backbone::Densenet121,
-        Some(other) => anyhow::bail!(
-            "unknown backbone {other:?}: expected light, refine-bounded, unet or densenet121"
-        ),
+    // A backbone as the config names it (`model.backbone`).
+    let backbone: Backbone = match std::env::args().nth(1) {
+        None => Backbone::Light,
+        Some(name) => serde_json::from_value(serde_json::Value::String(name.clone()))
+            .map_err(|e| anyhow::anyhow!("backbone {name:?}: {e}"))?,
     };
     let config = ModelConfig {
         backbone,

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, ensure, Context, Result};
 use candle_core::{Device, Tensor};
 use ipc_types::records::checkpoint::{checkpoint_paths, meta_to_json, read_meta, CheckpointMeta};
-use ipc_types::records::session::CHECKPOINTS_DIR;
+use ipc_types::records::session::{iteration_checkpoint, CHECKPOINTS_DIR};
 
 use crate::checkpoint::MOMENTUM_PREFIX;
 
@@ -33,7 +33,8 @@ pub fn kept_iterations(session: &Path) -> Result<Vec<u64>> {
         else {
             continue;
         };
-        if dir.join(format!("iter_{n:06}.json")).exists() {
+        let (_, sidecar) = checkpoint_paths(&kept_stem(session, n));
+        if sidecar.exists() {
             out.push(n);
         }
     }
@@ -41,8 +42,13 @@ pub fn kept_iterations(session: &Path) -> Result<Vec<u64>> {
     Ok(out)
 }
 
-/// The stems of the last `count` kept checkpoints of a session, oldest first.
-pub fn last_kept(session: &Path, count: usize) -> Result<Vec<PathBuf>> {
+/// The stem of the checkpoint kept after `iteration` iterations.
+fn kept_stem(session: &Path, iteration: u64) -> PathBuf {
+    session.join(iteration_checkpoint(iteration))
+}
+
+/// The last `count` kept checkpoints of a session, oldest first: their iterations and stems.
+pub fn last_kept(session: &Path, count: usize) -> Result<Vec<(u64, PathBuf)>> {
     ensure!(count >= 1, "--average-last {count}: expected 1 or more");
     let kept = kept_iterations(session)?;
     if kept.len() < count {
@@ -54,7 +60,7 @@ pub fn last_kept(session: &Path, count: usize) -> Result<Vec<PathBuf>> {
     }
     Ok(kept[kept.len() - count..]
         .iter()
-        .map(|n| session.join(CHECKPOINTS_DIR).join(format!("iter_{n:06}")))
+        .map(|&n| (n, kept_stem(session, n)))
         .collect())
 }
 
@@ -219,7 +225,9 @@ mod tests {
         )
         .unwrap(); // no sidecar: not a kept checkpoint
         assert_eq!(kept_iterations(&session).unwrap(), vec![100, 200, 300]);
-        let stems = last_kept(&session, 2).unwrap();
+        let kept = last_kept(&session, 2).unwrap();
+        assert_eq!(kept.iter().map(|k| k.0).collect::<Vec<_>>(), vec![200, 300]);
+        let stems: Vec<PathBuf> = kept.into_iter().map(|k| k.1).collect();
         assert!(last_kept(&session, 4)
             .unwrap_err()
             .to_string()

@@ -88,9 +88,11 @@ pub fn ship(
     if name.is_empty() || name.contains(['/', '\\']) {
         bail!("--name {name:?}: expected a plain file name such as qpick-light");
     }
-    if average_last == 0 {
-        bail!("--average-last 0: expected 1 (the latest checkpoint) or more");
-    }
+    // The checkpoints to average, checked against the latest before anything is written.
+    let to_average = match average_last {
+        1 => Vec::new(),
+        k => last_kept(session, k)?,
+    };
     let stem = session.join(LATEST_CHECKPOINT);
     let (weights, sidecar) = checkpoint_paths(&stem);
     if !weights.exists() || !sidecar.exists() {
@@ -100,6 +102,15 @@ pub fn ship(
             weights.display(),
             sidecar.display()
         );
+    }
+    if let Some(&(newest, _)) = to_average.last() {
+        let latest = read_meta(&stem)?.iteration;
+        if newest != latest {
+            bail!(
+                "{}: the latest checkpoint is at iteration {latest} but the newest kept one at {newest}: average a finished run (learning.checkpoint_every divides its iterations)",
+                session.display()
+            );
+        }
     }
     let transitions = session.join(TRANSITIONS_FILE);
     let records = read_transitions(&transitions)?;
@@ -118,7 +129,7 @@ pub fn ship(
     let card_path = out_dir.join(format!("{name}.model.json"));
     std::fs::write(&log, &csv).with_context(|| format!("cannot write {}", log.display()))?;
     let rows = read_training_csv(&log)?;
-    let (meta, averaged) = if average_last == 1 {
+    let (meta, averaged) = if to_average.is_empty() {
         std::fs::copy(&weights, &model)
             .with_context(|| format!("cannot copy {} to {}", weights.display(), model.display()))?;
         std::fs::copy(&sidecar, &model_json).with_context(|| {
@@ -130,22 +141,11 @@ pub fn ship(
         })?;
         (read_meta(&stem)?, Vec::new())
     } else {
-        let stems = last_kept(session, average_last)?;
-        let meta = average_checkpoints(&stems, &out_dir.join(name))?;
-        let latest = read_meta(&stem)?;
-        if latest.iteration != meta.iteration {
-            bail!(
-                "{}: the latest checkpoint is at iteration {} but the newest kept one at {}: average a finished run (learning.checkpoint_every divides its iterations)",
-                session.display(),
-                latest.iteration,
-                meta.iteration
-            );
-        }
-        let iterations = stems
-            .iter()
-            .filter_map(|s| read_meta(s).ok())
-            .map(|m| m.iteration);
-        (meta, iterations.collect())
+        let (iterations, stems): (Vec<u64>, Vec<PathBuf>) = to_average.into_iter().unzip();
+        (
+            average_checkpoints(&stems, &out_dir.join(name))?,
+            iterations,
+        )
     };
     let config_text = std::fs::read_to_string(session.join("config.toml")).unwrap_or_default();
     let config = toml::from_str::<toml::Value>(&config_text)
