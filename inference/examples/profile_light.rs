@@ -1,6 +1,7 @@
 //! Rough per-stage timing of a backbone's 16-view inference and training step:
 //! `cargo run --release -p inference --example profile_light [BACKBONE]` (as `model.backbone` names it)
-//! (the light network when no backbone is named; views padded as the shipped config).
+//! [--unpadded] (the light network when no backbone is named; views padded as the shipped config
+//! unless `--unpadded`, as `qpick bench`'s unpadded rows time them).
 use std::time::Instant;
 
 use inference::QModel;
@@ -24,8 +25,10 @@ fn main() -> anyhow::Result<()> {
         Some(name) => serde_json::from_value(serde_json::Value::String(name.clone()))
             .map_err(|e| anyhow::anyhow!("backbone {name:?}: {e}"))?,
     };
+    let pad_rotations = std::env::args().nth(2).as_deref() != Some("--unpadded");
     let config = ModelConfig {
         backbone,
+        pad_rotations,
         ..ModelConfig::default()
     };
     let model = QModel::new(&config, 224, 224)?;

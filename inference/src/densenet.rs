@@ -40,6 +40,7 @@ use anyhow::Context;
 use candle_core::safetensors::Load;
 use candle_core::{Device, Result, Tensor};
 use candle_nn::{batch_norm, BatchNorm, BatchNormConfig, Conv2d, Conv2dConfig, VarBuilder, VarMap};
+use rayon::prelude::*;
 
 use crate::backbone::QNetwork;
 
@@ -365,15 +366,20 @@ impl DenseNet121QNet {
 /// largest map (64 channels at 112², 4 views) is 13 MB, under the 32 MiB the heap serves itself
 /// (`ipc_types::heap`): all 16 at once made 51 MB maps that came fresh from the kernel on every
 /// call, and clearing their pages was a tenth of the forward pass (`perf record`, 2026-12-21).
+/// The groups run side by side on rayon's pool: one group alone kept 1.7 of the 2 cores busy
+/// (the serial copies between convolutions and the small maps of the last blocks), two at once
+/// keep both.
 pub const INFERENCE_VIEWS_PER_PASS: usize = 4;
 
 impl QNetwork for DenseNet121QNet {
     fn forward(&self, input: &Tensor, train: bool) -> Result<Tensor> {
         let b = input.dim(0)?;
         if !train && b > INFERENCE_VIEWS_PER_PASS {
-            let parts = (0..b)
-                .step_by(INFERENCE_VIEWS_PER_PASS)
-                .map(|first| {
+            let firsts: Vec<usize> = (0..b).step_by(INFERENCE_VIEWS_PER_PASS).collect();
+            let parts = firsts
+                .par_iter()
+                .with_max_len(1)
+                .map(|&first| {
                     let n = INFERENCE_VIEWS_PER_PASS.min(b - first);
                     self.forward_views(&input.narrow(0, first, n)?, false)
                 })
