@@ -171,7 +171,15 @@ pub struct EpisodeStats {
     pub resets: u64,
     pub invalid: u64,
     pub protective_stops: u64,
+    /// Choices passed over because they did not plan (`controller.plan_before_commit`): not
+    /// attempts, nothing moved.
+    pub plan_refusals: u64,
 }
+
+/// With `controller.plan_before_commit`: choices in a row that may be passed over for not
+/// planning before the next one is executed whatever it is (and, if it does not plan either,
+/// recorded as the failed attempt it is without the check).
+pub const MAX_PLAN_REFUSALS: u32 = 16;
 
 /// The episode loop state.
 pub struct Episode {
@@ -439,21 +447,49 @@ impl Episode {
         } else {
             None
         };
-        let excluded: Vec<policy::Exclusion> = self
-            .failed_here
-            .iter()
-            .chain(&self.unplannable)
-            .copied()
-            .collect();
-        let ctx = policy::Context {
-            obs,
-            epsilon: eps,
-            num_rotations: rotations,
-            span_deg: span,
-            excluded: &excluded,
-            truth: truth.as_deref(),
+        let hm = &obs.heightmap;
+        let table_z = c.controller.table_height_m;
+        let target_of = |choice: &policy::Decision| match choice.world_target {
+            None => grasp_target(hm, &choice.action, rotations, span, table_z),
+            Some([x, y, yaw]) => world_to_pixel(&hm.workspace, hm.cell_m, x, y)
+                .filter(|_| yaw.is_finite())
+                .map(|(r, col)| (x, y, surface_z(hm, r, col, table_z), yaw)),
         };
-        let choice = self.policy.choose(&ctx, &mut self.rng);
+        let plan_first = c.controller.plan_before_commit && self.policy.honours_exclusions();
+        let mut refusals = 0;
+        let (choice, target) = loop {
+            let excluded: Vec<policy::Exclusion> = self
+                .failed_here
+                .iter()
+                .chain(&self.unplannable)
+                .copied()
+                .collect();
+            let ctx = policy::Context {
+                obs,
+                epsilon: eps,
+                num_rotations: rotations,
+                span_deg: span,
+                excluded: &excluded,
+                truth: truth.as_deref(),
+            };
+            let choice = self.policy.choose(&ctx, &mut self.rng);
+            let target = target_of(&choice);
+            if !plan_first || choice.action.is_push() || refusals >= MAX_PLAN_REFUSALS {
+                break (choice, target);
+            }
+            match self.grasp_plans(arm, obs, target)? {
+                Ok(()) => break (choice, target),
+                Err(why) => {
+                    // Passed over before anything moved: not an attempt, and ruled out (with
+                    // its neighbourhood) for the run, as an executed refusal is.
+                    tracing::info!(action = ?choice.action, "does not plan ({why}): choosing again");
+                    refusals += 1;
+                    self.stats.plan_refusals += 1;
+                    self.unplannable
+                        .push(policy::Exclusion::unplannable(choice.action));
+                }
+            }
+        };
         let mut rec = TransitionRecord {
             iteration: self.iteration,
             frame_id_s: obs.frame_id,
@@ -476,14 +512,6 @@ impl Episode {
             stamp_ns: 0,
             knocked_out_sim_truth: None,
             primitive: choice.action.primitive,
-        };
-        let hm = &obs.heightmap;
-        let table_z = c.controller.table_height_m;
-        let target = match choice.world_target {
-            None => grasp_target(hm, &choice.action, rotations, span, table_z),
-            Some([x, y, yaw]) => world_to_pixel(&hm.workspace, hm.cell_m, x, y)
-                .filter(|_| yaw.is_finite())
-                .map(|(r, col)| (x, y, surface_z(hm, r, col, table_z), yaw)),
         };
         let mut pending = Pending {
             rec: rec.clone(),
@@ -1024,6 +1052,52 @@ mod policy_tests {
             "then the next best elsewhere"
         );
         assert!((p[1].predicted_q - 0.8).abs() < 1e-6);
+    }
+
+    #[test]
+    fn with_plan_before_commit_a_grasp_that_does_not_plan_is_passed_over_before_anything_moves() {
+        let mut config = super::tests::greedy_config(1);
+        // The arm may not go where the proposal is (the empty corner, cell (3, 3), x 0.283 m):
+        // its workspace starts 2 cm further out than the heightmap's.
+        let mut arm_config = config.clone();
+        arm_config.workspace.bounds.x_min_m += 0.02;
+        for plan_first in [false, true] {
+            config.controller.plan_before_commit = plan_first;
+            let mut env = OneBlock {
+                mapped: true,
+                ..Default::default()
+            };
+            let (mut ep, _) = Episode::new(&config).unwrap();
+            let stats = ep.run(&mut arm(&arm_config), &mut env).unwrap();
+            let p = &env.published;
+            assert_eq!((stats.transitions, stats.attempts), (1, 1));
+            if plan_first {
+                assert_eq!((p[0].row, p[0].col), (112, 112), "the next best that plans");
+                assert!(p[0].outcome & outcome::INVALID == 0, "{:?}", p[0].flags);
+                assert_eq!((stats.plan_refusals, stats.invalid), (1, 0));
+            } else {
+                assert_eq!((p[0].row, p[0].col), (3, 3), "the proposal, refused");
+                assert!(p[0].outcome & outcome::INVALID != 0);
+                assert_eq!((stats.plan_refusals, stats.invalid), (0, 1));
+            }
+        }
+    }
+
+    #[test]
+    fn with_plan_before_commit_a_scene_where_nothing_plans_still_records_its_failed_attempt() {
+        let mut config = super::tests::greedy_config(1);
+        config.controller.plan_before_commit = true;
+        let mut arm_config = config.clone();
+        arm_config.workspace.bounds.x_min_m = 0.9; // nothing on the heightmap is in it
+        let mut env = OneBlock {
+            mapped: true,
+            ..Default::default()
+        };
+        let (mut ep, _) = Episode::new(&config).unwrap();
+        let stats = ep.run(&mut arm(&arm_config), &mut env).unwrap();
+        assert_eq!(stats.plan_refusals, MAX_PLAN_REFUSALS as u64);
+        assert_eq!((stats.attempts, stats.invalid), (1, 1));
+        assert!(env.published[0].outcome & outcome::INVALID != 0);
     }
 
     #[test]

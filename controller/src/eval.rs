@@ -124,6 +124,7 @@ pub fn run_eval<L: RobotLink, E: Environment>(
                     result.pushes = stats.pushes;
                     result.invalid = stats.invalid;
                     result.protective_stops = stats.protective_stops;
+                    result.plan_refusals = stats.plan_refusals;
                     result.sim_time_s = (t1 - t0).max(0.0);
                 }
             }

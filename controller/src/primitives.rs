@@ -161,6 +161,12 @@ const BIN_DROP_CLEARANCE_M: f64 = 0.17;
 /// (free fall of 5 cm ≈ 0.1 s, with a margin).
 const RELEASE_FALL_S: f64 = 0.15;
 
+/// Where a grasp's fingertips may first touch something: the open fingers' floor when it is
+/// above the fingertip target `z` (the guarded descent slows above it), else `z`.
+fn first_contact_z(z: f64, fingers_floor_z: Option<f64>) -> f64 {
+    fingers_floor_z.map_or(z, |f| f.max(z))
+}
+
 fn planning_limits(c: &Config) -> (JointLimits, CartesianLimits) {
     let f = c.controller.planning_fraction;
     (
@@ -524,6 +530,23 @@ impl<L: RobotLink> Arm<L> {
         Some((to_above, descend))
     }
 
+    /// Whether [`Arm::grasp_at`] with these arguments would plan from where the arm is now
+    /// (`controller.plan_before_commit`): the same plan, nothing moved.
+    pub fn grasp_plans(
+        &mut self,
+        x: f64,
+        y: f64,
+        z: f64,
+        yaw: f64,
+        fingers_floor_z: Option<f64>,
+    ) -> Result<Result<(), InvalidAction>, ServoError> {
+        let start = self.servo.start_sample()?;
+        let first_contact_z = first_contact_z(z, fingers_floor_z);
+        Ok(self
+            .plan_grasp_at(&start, x, y, z, yaw, first_contact_z)
+            .map(|_| ()))
+    }
+
     /// Grasp at a surface point: open, approach above, descend, close with force, lift,
     /// judge. A refused target moves nothing. A failed grasp returns home.
     pub fn grasp(
@@ -551,7 +574,7 @@ impl<L: RobotLink> Arm<L> {
         fingers_floor_z: Option<f64>,
     ) -> Result<GraspOutcome, ServoError> {
         let start = self.servo.start_sample()?;
-        let first_contact_z = fingers_floor_z.map_or(z, |f| f.max(z));
+        let first_contact_z = first_contact_z(z, fingers_floor_z);
         let (pose, plan) = match self.plan_grasp_at(&start, x, y, z, yaw, first_contact_z) {
             Ok(p) => p,
             Err(e) => return Ok(GraspOutcome::Invalid(e)),

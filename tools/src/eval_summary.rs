@@ -361,6 +361,7 @@ pub(crate) fn sample_run(
         pushes: 0,
         invalid: 0,
         protective_stops: 0,
+        plan_refusals: 0,
         sim_time_s: 0.0,
         wall_time_s: 0.0,
         error: None,

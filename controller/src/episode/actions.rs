@@ -9,6 +9,15 @@ use crate::primitives::{Arm, GraspOutcome, InvalidAction};
 use crate::push::PushOutcome;
 use crate::servo::{MotionTag, RobotLink, ServoError};
 
+/// A grasp's fingertip target (see [`Episode::fingertips`]).
+struct Fingertips {
+    tip_z: f64,
+    /// Whether the open fingers' floor raised it above the plain grasp height.
+    raised: bool,
+    /// World z of the highest cell under the open fingers, where it was scanned.
+    floor_z: Option<f64>,
+}
+
 impl Episode {
     /// Executes a grasp (and, when it holds, the place) at `target`; returns whether a
     /// protective stop ended it. Contact and placing go into `pending` for the reward.
@@ -31,26 +40,11 @@ impl Episode {
                     stamps: obs.stamps,
                 }));
                 arm.drop_index = self.place_index;
-                // The open fingers never land on what stands under them in the heightmap
-                // (the check), and a guarded descent slows down above it: scanned only for
-                // those.
-                let controller = &self.config.controller;
-                let scan = controller.finger_clearance_m >= 0.0 || arm.guarded();
-                let floor = scan.then(|| {
-                    controller.table_height_m
-                        + OpenFingers::from_config(&self.config.robot).floor_height_m(
-                            &obs.heightmap,
-                            x,
-                            y,
-                            yaw,
-                        )
-                });
-                let checked_floor = floor.filter(|_| controller.finger_clearance_m >= 0.0);
-                let (tip_z, raised) = arm.grasp_height_clear_of(z, checked_floor);
-                if raised {
+                let h = self.fingertips(arm, obs, x, y, z, yaw);
+                if h.raised {
                     rec.outcome |= outcome::FINGERS_RAISED;
                 }
-                arm.grasp_at(x, y, tip_z, yaw, floor)?
+                arm.grasp_at(x, y, h.tip_z, yaw, h.floor_z)?
             }
         };
         match g {
@@ -100,6 +94,53 @@ impl Episode {
             }
         }
         Ok(stop)
+    }
+
+    /// Where the fingertips go for a grasp at (x, y, surface z, yaw): the open fingers never
+    /// land on what stands under them in the heightmap (the check), and a guarded descent
+    /// slows down above it: scanned only for those.
+    fn fingertips<L: RobotLink>(
+        &self,
+        arm: &Arm<L>,
+        obs: &Observation,
+        x: f64,
+        y: f64,
+        z: f64,
+        yaw: f64,
+    ) -> Fingertips {
+        let controller = &self.config.controller;
+        let scan = controller.finger_clearance_m >= 0.0 || arm.guarded();
+        let floor_z = scan.then(|| {
+            controller.table_height_m
+                + OpenFingers::from_config(&self.config.robot).floor_height_m(
+                    &obs.heightmap,
+                    x,
+                    y,
+                    yaw,
+                )
+        });
+        let checked_floor = floor_z.filter(|_| controller.finger_clearance_m >= 0.0);
+        let (tip_z, raised) = arm.grasp_height_clear_of(z, checked_floor);
+        Fingertips {
+            tip_z,
+            raised,
+            floor_z,
+        }
+    }
+
+    /// Whether a grasp at `target` (as [`Episode::execute_grasp`] takes it) plans from where
+    /// the arm is now; the refusal when it does not. Nothing moves.
+    pub(super) fn grasp_plans<L: RobotLink>(
+        &self,
+        arm: &mut Arm<L>,
+        obs: &Observation,
+        target: Option<(f64, f64, f64, f64)>,
+    ) -> Result<Result<(), InvalidAction>, ServoError> {
+        let Some((x, y, z, yaw)) = target else {
+            return Ok(Err(InvalidAction::OffHeightmap));
+        };
+        let h = self.fingertips(arm, obs, x, y, z, yaw);
+        arm.grasp_plans(x, y, h.tip_z, yaw, h.floor_z)
     }
 
     /// Executes a push action (the controller then retreats as after a failed grasp); returns

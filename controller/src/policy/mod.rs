@@ -129,6 +129,11 @@ pub trait Policy {
     fn needs_ground_truth(&self) -> bool {
         false
     }
+    /// Chooses again, differently, when its choice is excluded (every policy but the
+    /// scripted one, whose list is the plan).
+    fn honours_exclusions(&self) -> bool {
+        true
+    }
 }
 
 /// The policy a controller config names.

@@ -57,4 +57,8 @@ impl Policy for ScriptedPolicy {
     fn finished(&self) -> bool {
         self.next >= self.actions.len()
     }
+
+    fn honours_exclusions(&self) -> bool {
+        false
+    }
 }

@@ -31,6 +31,12 @@ pub struct ControllerConfig {
     /// as a collision check against the depth image does before a real cell commits to a
     /// grasp. Exploration is unchanged.
     pub reachable_grasps_only: bool,
+    /// Plan before committing: a grasp whose approach, descent or lift the arm cannot plan
+    /// from where it stands is passed over before anything moves, and the policy chooses
+    /// again with it (and its neighbourhood) excluded for the run, as a real cell checks its
+    /// motion plan before it commits to a pick. Off: the refused grasp is the action, a failed
+    /// attempt. Greedy and exploring choices alike; every policy but the scripted one.
+    pub plan_before_commit: bool,
     /// The model's greedy choice judges each pixel by the mean of its Q-map over ± this
     /// distance (m, a square window), so the chosen grasp is one whose neighbours are good
     /// too: robust to a few millimetres of position error at an object's edge. The learner
@@ -219,6 +225,7 @@ impl Default for ControllerConfig {
             lift_height_m: 0.2,
             finger_clearance_m: -1.0,
             reachable_grasps_only: false,
+            plan_before_commit: false,
             greedy_q_smoothing_m: 0.0,
             guard_force_n: 30.0,
             guarded_speed_m_s: 0.025,

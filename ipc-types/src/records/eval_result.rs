@@ -51,6 +51,10 @@ pub struct RunResult {
     pub pushes: u64,
     pub invalid: u64,
     pub protective_stops: u64,
+    /// Choices passed over before anything moved because they did not plan
+    /// (`controller.plan_before_commit`): not attempts.
+    #[serde(default)]
+    pub plan_refusals: u64,
     /// Robot (simulated) time of the run, s.
     pub sim_time_s: f64,
     pub wall_time_s: f64,
@@ -79,6 +83,7 @@ impl RunResult {
             pushes: 0,
             invalid: 0,
             protective_stops: 0,
+            plan_refusals: 0,
             sim_time_s: 0.0,
             wall_time_s: 0.0,
             error: None,
