@@ -989,6 +989,40 @@ mod policy_tests {
     }
 
     #[test]
+    fn a_guard_watching_the_palm_slows_down_before_the_palm_meets_a_tall_neighbour() {
+        // The 4 cm block under the tool point, between the open fingers, and a 12 cm pillar
+        // 3.6–4 cm out along the closing axis: inside the pads (4.25 cm), under the palm (6 cm).
+        let mut hm = Heightmap::with_blocks(&[(112, 112)], 12, 0.04);
+        for r in 110..=113 {
+            for c in 130..=132 {
+                hm.depth[r * hm.cols + c] = 0.12;
+            }
+        }
+        let (x, y) = pixel_to_world(&WorkspaceBounds::DEFAULT, 0.002, 112, 112);
+        let obs = Observation::fake(1, hm, 112, 112, 0.7);
+        let floor = |watch: bool| {
+            let mut config = Config::default();
+            config.controller.guard_watches_palm = watch;
+            let (ep, _) = Episode::new(&config).unwrap();
+            let h = ep.fingertips(&arm(&config), &obs, x, y, 0.04, 0.0);
+            (h.floor_z, h.tip_z)
+        };
+        let (fingers_only, tip_z) = floor(false);
+        assert_eq!(fingers_only, Some(0.0), "nothing under the fingers");
+        let (with_palm, tip_z_too) = floor(true);
+        let palm_meets = 0.12 - (0.145 - 0.09); // the pillar's top less the fingers' length
+        assert!(
+            (with_palm.unwrap() - palm_meets).abs() < 1e-6,
+            "{with_palm:?}"
+        );
+        assert_eq!(tip_z, tip_z_too, "the grasp's depth is unchanged");
+        assert!(
+            tip_z < palm_meets,
+            "the palm meets the pillar before the tips reach {tip_z}"
+        );
+    }
+
+    #[test]
     fn without_a_reset_service_the_operator_is_asked_and_the_episode_carries_on() {
         let mut config = Config::default();
         config.controller.max_consecutive_failures = 2;

@@ -161,10 +161,10 @@ const BIN_DROP_CLEARANCE_M: f64 = 0.17;
 /// (free fall of 5 cm ≈ 0.1 s, with a margin).
 const RELEASE_FALL_S: f64 = 0.15;
 
-/// Where a grasp's fingertips may first touch something: the open fingers' floor when it is
+/// Where a grasp's fingertips may first touch something: the scanned contact floor when it is
 /// above the fingertip target `z` (the guarded descent slows above it), else `z`.
-fn first_contact_z(z: f64, fingers_floor_z: Option<f64>) -> f64 {
-    fingers_floor_z.map_or(z, |f| f.max(z))
+fn first_contact_z(z: f64, contact_floor_z: Option<f64>) -> f64 {
+    contact_floor_z.map_or(z, |f| f.max(z))
 }
 
 fn planning_limits(c: &Config) -> (JointLimits, CartesianLimits) {
@@ -538,10 +538,10 @@ impl<L: RobotLink> Arm<L> {
         y: f64,
         z: f64,
         yaw: f64,
-        fingers_floor_z: Option<f64>,
+        contact_floor_z: Option<f64>,
     ) -> Result<Result<(), InvalidAction>, ServoError> {
         let start = self.servo.start_sample()?;
-        let first_contact_z = first_contact_z(z, fingers_floor_z);
+        let first_contact_z = first_contact_z(z, contact_floor_z);
         Ok(self
             .plan_grasp_at(&start, x, y, z, yaw, first_contact_z)
             .map(|_| ()))
@@ -563,18 +563,19 @@ impl<L: RobotLink> Arm<L> {
     }
 
     /// [`Arm::grasp`] with the fingertips' height `z` given ([`Arm::grasp_height_clear_of`])
-    /// and, where scanned, the highest heightmap point under the open fingers (world z): a
-    /// guarded descent slows down above it.
+    /// and, where scanned, the fingertips' height where the gripper may first meet something
+    /// (world z; the highest heightmap point under the open fingers, or where the palm meets
+    /// the highest under it): a guarded descent slows down above it.
     pub fn grasp_at(
         &mut self,
         x: f64,
         y: f64,
         z: f64,
         yaw: f64,
-        fingers_floor_z: Option<f64>,
+        contact_floor_z: Option<f64>,
     ) -> Result<GraspOutcome, ServoError> {
         let start = self.servo.start_sample()?;
-        let first_contact_z = first_contact_z(z, fingers_floor_z);
+        let first_contact_z = first_contact_z(z, contact_floor_z);
         let (pose, plan) = match self.plan_grasp_at(&start, x, y, z, yaw, first_contact_z) {
             Ok(p) => p,
             Err(e) => return Ok(GraspOutcome::Invalid(e)),

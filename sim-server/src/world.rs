@@ -26,10 +26,6 @@ const BIN_WALL_M: f32 = 0.01;
 /// The UR5's reach (m, shoulder axis to flange).
 pub const UR5_REACH_M: f64 = 0.85;
 
-/// Palm: flange → bottom of the palm where the fingers start (m, along tool z).
-pub const PALM_HEIGHT_M: f64 = 0.09;
-const PALM_HALF_X: f32 = 0.06;
-const PALM_HALF_Y: f32 = 0.03;
 const PAD_THICKNESS_M: f32 = 0.003;
 const FINGER_DENSITY: f32 = 2700.0;
 /// Finger speed of the gripper's own controller (m/s per finger) and its position gain (1/s).
@@ -114,9 +110,9 @@ pub enum WorldError {
     #[error("workspace.bin_center_m {center:?}: {reason}")]
     BadBin { center: [f64; 2], reason: String },
     #[error(
-        "robot.tool_length_m {0}: must exceed the palm height {PALM_HEIGHT_M} m by at least 2 cm"
+        "robot.tool_length_m {0}: must exceed robot.gripper_palm_height_m {1} m by at least 2 cm"
     )]
-    BadToolLength(f64),
+    BadToolLength(f64, f64),
 }
 
 /// Checks that the bin lies inside the UR5's reach, on the table, and clear of the workspace.
@@ -227,8 +223,9 @@ impl SimWorld {
     pub fn new(config: &Config) -> Result<SimWorld, WorldError> {
         check_bin(config)?;
         let tool_length_m = config.robot.tool_length_m;
-        if tool_length_m < PALM_HEIGHT_M + 0.02 {
-            return Err(WorldError::BadToolLength(tool_length_m));
+        let palm_height_m = config.robot.gripper_palm_height_m;
+        if tool_length_m < palm_height_m + 0.02 {
+            return Err(WorldError::BadToolLength(tool_length_m, palm_height_m));
         }
         let period = config.clock.servo_period_s();
         let steps_per_tick = ((period / config.sim.physics_dt_max_s) - 1e-9)
@@ -338,15 +335,16 @@ impl SimWorld {
         // Gripper: kinematic palm on the flange, two fingers on prismatic joints.
         let flange = iso_to_pose(&frames[5]);
         let palm = phys.insert_body(RigidBodyBuilder::kinematic_position_based().pose(flange));
-        let palm_h = PALM_HEIGHT_M as f32;
-        let pc = ColliderBuilder::cuboid(PALM_HALF_X, PALM_HALF_Y, palm_h / 2.0)
+        let palm_h = palm_height_m as f32;
+        let [palm_length, palm_width] = config.robot.gripper_palm_size_m.map(|v| v as f32);
+        let pc = ColliderBuilder::cuboid(palm_length / 2.0, palm_width / 2.0, palm_h / 2.0)
             .translation(Vector::new(0.0, 0.0, palm_h / 2.0))
             .collision_groups(groups(G_PALM, G_STATIC | G_OBJECT))
             .active_collision_types(with_kf);
         let h = phys.insert_collider(pc, Some(palm));
         colors.insert(h, PALM_COLOR);
         rigid_parts.push((h, "gripper palm"));
-        let finger_len = (tool_length_m - PALM_HEIGHT_M) as f32;
+        let finger_len = (tool_length_m - palm_height_m) as f32;
         let anchor = Vector::new(0.0, 0.0, palm_h + finger_len / 2.0);
         let half_open = (config.robot.gripper_max_width_m / 2.0) as f32;
         let finger_thickness = config.robot.gripper_finger_thickness_m as f32;
@@ -983,8 +981,9 @@ impl SimWorld {
         self.teleport_arm(self.config.robot.home_joint_positions_rad);
         // Open the fingers fully, at rest.
         if let Some(palm) = self.phys.bodies.get(self.palm).map(|b| *b.position()) {
-            let finger_len = (self.tool_length_m - PALM_HEIGHT_M) as f32;
-            let anchor = Vector::new(0.0, 0.0, PALM_HEIGHT_M as f32 + finger_len / 2.0);
+            let palm_height_m = self.config.robot.gripper_palm_height_m;
+            let finger_len = (self.tool_length_m - palm_height_m) as f32;
+            let anchor = Vector::new(0.0, 0.0, palm_height_m as f32 + finger_len / 2.0);
             for (k, sign) in [1.0f32, -1.0].into_iter().enumerate() {
                 let local = Pose::from_translation(
                     anchor + Vector::new(sign, 0.0, 0.0) * (max_w / 2.0) as f32,

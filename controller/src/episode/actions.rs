@@ -4,18 +4,20 @@
 use ipc_types::messages::{outcome, Action};
 
 use super::{push_target, Environment, Episode, Observation, Pending, TransitionRecord};
-use crate::finger_clearance::OpenFingers;
+use crate::finger_clearance::{OpenFingers, Palm};
 use crate::primitives::{Arm, GraspOutcome, InvalidAction};
 use crate::push::PushOutcome;
 use crate::servo::{MotionTag, RobotLink, ServoError};
 
 /// A grasp's fingertip target (see [`Episode::fingertips`]).
-struct Fingertips {
-    tip_z: f64,
+pub(super) struct Fingertips {
+    pub(super) tip_z: f64,
     /// Whether the open fingers' floor raised it above the plain grasp height.
-    raised: bool,
-    /// World z of the highest cell under the open fingers, where it was scanned.
-    floor_z: Option<f64>,
+    pub(super) raised: bool,
+    /// Where the guarded descent may first meet something (world z of the tips): the highest
+    /// cell under the open fingers, or where the palm meets the highest under it
+    /// (`controller.guard_watches_palm`), whichever is higher; `None` where not scanned.
+    pub(super) floor_z: Option<f64>,
 }
 
 impl Episode {
@@ -98,8 +100,9 @@ impl Episode {
 
     /// Where the fingertips go for a grasp at (x, y, surface z, yaw): the open fingers never
     /// land on what stands under them in the heightmap (the check), and a guarded descent
-    /// slows down above it: scanned only for those.
-    fn fingertips<L: RobotLink>(
+    /// slows down above it (and above where the palm would meet what is under it): scanned
+    /// only for those.
+    pub(super) fn fingertips<L: RobotLink>(
         &self,
         arm: &Arm<L>,
         obs: &Observation,
@@ -109,18 +112,25 @@ impl Episode {
         yaw: f64,
     ) -> Fingertips {
         let controller = &self.config.controller;
+        let (robot, hm, table_z) = (
+            &self.config.robot,
+            &obs.heightmap,
+            controller.table_height_m,
+        );
         let scan = controller.finger_clearance_m >= 0.0 || arm.guarded();
-        let floor_z = scan.then(|| {
-            controller.table_height_m
-                + OpenFingers::from_config(&self.config.robot).floor_height_m(
-                    &obs.heightmap,
-                    x,
-                    y,
-                    yaw,
-                )
-        });
-        let checked_floor = floor_z.filter(|_| controller.finger_clearance_m >= 0.0);
+        let fingers_floor_z =
+            scan.then(|| table_z + OpenFingers::from_config(robot).floor_height_m(hm, x, y, yaw));
+        let checked_floor = fingers_floor_z.filter(|_| controller.finger_clearance_m >= 0.0);
         let (tip_z, raised) = arm.grasp_height_clear_of(z, checked_floor);
+        // Where the tips are when the palm meets the highest cell under it.
+        let palm_contact_z = (controller.guard_watches_palm && arm.guarded()).then(|| {
+            let palm = Palm::from_config(robot);
+            table_z + palm.floor_height_m(hm, x, y, yaw) - palm.above_tips_m
+        });
+        let floor_z = match (fingers_floor_z, palm_contact_z) {
+            (Some(f), Some(p)) => Some(f.max(p)),
+            (f, p) => f.or(p),
+        };
         Fingertips {
             tip_z,
             raised,

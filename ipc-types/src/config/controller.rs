@@ -37,6 +37,13 @@ pub struct ControllerConfig {
     /// motion plan before it commits to a pick. Off: the refused grasp is the action, a failed
     /// attempt. Greedy and exploring choices alike; every policy but the scripted one.
     pub plan_before_commit: bool,
+    /// A guarded grasp's descent also slows down before the palm could meet the highest
+    /// heightmap cell under it (between the fingers included: a tall or tilted target), not
+    /// only before the open fingers could meet what stands under them. The palm comes down
+    /// on what a tall target raises there; at full descent speed that pressed it over
+    /// `robot.collision_force_limit_n` before the guard could stop (README, "What the misses
+    /// are"). Off: the fingers' floor alone, as before.
+    pub guard_watches_palm: bool,
     /// The model's greedy choice judges each pixel by the mean of its Q-map over ± this
     /// distance (m, a square window), so the chosen grasp is one whose neighbours are good
     /// too: robust to a few millimetres of position error at an object's edge. The learner
@@ -226,6 +233,7 @@ impl Default for ControllerConfig {
             finger_clearance_m: -1.0,
             reachable_grasps_only: false,
             plan_before_commit: false,
+            guard_watches_palm: false,
             greedy_q_smoothing_m: 0.0,
             guard_force_n: 30.0,
             guarded_speed_m_s: 0.025,

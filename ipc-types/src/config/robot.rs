@@ -44,6 +44,12 @@ pub struct RobotConfig {
     /// between the fingertips; the tool frame is the flange frame (DH frame 6) moved by this
     /// along its z, and the fingers close along its x (sim-server's `fk` module documents it).
     pub tool_length_m: f64,
+    /// Flange → bottom of the gripper's palm along the flange z axis (m): the fingers are the
+    /// `tool_length_m − gripper_palm_height_m` below it. The simulator builds the palm from
+    /// this; the controller's guarded descent watches for it.
+    pub gripper_palm_height_m: f64,
+    /// The palm seen from above (m): its length along the closing axis and its width across.
+    pub gripper_palm_size_m: [f64; 2],
 }
 
 impl Default for RobotConfig {
@@ -64,6 +70,8 @@ impl Default for RobotConfig {
             gripper_finger_thickness_m: 0.012,
             gripper_finger_width_m: 0.022,
             tool_length_m: 0.145,
+            gripper_palm_height_m: 0.09,
+            gripper_palm_size_m: [0.12, 0.06],
         }
     }
 }
@@ -116,5 +124,20 @@ impl Section for RobotConfig {
             "each below its joint_position_max_rad",
         );
         v.positive("robot.tool_length_m", self.tool_length_m);
+        v.require(
+            self.gripper_palm_height_m > 0.0
+                && self.gripper_palm_height_m + 0.02 <= self.tool_length_m,
+            "robot.gripper_palm_height_m",
+            self.gripper_palm_height_m,
+            "a height above 0 and at least 2 cm below robot.tool_length_m (the fingers)",
+        );
+        v.require(
+            self.gripper_palm_size_m
+                .iter()
+                .all(|s| s.is_finite() && *s > 0.0 && *s <= 0.5),
+            "robot.gripper_palm_size_m",
+            format!("{:?}", self.gripper_palm_size_m),
+            "a length and a width in (0, 0.5] m",
+        );
     }
 }

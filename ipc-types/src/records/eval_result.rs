@@ -52,8 +52,8 @@ pub struct RunResult {
     pub invalid: u64,
     pub protective_stops: u64,
     /// Choices passed over before anything moved because they did not plan
-    /// (`controller.plan_before_commit`): not attempts.
-    #[serde(default)]
+    /// (`controller.plan_before_commit`): not attempts. Absent when none, as `pushes`.
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub plan_refusals: u64,
     /// Robot (simulated) time of the run, s.
     pub sim_time_s: f64,
