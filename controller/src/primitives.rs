@@ -540,11 +540,23 @@ impl<L: RobotLink> Arm<L> {
         yaw: f64,
         contact_floor_z: Option<f64>,
     ) -> Result<Result<(), InvalidAction>, ServoError> {
+        Ok(self
+            .plan_grasp_from_here(x, y, z, yaw, contact_floor_z)?
+            .map(|_| ()))
+    }
+
+    /// The plan of [`Arm::grasp_at`] from where the arm is now.
+    fn plan_grasp_from_here(
+        &mut self,
+        x: f64,
+        y: f64,
+        z: f64,
+        yaw: f64,
+        contact_floor_z: Option<f64>,
+    ) -> Result<Result<(GraspPose, GraspPlan), InvalidAction>, ServoError> {
         let start = self.servo.start_sample()?;
         let first_contact_z = first_contact_z(z, contact_floor_z);
-        Ok(self
-            .plan_grasp_at(&start, x, y, z, yaw, first_contact_z)
-            .map(|_| ()))
+        Ok(self.plan_grasp_at(&start, x, y, z, yaw, first_contact_z))
     }
 
     /// Grasp at a surface point: open, approach above, descend, close with force, lift,
@@ -574,9 +586,7 @@ impl<L: RobotLink> Arm<L> {
         yaw: f64,
         contact_floor_z: Option<f64>,
     ) -> Result<GraspOutcome, ServoError> {
-        let start = self.servo.start_sample()?;
-        let first_contact_z = first_contact_z(z, contact_floor_z);
-        let (pose, plan) = match self.plan_grasp_at(&start, x, y, z, yaw, first_contact_z) {
+        let (pose, plan) = match self.plan_grasp_from_here(x, y, z, yaw, contact_floor_z)? {
             Ok(p) => p,
             Err(e) => return Ok(GraspOutcome::Invalid(e)),
         };
