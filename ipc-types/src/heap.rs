@@ -10,17 +10,24 @@
 const MMAP_THRESHOLD_BYTES: i32 = 32 << 20;
 /// Free memory at the heap top kept before trimming (bytes).
 const TRIM_THRESHOLD_BYTES: i32 = 1 << 30;
+/// Arenas: one. glibc gives threads arenas of their own, whose heaps do not keep what the
+/// settings above keep: a network run on rayon's threads (densenet121's view groups side by
+/// side) took its maps fresh from the kernel there. Measured in `qpick bench --quick --full
+/// --only fcn` (2026-12-21): `fcn_densenet121_forward_16_rotations` 2.02 s with the default
+/// arenas, 1.22 s with one (its network-only row 1.35 / 1.21 s).
+const ARENAS: i32 = 1;
 
 /// Asks the allocator to keep freed memory for reuse (glibc only; elsewhere nothing), once at
-/// a process's start. Returns whether both settings were taken.
+/// a process's start, before it starts threads. Returns whether every setting was taken.
 pub fn keep_freed_memory() -> bool {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
-        // SAFETY: mallopt only changes two allocator parameters from plain integers, and
+        // SAFETY: mallopt only changes allocator parameters from plain integers, and
         // glibc's takes the arena locks (safe beside threads that allocate).
         unsafe {
             libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES) == 1
                 && libc::mallopt(libc::M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES) == 1
+                && libc::mallopt(libc::M_ARENA_MAX, ARENAS) == 1
         }
     }
     #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
