@@ -2,16 +2,20 @@
 //! publish the transition → reset when the workspace looks empty or after repeated failures.
 //! The loop is generic over its environment so that it runs in-process in tests; what it is
 //! built from lives beside it (observation types, policies, reward, the transitions log);
-//! executing one grasp or push is `episode/actions.rs`.
+//! choosing an action (with the plan check) is `episode/choice.rs`, executing one grasp or push
+//! `episode/actions.rs`.
 
 mod actions;
+mod choice;
+
+pub use choice::MAX_PLAN_REFUSALS;
 
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 use ipc_types::config::{Config, ControllerMode, ControllerPolicy};
 use ipc_types::messages::{outcome, Action, ObjectTruth};
-use ipc_types::{pixel_to_world, rotation_to_yaw, world_to_pixel};
+use ipc_types::{pixel_to_world, rotation_to_yaw};
 
 use crate::policy::{self, Policy};
 use crate::primitives::Arm;
@@ -175,11 +179,6 @@ pub struct EpisodeStats {
     /// attempts, nothing moved.
     pub plan_refusals: u64,
 }
-
-/// With `controller.plan_before_commit`: choices in a row that may be passed over for not
-/// planning before the next one is executed whatever it is (and, if it does not plan either,
-/// recorded as the failed attempt it is without the check).
-pub const MAX_PLAN_REFUSALS: u32 = 16;
 
 /// The episode loop state.
 pub struct Episode {
@@ -436,60 +435,7 @@ impl Episode {
         } else {
             (c.model.num_rotations, c.model.rotation_span_deg)
         };
-        let truth = if self.policy.needs_ground_truth() {
-            match env.object_truth()? {
-                Ok(t) => Some(t),
-                Err(e) => {
-                    tracing::warn!("oracle without ground truth: {e}");
-                    None
-                }
-            }
-        } else {
-            None
-        };
-        let hm = &obs.heightmap;
-        let table_z = c.controller.table_height_m;
-        let target_of = |choice: &policy::Decision| match choice.world_target {
-            None => grasp_target(hm, &choice.action, rotations, span, table_z),
-            Some([x, y, yaw]) => world_to_pixel(&hm.workspace, hm.cell_m, x, y)
-                .filter(|_| yaw.is_finite())
-                .map(|(r, col)| (x, y, surface_z(hm, r, col, table_z), yaw)),
-        };
-        let plan_first = c.controller.plan_before_commit && self.policy.honours_exclusions();
-        let mut refusals = 0;
-        let (choice, target) = loop {
-            let excluded: Vec<policy::Exclusion> = self
-                .failed_here
-                .iter()
-                .chain(&self.unplannable)
-                .copied()
-                .collect();
-            let ctx = policy::Context {
-                obs,
-                epsilon: eps,
-                num_rotations: rotations,
-                span_deg: span,
-                excluded: &excluded,
-                truth: truth.as_deref(),
-            };
-            let choice = self.policy.choose(&ctx, &mut self.rng);
-            let target = target_of(&choice);
-            if !plan_first || choice.action.is_push() || refusals >= MAX_PLAN_REFUSALS {
-                break (choice, target);
-            }
-            match self.grasp_plans(arm, obs, target)? {
-                Ok(()) => break (choice, target),
-                Err(why) => {
-                    // Passed over before anything moved: not an attempt, and ruled out (with
-                    // its neighbourhood) for the run, as an executed refusal is.
-                    tracing::info!(action = ?choice.action, "does not plan ({why}): choosing again");
-                    refusals += 1;
-                    self.stats.plan_refusals += 1;
-                    self.unplannable
-                        .push(policy::Exclusion::unplannable(choice.action));
-                }
-            }
-        };
+        let (choice, target) = self.choose(arm, env, obs, eps, rotations, span)?;
         let mut rec = TransitionRecord {
             iteration: self.iteration,
             frame_id_s: obs.frame_id,
