@@ -530,23 +530,9 @@ impl<L: RobotLink> Arm<L> {
         Some((to_above, descend))
     }
 
-    /// Whether [`Arm::grasp_at`] with these arguments would plan from where the arm is now
-    /// (`controller.plan_before_commit`): the same plan, nothing moved.
-    pub fn grasp_plans(
-        &mut self,
-        x: f64,
-        y: f64,
-        z: f64,
-        yaw: f64,
-        contact_floor_z: Option<f64>,
-    ) -> Result<Result<(), InvalidAction>, ServoError> {
-        Ok(self
-            .plan_grasp_from_here(x, y, z, yaw, contact_floor_z)?
-            .map(|_| ()))
-    }
-
-    /// The plan of [`Arm::grasp_at`] from where the arm is now.
-    fn plan_grasp_from_here(
+    /// The plan [`Arm::grasp_at`] with these arguments would execute from where the arm is now,
+    /// nothing moved (also `controller.plan_before_commit`'s check).
+    pub fn plan_grasp_from_here(
         &mut self,
         x: f64,
         y: f64,

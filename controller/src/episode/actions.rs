@@ -150,7 +150,9 @@ impl Episode {
             return Ok(Err(InvalidAction::OffHeightmap));
         };
         let h = self.fingertips(arm, obs, x, y, z, yaw);
-        arm.grasp_plans(x, y, h.tip_z, yaw, h.floor_z)
+        Ok(arm
+            .plan_grasp_from_here(x, y, h.tip_z, yaw, h.floor_z)?
+            .map(|_| ()))
     }
 
     /// Executes a push action (the controller then retreats as after a failed grasp); returns
