@@ -14,6 +14,7 @@ pub mod ipc_robot;
 pub mod kinematics;
 pub mod learner_link;
 pub mod observation;
+pub mod phase_clock;
 pub mod policy;
 pub mod primitives;
 pub mod push;

@@ -8,6 +8,7 @@ use ipc_types::messages::RobotState;
 
 use crate::finger_clearance::{clear_tip_z, plain_tip_z};
 use crate::kinematics::{GraspPose, IkError, Joints, Kinematics};
+use crate::phase_clock::PhaseClock;
 use crate::servo::{GripperCommand, MotionEnd, RobotLink, Servo, ServoError};
 use crate::trajectory::{
     check_limits_after, CartesianLimits, JointLimits, JointSample, PlanError, Planner, Segment,
@@ -594,11 +595,14 @@ impl<L: RobotLink> Arm<L> {
             pose,
         };
         self.servo.set_gripper_target(self.cfg.open_width_m);
+        let mut phases = PhaseClock::start(self.motion_time_s);
         if stopped(self.play(&descent.to_above, |_| {})?) {
             return Ok(done(false, false, 0.0, true, false));
         }
-        for part in [&descent.fast, &descent.slow] {
+        phases.lap("approach", self.motion_time_s);
+        for (part, name) in [(&descent.fast, "descent"), (&descent.slow, "guarded")] {
             let end = self.play_guarded(part, |_| {})?;
+            phases.lap(name, self.motion_time_s);
             if end.stopped() {
                 return Ok(done(false, false, 0.0, true, force_stopped));
             }
@@ -617,6 +621,7 @@ impl<L: RobotLink> Arm<L> {
         if stopped(self.gripper_to(0.0, |s| watch(s, &mut contact))?) {
             return Ok(done(contact, false, 0.0, true, force_stopped));
         }
+        phases.lap("close", self.motion_time_s);
         self.servo.clear_tag();
         let blended = match self.cfg.cycle {
             CycleKind::Fast => {
@@ -630,6 +635,7 @@ impl<L: RobotLink> Arm<L> {
         if stopped(self.play(lift, |s| watch(s, &mut contact))?) {
             return Ok(done(contact, false, 0.0, true, force_stopped));
         }
+        phases.lap("lift", self.motion_time_s);
         let state = self.servo.sync()?;
         let width = state.gripper_width_m;
         let held = state.gripper_object_detected != 0 && width > self.cfg.empty_width_m;
@@ -662,8 +668,10 @@ impl<L: RobotLink> Arm<L> {
             if stopped(ended) {
                 return Ok(done(contact, held, width, true, force_stopped));
             }
+            phases.lap("carry", self.motion_time_s);
             self.over_bin = true;
         }
+        phases.report("grasp");
         Ok(done(contact, held, width, false, force_stopped))
     }
 
@@ -771,6 +779,7 @@ impl<L: RobotLink> Arm<L> {
                     }
                 }
             };
+        let mut phases = PhaseClock::start(self.motion_time_s);
         let state = self.servo.sync()?;
         let held =
             state.gripper_object_detected != 0 && state.gripper_width_m > self.cfg.empty_width_m;
@@ -807,6 +816,8 @@ impl<L: RobotLink> Arm<L> {
             out.protective_stop = true;
             return Ok(out);
         }
+        phases.lap("release", self.motion_time_s);
+        phases.report("place");
         if fast {
             self.over_bin = true;
         } else if self.go_home()?.stopped() {
