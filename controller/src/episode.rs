@@ -41,14 +41,17 @@ pub fn epsilon(iteration: u64, c: &ipc_types::config::ControllerConfig) -> f64 {
     c.epsilon_start + (c.epsilon_end - c.epsilon_start) * f
 }
 
-/// World grasp target (x, y, surface z, yaw) of a heightmap action.
+/// A primitive's world target: x, y (m), surface z (m, world) and yaw (rad).
+pub type WorldTarget = (f64, f64, f64, f64);
+
+/// World grasp target of a heightmap action.
 pub fn grasp_target(
     hm: &Heightmap,
     action: &Action,
     num_rotations: u32,
     span_deg: f64,
     table_z: f64,
-) -> Option<(f64, f64, f64, f64)> {
+) -> Option<WorldTarget> {
     let (r, c) = (action.row as usize, action.col as usize);
     if r >= hm.rows || c >= hm.cols || num_rotations == 0 || action.rotation_index >= num_rotations
     {
@@ -76,7 +79,7 @@ pub fn push_target(
     num_rotations: u32,
     span_deg: f64,
     table_z: f64,
-) -> Option<(f64, f64, f64, f64)> {
+) -> Option<WorldTarget> {
     let (x, y, _, yaw) = grasp_target(hm, action, num_rotations, span_deg, table_z)?;
     let k = (PUSH_FOOTPRINT_HALF_M / hm.cell_m).round() as usize;
     let (r, c) = (action.row as usize, action.col as usize);
@@ -458,6 +461,7 @@ impl Episode {
             stamp_ns: 0,
             knocked_out_sim_truth: None,
             primitive: choice.action.primitive,
+            phases_s: Vec::new(),
         };
         let mut pending = Pending {
             rec: rec.clone(),
@@ -468,6 +472,7 @@ impl Episode {
         };
         let truth_before = self.truth_for_scoring(env)?;
         let t0 = arm.motion_time_s;
+        arm.take_phases();
         let resyncs = arm.servo.stats().resyncs;
         let stop = if choice.action.is_push() {
             self.execute_push(arm, obs, &choice.action, rotations, span, &mut rec)?
@@ -518,6 +523,7 @@ impl Episode {
             }
         }
         rec.motion_time_s = arm.motion_time_s - t0;
+        rec.phases_s = arm.take_phases();
         pending.rec = rec;
         Ok(pending)
     }

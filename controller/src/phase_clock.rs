@@ -1,6 +1,6 @@
 //! Robot time per phase of a primitive (approach, descent, close, lift, carry, release), for
-//! the cycle-time profile: logged at debug level under the `qpick::phases` target, so that
-//! `RUST_LOG=info,qpick::phases=debug` on an evaluation shows where each pick spends its time.
+//! the cycle-time profile: kept in each transition (`phases_s`, which `qpick cycle-time`
+//! sums up) and logged at debug level under the `qpick::phases` target.
 
 /// Laps of the arm's motion clock (`Arm::motion_time_s`) since the primitive started.
 #[derive(Debug, Clone, Default)]
@@ -28,17 +28,18 @@ impl PhaseClock {
         &self.laps
     }
 
-    /// Logs the laps as one line (`primitive` names what they were phases of).
-    pub fn report(&self, primitive: &'static str) {
-        if !tracing::enabled!(target: "qpick::phases", tracing::Level::DEBUG) {
-            return;
+    /// Logs the laps as one line (`primitive` names what they were phases of) and appends
+    /// them to `into`.
+    pub fn finish(self, primitive: &'static str, into: &mut Vec<(&'static str, f64)>) {
+        if tracing::enabled!(target: "qpick::phases", tracing::Level::DEBUG) {
+            let laps: Vec<String> = self
+                .laps
+                .iter()
+                .map(|(name, s)| format!("{name}={s:.3}"))
+                .collect();
+            tracing::debug!(target: "qpick::phases", primitive, laps = %laps.join(" "), "robot time per phase (s)");
         }
-        let laps: Vec<String> = self
-            .laps
-            .iter()
-            .map(|(name, s)| format!("{name}={s:.3}"))
-            .collect();
-        tracing::debug!(target: "qpick::phases", primitive, laps = %laps.join(" "), "robot time per phase (s)");
+        into.extend(self.laps);
     }
 }
 
@@ -57,5 +58,9 @@ mod tests {
         assert_eq!(laps[0], ("approach", 1.5));
         assert_eq!(laps[1], ("descent", 0.0));
         assert_eq!(laps[2], ("close", 0.75));
+        let mut kept = vec![("release", 0.25)];
+        clock.finish("grasp", &mut kept);
+        assert_eq!(kept.len(), 4);
+        assert_eq!(kept[3], ("close", 0.75));
     }
 }

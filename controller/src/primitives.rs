@@ -145,6 +145,8 @@ pub struct Arm<L: RobotLink> {
     pub cfg: PrimitiveConfig,
     /// Simulated (robot) time spent in motions, s.
     pub motion_time_s: f64,
+    /// Robot time per phase of the primitives run since [`Arm::take_phases`] (s).
+    phases: Vec<(&'static str, f64)>,
     /// Where the next held object goes in the bin's drop grid ([`Arm::drop_point`]); the fast
     /// cycle plans the carry before the grasp judgement, so it needs it up front.
     pub drop_index: u64,
@@ -213,6 +215,7 @@ impl<L: RobotLink> Arm<L> {
             planner: planner_from_config(config),
             cfg,
             motion_time_s: 0.0,
+            phases: Vec::new(),
             drop_index: 0,
             over_bin: false,
         }
@@ -227,6 +230,14 @@ impl<L: RobotLink> Arm<L> {
         let end = self.servo.execute(seg, |_| false, watch)?;
         self.account(t0);
         Ok(end)
+    }
+
+    /// The phases of the primitives run since the last call, with their robot time (s).
+    pub fn take_phases(&mut self) -> Vec<(String, f64)> {
+        self.phases
+            .drain(..)
+            .map(|(name, s)| (name.to_string(), s))
+            .collect()
     }
 
     pub(crate) fn account(&mut self, t0: u64) {
@@ -671,7 +682,7 @@ impl<L: RobotLink> Arm<L> {
             phases.lap("carry", self.motion_time_s);
             self.over_bin = true;
         }
-        phases.report("grasp");
+        phases.finish("grasp", &mut self.phases);
         Ok(done(contact, held, width, false, force_stopped))
     }
 
@@ -817,7 +828,7 @@ impl<L: RobotLink> Arm<L> {
             return Ok(out);
         }
         phases.lap("release", self.motion_time_s);
-        phases.report("place");
+        phases.finish("place", &mut self.phases);
         if fast {
             self.over_bin = true;
         } else if self.go_home()?.stopped() {

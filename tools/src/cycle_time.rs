@@ -25,6 +25,9 @@ pub struct CycleTime {
     pub robot_time_s: f64,
     /// Objects placed per hour of robot time.
     pub placed_per_robot_hour: f64,
+    /// Median robot time of each phase (in the order the actions ran them) over the
+    /// iterations that placed an object and logged their phases (s); empty for older logs.
+    pub median_phase_s: Vec<(String, f64)>,
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -45,6 +48,22 @@ pub fn cycle_time(records: &[TransitionRecord]) -> CycleTime {
     placed.sort_by(f64::total_cmp);
     all.sort_by(f64::total_cmp);
     let robot_time_s: f64 = all.iter().sum();
+    let mut phases: Vec<(String, Vec<f64>)> = Vec::new();
+    for r in records.iter().filter(|r| r.outcome & outcome::PLACED != 0) {
+        for (name, s) in &r.phases_s {
+            match phases.iter_mut().find(|(n, _)| n == name) {
+                Some((_, v)) => v.push(*s),
+                None => phases.push((name.clone(), vec![*s])),
+            }
+        }
+    }
+    let median_phase_s = phases
+        .into_iter()
+        .map(|(name, mut v)| {
+            v.sort_by(f64::total_cmp);
+            (name, percentile(&v, 0.5))
+        })
+        .collect();
     CycleTime {
         transitions: records.len(),
         placed: placed.len(),
@@ -53,6 +72,7 @@ pub fn cycle_time(records: &[TransitionRecord]) -> CycleTime {
         median_iteration_s: percentile(&all, 0.5),
         robot_time_s,
         placed_per_robot_hour: placed.len() as f64 / (robot_time_s / 3600.0),
+        median_phase_s,
     }
 }
 
@@ -101,7 +121,7 @@ pub fn format_eval(c: &EvalCycleTime) -> String {
 }
 
 pub fn format(c: &CycleTime) -> String {
-    format!(
+    let mut out = format!(
         "transitions {}  placed {}\n\
          robot time per grasp-and-place: median {:.2} s, p90 {:.2} s\n\
          robot time per iteration (any outcome): median {:.2} s\n\
@@ -113,7 +133,19 @@ pub fn format(c: &CycleTime) -> String {
         c.median_iteration_s,
         c.robot_time_s,
         c.placed_per_robot_hour
-    )
+    );
+    if !c.median_phase_s.is_empty() {
+        let each: Vec<String> = c
+            .median_phase_s
+            .iter()
+            .map(|(name, s)| format!("{name} {s:.2}"))
+            .collect();
+        out += &format!(
+            "per phase of a grasp-and-place, median (s): {}\n",
+            each.join(" · ")
+        );
+    }
+    out
 }
 
 #[cfg(test)]
@@ -138,6 +170,7 @@ mod tests {
             motion_time_s,
             stamp_ns: 0,
             knocked_out_sim_truth: None,
+            phases_s: Vec::new(),
             primitive: 0,
         }
     }
@@ -159,6 +192,30 @@ mod tests {
         assert_eq!(c.median_iteration_s, 3.5);
         assert_eq!(c.robot_time_s, 18.0);
         assert!((c.placed_per_robot_hour - 3.0 / 18.0 * 3600.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn phases_are_the_medians_over_placed_iterations_in_the_order_they_ran() {
+        let p = outcome::HELD | outcome::PLACED;
+        let with = |outcome: u32, phases: &[(&str, f64)]| TransitionRecord {
+            phases_s: phases.iter().map(|(n, s)| (n.to_string(), *s)).collect(),
+            ..rec(outcome, 4.0)
+        };
+        let log = [
+            with(p, &[("approach", 1.0), ("close", 0.2), ("release", 0.3)]),
+            with(p, &[("approach", 2.0), ("close", 0.4), ("release", 0.3)]),
+            with(p, &[("approach", 1.5), ("close", 0.3), ("release", 0.2)]),
+            // A failed grasp's phases are not a grasp-and-place's.
+            with(0, &[("approach", 9.0), ("close", 9.0)]),
+        ];
+        let c = cycle_time(&log);
+        let names: Vec<&str> = c.median_phase_s.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["approach", "close", "release"]);
+        assert_eq!(c.median_phase_s[0].1, 1.5);
+        assert_eq!(c.median_phase_s[1].1, 0.3);
+        assert_eq!(c.median_phase_s[2].1, 0.3);
+        assert!(format(&c).contains("approach 1.50 · close 0.30 · release 0.30"));
+        assert!(cycle_time(&[rec(p, 4.0)]).median_phase_s.is_empty());
     }
 
     #[test]

@@ -3,7 +3,9 @@
 
 use ipc_types::messages::{outcome, Action};
 
-use super::{push_target, Environment, Episode, Observation, Pending, TransitionRecord};
+use super::{
+    push_target, Environment, Episode, Observation, Pending, TransitionRecord, WorldTarget,
+};
 use crate::finger_clearance::{OpenFingers, Palm};
 use crate::primitives::{Arm, GraspOutcome, InvalidAction};
 use crate::push::PushOutcome;
@@ -28,7 +30,7 @@ impl Episode {
         arm: &mut Arm<L>,
         env: &mut E,
         obs: &Observation,
-        target: Option<(f64, f64, f64, f64)>,
+        target: Option<WorldTarget>,
         rec: &mut TransitionRecord,
         pending: &mut Pending,
     ) -> Result<bool, ServoError> {
@@ -144,7 +146,7 @@ impl Episode {
         &self,
         arm: &mut Arm<L>,
         obs: &Observation,
-        target: Option<(f64, f64, f64, f64)>,
+        target: Option<WorldTarget>,
     ) -> Result<Result<(), InvalidAction>, ServoError> {
         let Some((x, y, z, yaw)) = target else {
             return Ok(Err(InvalidAction::OffHeightmap));

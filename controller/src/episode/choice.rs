@@ -2,7 +2,7 @@
 //! run, and with `controller.plan_before_commit` the plan checked before the arm commits to it
 //! (a choice that does not plan is passed over and the policy asked again).
 
-use super::{grasp_target, surface_z, Environment, Episode, Observation};
+use super::{grasp_target, surface_z, Environment, Episode, Observation, WorldTarget};
 use crate::policy;
 use crate::primitives::Arm;
 use crate::servo::{RobotLink, ServoError};
@@ -12,9 +12,6 @@ use ipc_types::world_to_pixel;
 /// planning before the next one is executed whatever it is (and, if it does not plan either,
 /// recorded as the failed attempt it is without the check).
 pub const MAX_PLAN_REFUSALS: u32 = 16;
-
-/// A grasp's world target (x, y, surface z, yaw), `None` off the heightmap.
-pub(super) type GraspTarget = Option<(f64, f64, f64, f64)>;
 
 impl Episode {
     /// The policy's choice for `obs` at exploration `eps` and its grasp target.
@@ -26,7 +23,7 @@ impl Episode {
         eps: f64,
         rotations: u32,
         span: f64,
-    ) -> Result<(policy::Decision, GraspTarget), ServoError> {
+    ) -> Result<(policy::Decision, Option<WorldTarget>), ServoError> {
         let truth = if self.policy.needs_ground_truth() {
             match env.object_truth()? {
                 Ok(t) => Some(t),

@@ -49,6 +49,11 @@ pub struct TransitionRecord {
     /// grasp-only log reads and writes as it always has.
     #[serde(default, skip_serializing_if = "super::is_grasp")]
     pub primitive: u32,
+    /// Robot time per phase of the action, in order (s): a grasp's approach, descent,
+    /// guarded, close, lift and carry, a place's release. Only primitives that ran to their
+    /// end; absent in logs written before 2026-12-21.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub phases_s: Vec<(String, f64)>,
 }
 
 /// Names of the outcome bits, in bit order.
@@ -140,6 +145,7 @@ pub(crate) fn sample_record() -> TransitionRecord {
         motion_time_s: 3.0,
         stamp_ns: 9,
         knocked_out_sim_truth: None,
+        phases_s: Vec::new(),
         primitive: 0,
     }
 }
