@@ -767,6 +767,8 @@ impl<L: RobotLink> Arm<L> {
             slipped: false,
             protective_stop: false,
         };
+        let mut phases = PhaseClock::start(self.motion_time_s);
+        let carried_already = self.over_bin;
         let reached_bin = self.over_bin
             || {
                 let start = self.servo.start_sample()?;
@@ -790,7 +792,10 @@ impl<L: RobotLink> Arm<L> {
                     }
                 }
             };
-        let mut phases = PhaseClock::start(self.motion_time_s);
+        if !carried_already {
+            // The classic cycle's carry (the fast one's is the grasp's).
+            phases.lap("carry", self.motion_time_s);
+        }
         let state = self.servo.sync()?;
         let held =
             state.gripper_object_detected != 0 && state.gripper_width_m > self.cfg.empty_width_m;
@@ -1013,11 +1018,28 @@ pub(crate) mod tests {
         assert!(over_the_bin(&fast, &s.joint_positions_rad));
         assert!(s.gripper_width_m >= 0.04 + 0.01 - 1e-9);
 
+        // Its phases, in order, add up to the robot time it took (`qpick cycle-time`).
+        let phases = fast.take_phases();
+        let names: Vec<&str> = phases.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(
+            names,
+            ["approach", "descent", "guarded", "close", "lift", "carry", "release"]
+        );
+        let total: f64 = phases.iter().map(|(_, s)| s).sum();
+        assert!((total - fast.motion_time_s).abs() < 1e-9, "{phases:?}");
+        assert!(phases.iter().all(|(_, s)| *s >= 0.0));
+        assert!(fast.take_phases().is_empty());
+
         // The same grasp in the classic cycle takes longer; the limits are the same.
         let mut classic = arm();
         classic.servo.link_mut().object_width_m = Some(0.04);
         classic.grasp(0.5, 0.05, 0.04, 0.3).unwrap();
         assert!(classic.place(0).unwrap().placed);
+        let names: Vec<String> = classic.take_phases().into_iter().map(|(n, _)| n).collect();
+        assert_eq!(
+            names,
+            ["approach", "descent", "guarded", "close", "lift", "carry", "release"]
+        );
         assert!(
             fast.motion_time_s < 0.8 * classic.motion_time_s,
             "fast {:.2} s vs classic {:.2} s",
