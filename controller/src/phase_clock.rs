@@ -1,6 +1,6 @@
 //! Robot time per phase of a primitive (approach, descent, close, lift, carry, release), for
-//! the cycle-time profile: kept in each transition (`phases_s`, which `qpick cycle-time`
-//! sums up) and logged at debug level under the `qpick::phases` target.
+//! the cycle-time profile: kept in each transition (`phases_s`, whose medians
+//! `qpick cycle-time` prints) and logged at debug level under the `qpick::phases` target.
 
 /// Laps of the arm's motion clock (`Arm::motion_time_s`) since the primitive started.
 #[derive(Debug, Clone, Default)]
