@@ -36,6 +36,8 @@ pub struct PrimitiveConfig {
     pub approach_blend_speed_m_s: f64,
     pub push_length_m: f64,
     pub push_edge_margin_m: f64,
+    pub bin_drop_margin_m: f64,
+    pub bin_drop_clearance_m: f64,
     pub finger_clearance_m: f64,
     pub guard_force_n: f64,
     pub guarded_speed_m_s: f64,
@@ -65,6 +67,8 @@ impl PrimitiveConfig {
             approach_blend_speed_m_s: c.controller.approach_blend_speed_m_s,
             push_length_m: c.controller.push_length_m,
             push_edge_margin_m: c.controller.push_edge_margin_m,
+            bin_drop_margin_m: c.controller.bin_drop_margin_m,
+            bin_drop_clearance_m: c.controller.bin_drop_clearance_m,
             finger_clearance_m: c.controller.finger_clearance_m,
             guard_force_n: c.controller.guard_force_n,
             guarded_speed_m_s: c.controller.guarded_speed_m_s,
@@ -154,11 +158,6 @@ pub struct Arm<L: RobotLink> {
     /// after a carry that has not been released yet or after a release.
     pub over_bin: bool,
 }
-
-/// How high over the bin's walls the fingertips carry and release: a bin holding a dense
-/// scene's 20 objects piles ~10 cm over its walls, and at 12 cm the departing fingers dragged
-/// objects off the pile and out of the bin (`scenes/flat`, 2026-12-18).
-const BIN_DROP_CLEARANCE_M: f64 = 0.17;
 
 /// After a fast release: the time a released object takes to fall clear of the fingertips
 /// (free fall of 5 cm ≈ 0.1 s, with a margin).
@@ -727,14 +726,15 @@ impl<L: RobotLink> Arm<L> {
     }
 
     /// The joint configuration over the bin's `index`-th drop point, near `from`: at least
-    /// [`BIN_DROP_CLEARANCE_M`] over the bin's walls, the wrist turned with the base (so it
+    /// `bin_drop_clearance_m` over the bin's walls, the wrist turned with the base (so it
     /// does not spin).
     pub fn bin_joints(&self, index: u64, from: &JointSample) -> Option<Joints> {
         let here = self.planner.kin.fk(&from.q);
         let (dx, dy) = self.drop_point(index);
         let p = here.translation.vector;
-        let carry_z =
-            p.z.max(self.cfg.table_height_m + self.cfg.bin_wall_height_m + BIN_DROP_CLEARANCE_M);
+        let carry_z = p.z.max(
+            self.cfg.table_height_m + self.cfg.bin_wall_height_m + self.cfg.bin_drop_clearance_m,
+        );
         // Keep the wrist still relative to the base: the yaw turns with the base angle.
         let yaw = GraspPose::yaw_of(&here) + dy.atan2(dx) - p.y.atan2(p.x);
         let pose = GraspPose::new(dx, dy, carry_z, yaw);
@@ -746,7 +746,7 @@ impl<L: RobotLink> Arm<L> {
     pub fn drop_point(&self, index: u64) -> (f64, f64) {
         let [cx, cy] = self.cfg.bin_center_m;
         let [sx, sy] = self.cfg.bin_inner_size_m;
-        let margin = 0.05;
+        let margin = self.cfg.bin_drop_margin_m;
         let (ux, uy) = ((sx - 2.0 * margin).max(0.0), (sy - 2.0 * margin).max(0.0));
         let cell = (index % 9) as f64;
         let round = ((index / 9) % 4) as f64;
@@ -1231,6 +1231,19 @@ pub(crate) mod tests {
             "{out:?}"
         );
         assert!(arm.servo.link_mut().commands.is_empty());
+    }
+
+    #[test]
+    fn drop_points_keep_the_configured_margin_from_the_walls() {
+        let mut arm = arm();
+        arm.cfg.bin_drop_margin_m = 0.08;
+        let [cx, cy] = arm.cfg.bin_center_m;
+        let [sx, sy] = arm.cfg.bin_inner_size_m;
+        for i in 0..36 {
+            let (x, y) = arm.drop_point(i);
+            assert!(sx / 2.0 - (x - cx).abs() >= 0.08, "{i}: x {x}");
+            assert!(sy / 2.0 - (y - cy).abs() >= 0.08, "{i}: y {y}");
+        }
     }
 
     #[test]

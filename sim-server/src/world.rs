@@ -1028,6 +1028,12 @@ impl SimWorld {
                 gt.in_workspace += 1;
             } else {
                 gt.elsewhere += 1;
+                tracing::debug!(
+                    position_m = ?[x, y, z],
+                    over_bin = self.over_bin(x, y),
+                    touches_fingers = self.touches_fingers(o),
+                    "a block counted elsewhere (sim truth)"
+                );
             }
         }
         gt

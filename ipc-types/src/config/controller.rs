@@ -71,6 +71,13 @@ pub struct ControllerConfig {
     /// trained without this margin learned to push objects off the edge (a scene change
     /// earns the push reward).
     pub push_edge_margin_m: f64,
+    /// How far inside the bin's inner walls the drop grid keeps its outermost drop points
+    /// (m): an object released near a wall onto the pile can knock a neighbour over it.
+    pub bin_drop_margin_m: f64,
+    /// How high over the bin's walls the fingertips carry and release (m): a bin holding a
+    /// dense scene's 20 objects piles ~10 cm over its walls, and at 12 cm the departing
+    /// fingers dragged objects off the pile and out of the bin (`scenes/flat`, 2026-12-18).
+    pub bin_drop_clearance_m: f64,
     /// A push after which fewer cells of the heightmap stand above `change_height_m` than
     /// before, by more than this many, lost objects (out of view or onto each other): it earns
     /// no reward. Half the smallest object's footprint at 2 mm cells. Judged from the
@@ -240,6 +247,8 @@ impl Default for ControllerConfig {
             guard_margin_m: 0.008,
             push_length_m: 0.1,
             push_edge_margin_m: 0.06,
+            bin_drop_margin_m: 0.05,
+            bin_drop_clearance_m: 0.17,
             push_loss_cells: 200,
             cycle: CycleKind::Fast,
             lift_blend_height_m: 0.1,
@@ -323,6 +332,19 @@ impl Section for ControllerConfig {
             "controller.push_edge_margin_m",
             self.push_edge_margin_m,
             "a finite number ≥ 0",
+        );
+        v.require(
+            self.bin_drop_margin_m.is_finite() && (0.0..=0.1).contains(&self.bin_drop_margin_m),
+            "controller.bin_drop_margin_m",
+            self.bin_drop_margin_m,
+            "a distance in [0, 0.1] m",
+        );
+        v.require(
+            self.bin_drop_clearance_m.is_finite()
+                && (0.0..=0.5).contains(&self.bin_drop_clearance_m),
+            "controller.bin_drop_clearance_m",
+            self.bin_drop_clearance_m,
+            "a height in [0, 0.5] m over the bin's walls",
         );
         v.at_least_one("controller.push_loss_cells", self.push_loss_cells);
         v.require(
