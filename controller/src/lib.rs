@@ -15,6 +15,7 @@ pub mod kinematics;
 pub mod learner_link;
 pub mod observation;
 pub mod phase_clock;
+pub mod place;
 pub mod policy;
 pub mod primitives;
 pub mod push;
