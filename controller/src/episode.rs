@@ -472,7 +472,7 @@ impl Episode {
         };
         let truth_before = self.truth_for_scoring(env)?;
         let t0 = arm.motion_time_s;
-        arm.take_phases();
+        arm.clear_phases();
         let resyncs = arm.servo.stats().resyncs;
         let stop = if choice.action.is_push() {
             self.execute_push(arm, obs, &choice.action, rotations, span, &mut rec)?

@@ -226,6 +226,11 @@ impl<L: RobotLink> Arm<L> {
             .collect()
     }
 
+    /// Forgets the phases recorded so far (an action's clock starts from here).
+    pub fn clear_phases(&mut self) {
+        self.phases.clear();
+    }
+
     pub(crate) fn account(&mut self, t0: u64) {
         if let Some(s) = self.servo.last_state().copied() {
             self.motion_time_s += s.tick.saturating_sub(t0) as f64 * self.planner.dt_s;
@@ -319,26 +324,10 @@ impl<L: RobotLink> Arm<L> {
         (z, z > plain)
     }
 
-    /// Plans the approach, descent and lift for a grasp at (x, y, surface z, yaw): the yaw or
-    /// its parallel-jaw twin (yaw + π), whichever turns the wrist less.
-    pub fn plan_grasp(
-        &mut self,
-        start: &JointSample,
-        x: f64,
-        y: f64,
-        surface_z: f64,
-        yaw: f64,
-    ) -> Result<(GraspPose, GraspPlan), InvalidAction> {
-        // Checked before the height: `max` would turn a NaN surface into the table clearance.
-        if !surface_z.is_finite() {
-            return Err(InvalidAction::NotFinite);
-        }
-        let z = self.grasp_height(surface_z);
-        self.plan_grasp_at(start, x, y, z, yaw, z)
-    }
-
-    /// [`Arm::plan_grasp`] with the fingertips' height `z` given, and the height where the
-    /// heightmap predicts their first contact (the guarded descent slows above it).
+    /// Plans the approach, descent and lift for a grasp at (x, y, yaw) (the yaw or its
+    /// parallel-jaw twin, whichever turns the wrist less) with the fingertips' height `z`
+    /// given, and the height where the heightmap predicts their first contact (the guarded
+    /// descent slows above it).
     fn plan_grasp_at(
         &mut self,
         start: &JointSample,
