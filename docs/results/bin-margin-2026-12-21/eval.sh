@@ -6,13 +6,7 @@
 # = 0.08). Two evaluations at a time.
 # Usage: eval.sh K SUITE [SUITE …] (a suite of scenes/, or unseen-flat).
 set -euo pipefail
-out=docs/results/bin-margin-2026-12-21
-q=${QPICK:-./target/release/qpick}
 k=$1; shift
-for suite in "$@"; do
-  scenes=scenes/$suite
-  [ "$suite" = unseen-flat ] && scenes=docs/results/unseen-2026-12-21/scenes-flat
-  "$q" eval --config configs/experiments/bin-margin-seed$k.toml \
-    --model models/experiments/qpick-palm-guard-s$k-avg10 \
-    --suite $scenes --runs 2 --out $out/bin-margin-s$k-$suite > /dev/null 2>&1
-done
+exec bash docs/results/eval-seed.sh configs/experiments/bin-margin-seed$k.toml \
+  models/experiments/qpick-palm-guard-s$k-avg10 \
+  docs/results/bin-margin-2026-12-21/bin-margin-s$k "$@"
