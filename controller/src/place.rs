@@ -147,13 +147,8 @@ impl<L: RobotLink> Arm<L> {
 
 #[cfg(test)]
 mod tests {
-    use crate::primitives::tests::arm_with;
+    use crate::primitives::tests::arm;
     use crate::primitives::GraspOutcome;
-    use ipc_types::config::CycleKind;
-
-    fn arm() -> crate::primitives::Arm<crate::servo::fake::FakeRobot> {
-        arm_with(CycleKind::Classic)
-    }
 
     #[test]
     fn a_bin_out_of_reach_is_a_failed_place() {

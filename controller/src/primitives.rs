@@ -767,7 +767,7 @@ pub(crate) mod tests {
 
     /// The classic cycle (rest at every via point, home between attempts): what most tests
     /// below pin down.
-    fn arm() -> Arm<FakeRobot> {
+    pub(crate) fn arm() -> Arm<FakeRobot> {
         arm_with(CycleKind::Classic)
     }
 

@@ -9,12 +9,8 @@ set -euo pipefail
 k=$1; shift
 out=docs/results/deep-bin-2026-12-21
 if [ "$k" = heuristic ]; then
-  q=${QPICK:-./target/release/qpick}
-  for suite in "$@"; do
-    "$q" eval --policy heuristic --config configs/experiments/deep-bin-heuristic.toml \
-      --suite scenes/$suite --runs 2 --out $out/heuristic-$suite > /dev/null 2>&1
-  done
-  exit 0
+  exec bash docs/results/eval-seed.sh configs/experiments/deep-bin-heuristic.toml heuristic \
+    $out/heuristic "$@"
 fi
 exec bash docs/results/eval-seed.sh configs/experiments/deep-bin-seed$k.toml \
   models/experiments/qpick-palm-guard-s$k-avg10 $out/deep-bin-s$k "$@"
