@@ -395,11 +395,7 @@ impl Episode {
                     self.failed_here.clear();
                     self.unplannable.clear();
                     let seed = c.seed.wrapping_add(self.iteration);
-                    if env.reset(seed)? {
-                        // The simulator's reset empties the bin too; an operator refilling
-                        // the workspace does not.
-                        arm.bin_fill = 0;
-                    } else {
+                    if !env.reset(seed)? {
                         env.ask_operator(
                             "no scene reset service: refill the workspace (the robot carries on)",
                         )?;

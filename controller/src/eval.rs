@@ -103,8 +103,6 @@ pub fn run_eval<L: RobotLink, E: Environment>(
                     // Forget the motion and failure history of the previous run.
                     arm.servo.forget_commanded();
                     episode.start_run();
-                    // Loading the scene emptied the bin.
-                    arm.bin_fill = 0;
                     let t0 = sim_time_s(arm)?;
                     let stats = episode.run_until(arm, env, 0)?;
                     let t1 = sim_time_s(arm)?;

@@ -26,16 +26,6 @@ pub struct PlaceOutcome {
 /// (free fall of 5 cm ≈ 0.1 s, with a margin).
 const RELEASE_FALL_S: f64 = 0.15;
 
-/// The drop grid's points per round ([`Arm::drop_point`]).
-const DROP_GRID_POINTS: u64 = 9;
-
-/// How far a released object's lowest point starts over the pile the drop grid predicts,
-/// and its top ends under the fingertips (m).
-const RELEASE_GAP_M: f64 = 0.02;
-
-/// A lowering shorter than this is not worth a motion (m).
-const LOWER_AT_LEAST_M: f64 = 0.005;
-
 impl<L: RobotLink> Arm<L> {
     /// The joint configuration over the bin's `index`-th drop point, near `from`: at least
     /// `bin_drop_clearance_m` over the bin's walls, the wrist turned with the base (so it
@@ -53,55 +43,6 @@ impl<L: RobotLink> Arm<L> {
         self.planner.kin.ik_nearest(&pose.isometry(), &from.q).ok()
     }
 
-    /// World height the fingertips release at with `bin_release_clearance_m` on: over the
-    /// walls by that much, and high enough that the held object clears the pile the drop
-    /// grid's rounds predict (`bin_release_rise_per_round_m` per full round in the bin,
-    /// `bin_fill`) and, once it has fallen, the fingertips clear its top, both by
-    /// [`RELEASE_GAP_M`]: it hangs at most as far below the fingertips as they were over the
-    /// table where they closed, and stands at most `grasp_depth_below_surface_m` above
-    /// them. Never above the carry. `None`: off, or no grasp closed.
-    pub fn release_z(&self) -> Option<f64> {
-        let c = &self.cfg;
-        let closed_z = self.closed_tips_z_m?;
-        if c.bin_release_clearance_m < 0.0 {
-            return None;
-        }
-        let rounds = (self.bin_fill / DROP_GRID_POINTS) as f64;
-        let hang = (closed_z - c.table_height_m).max(0.0);
-        // The bin stands on the table: its floor is the table's height.
-        let over_pile = c.table_height_m
-            + rounds * c.bin_release_rise_per_round_m
-            + hang
-            + c.grasp_depth_below_surface_m
-            + RELEASE_GAP_M;
-        let walls_z = c.table_height_m + c.bin_wall_height_m;
-        let z = over_pile.max(walls_z + c.bin_release_clearance_m);
-        Some(z.min(walls_z + c.bin_drop_clearance_m))
-    }
-
-    /// Lowers the held object straight down to [`Self::release_z`] (guarded: it stops where
-    /// the object or the fingers meet the pile), when that is under the tool. `None`: no
-    /// lowering; else whether a protective stop ended it.
-    fn lower_for_release(&mut self) -> Result<Option<bool>, ServoError> {
-        let Some(z) = self.release_z() else {
-            return Ok(None);
-        };
-        let start = self.servo.start_sample()?;
-        let here = self.planner.kin.fk(&start.q);
-        let p = here.translation.vector;
-        if p.z - z < LOWER_AT_LEAST_M {
-            return Ok(None);
-        }
-        let down = GraspPose::new(p.x, p.y, z, GraspPose::yaw_of(&here));
-        match self.planner.cartesian_move(&start, &down) {
-            Ok(seg) => Ok(Some(self.play_guarded(&seg, |_| {})?.stopped())),
-            Err(e) => {
-                tracing::debug!("no straight line down into the bin ({e}): releasing here");
-                Ok(None)
-            }
-        }
-    }
-
     /// The drop point for the `index`-th place: a 3 × 3 grid inside the bin, shifted by a
     /// quarter cell each round, so that a table's worth of objects spreads over the floor.
     pub fn drop_point(&self, index: u64) -> (f64, f64) {
@@ -109,8 +50,8 @@ impl<L: RobotLink> Arm<L> {
         let [sx, sy] = self.cfg.bin_inner_size_m;
         let margin = self.cfg.bin_drop_margin_m;
         let (ux, uy) = ((sx - 2.0 * margin).max(0.0), (sy - 2.0 * margin).max(0.0));
-        let cell = (index % DROP_GRID_POINTS) as f64;
-        let round = ((index / DROP_GRID_POINTS) % 4) as f64;
+        let cell = (index % 9) as f64;
+        let round = ((index / 9) % 4) as f64;
         let (i, j) = ((cell % 3.0), (cell / 3.0).floor());
         let shift = (round - 1.5) * 0.25 / 3.0;
         (
@@ -169,17 +110,6 @@ impl<L: RobotLink> Arm<L> {
         }
         // Released over the bin while still held; anywhere else is not a place.
         out.placed = held && reached_bin;
-        if out.placed {
-            match self.lower_for_release()? {
-                Some(true) => {
-                    out.protective_stop = true;
-                    return Ok(out);
-                }
-                Some(false) => phases.lap("lower", self.motion_time_s),
-                None => {}
-            }
-            self.bin_fill += 1;
-        }
         let fast = self.cfg.cycle == CycleKind::Fast && reached_bin;
         let released = if fast {
             // Open until the fingers are a centimetre wider than the object and the gripper
@@ -218,8 +148,7 @@ impl<L: RobotLink> Arm<L> {
 #[cfg(test)]
 mod tests {
     use crate::primitives::tests::arm;
-    use crate::primitives::{Arm, GraspOutcome};
-    use crate::servo::fake::FakeRobot;
+    use crate::primitives::GraspOutcome;
 
     #[test]
     fn a_bin_out_of_reach_is_a_failed_place() {
@@ -248,111 +177,6 @@ mod tests {
         arm.servo.link_mut().slip_at_tick = Some(now + 5);
         let placed = arm.place(1).unwrap();
         assert!(placed.slipped && !placed.placed);
-    }
-
-    /// The tool's lowest commanded height over the bin's floor after the command `from` (m).
-    fn lowest_z_over_the_bin(arm: &Arm<FakeRobot>, from: usize) -> f64 {
-        let [cx, cy] = arm.cfg.bin_center_m;
-        let [sx, sy] = arm.cfg.bin_inner_size_m;
-        arm.servo.link().commands[from..]
-            .iter()
-            .map(|c| {
-                arm.planner
-                    .kin
-                    .fk(&c.joint_positions_rad)
-                    .translation
-                    .vector
-            })
-            .filter(|p| (p.x - cx).abs() < sx / 2.0 && (p.y - cy).abs() < sy / 2.0)
-            .map(|p| p.z)
-            .fold(f64::INFINITY, f64::min)
-    }
-
-    #[test]
-    fn the_release_is_lowered_into_the_bin_and_rises_with_the_rounds_placed() {
-        let mut arm = arm();
-        arm.cfg.bin_release_clearance_m = 0.02;
-        arm.cfg.bin_release_rise_per_round_m = 0.05;
-        let walls_z = arm.cfg.table_height_m + arm.cfg.bin_wall_height_m;
-        let carry_z = walls_z + arm.cfg.bin_drop_clearance_m;
-        arm.servo.link_mut().object_width_m = Some(0.04);
-        let table_z = arm.cfg.table_height_m;
-        // Nothing closed yet: no height to release at.
-        assert!(arm.release_z().is_none());
-        // (closed over the table, objects in the bin, release height over the table): a
-        // short hang releases 2 cm over the walls until the predicted pile needs more; a
-        // long one its hang, the grasp depth and the 2 cm gap over the pile; never over the
-        // carry.
-        assert!((arm.cfg.grasp_depth_below_surface_m - 0.03).abs() < 1e-12);
-        for (closed, fill, want) in [
-            (0.01, 0, 0.10),
-            (0.01, 8, 0.10),
-            (0.01, 9, 0.11),
-            (0.01, 18, 0.16),
-            (0.01, 36, 0.25),
-            (0.10, 0, 0.15),
-            (0.10, 9, 0.20),
-        ] {
-            arm.closed_tips_z_m = Some(table_z + closed);
-            arm.bin_fill = fill;
-            let z = arm.release_z().unwrap();
-            assert!((z - (table_z + want)).abs() < 1e-9, "{closed} {fill}: {z}");
-        }
-        assert!((carry_z - (table_z + 0.25)).abs() < 1e-9);
-        arm.bin_fill = 0;
-        let out = arm.grasp(0.5, 0.05, 0.04, 0.3).unwrap();
-        assert!(
-            matches!(out, GraspOutcome::Done { held: true, .. }),
-            "{out:?}"
-        );
-        let before = arm.servo.link().commands.len();
-        let p = arm.place(0).unwrap();
-        assert!(p.placed && !p.protective_stop, "{p:?}");
-        // Released 2 cm over the walls, not at the carry height, and counted in the bin.
-        let lowest = lowest_z_over_the_bin(&arm, before);
-        assert!((lowest - (walls_z + 0.02)).abs() < 2e-3, "lowest {lowest}");
-        assert!(lowest < carry_z - 0.1);
-        assert_eq!(arm.bin_fill, 1);
-        crate::primitives::tests::assert_within_robot_limits(&arm.servo.link().commands);
-    }
-
-    #[test]
-    fn the_fast_cycle_lowers_within_the_robot_limits() {
-        let mut arm = crate::primitives::tests::arm_with(ipc_types::config::CycleKind::Fast);
-        arm.cfg.bin_release_clearance_m = 0.02;
-        arm.servo.link_mut().object_width_m = Some(0.04);
-        let out = arm.grasp(0.5, 0.05, 0.04, 0.3).unwrap();
-        assert!(
-            matches!(out, GraspOutcome::Done { held: true, .. }),
-            "{out:?}"
-        );
-        let before = arm.servo.link().commands.len();
-        let p = arm.place(0).unwrap();
-        assert!(p.placed && !p.protective_stop, "{p:?}");
-        let walls_z = arm.cfg.table_height_m + arm.cfg.bin_wall_height_m;
-        let lowest = lowest_z_over_the_bin(&arm, before);
-        assert!((lowest - (walls_z + 0.02)).abs() < 2e-3, "lowest {lowest}");
-        crate::primitives::tests::assert_within_robot_limits(&arm.servo.link().commands);
-    }
-
-    #[test]
-    fn without_the_release_clearance_the_object_is_released_at_the_carry_height() {
-        let mut arm = arm();
-        assert!(arm.release_z().is_none());
-        arm.servo.link_mut().object_width_m = Some(0.04);
-        let out = arm.grasp(0.5, 0.05, 0.04, 0.3).unwrap();
-        assert!(
-            matches!(out, GraspOutcome::Done { held: true, .. }),
-            "{out:?}"
-        );
-        let before = arm.servo.link().commands.len();
-        assert!(arm.place(0).unwrap().placed);
-        let walls_z = arm.cfg.table_height_m + arm.cfg.bin_wall_height_m;
-        let lowest = lowest_z_over_the_bin(&arm, before);
-        assert!(
-            lowest > walls_z + arm.cfg.bin_drop_clearance_m - 0.03,
-            "lowest {lowest}"
-        );
     }
 
     #[test]

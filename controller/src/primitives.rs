@@ -39,8 +39,6 @@ pub struct PrimitiveConfig {
     pub push_edge_margin_m: f64,
     pub bin_drop_margin_m: f64,
     pub bin_drop_clearance_m: f64,
-    pub bin_release_clearance_m: f64,
-    pub bin_release_rise_per_round_m: f64,
     pub finger_clearance_m: f64,
     pub guard_force_n: f64,
     pub guarded_speed_m_s: f64,
@@ -72,8 +70,6 @@ impl PrimitiveConfig {
             push_edge_margin_m: c.controller.push_edge_margin_m,
             bin_drop_margin_m: c.controller.bin_drop_margin_m,
             bin_drop_clearance_m: c.controller.bin_drop_clearance_m,
-            bin_release_clearance_m: c.controller.bin_release_clearance_m,
-            bin_release_rise_per_round_m: c.controller.bin_release_rise_per_round_m,
             finger_clearance_m: c.controller.finger_clearance_m,
             guard_force_n: c.controller.guard_force_n,
             guarded_speed_m_s: c.controller.guarded_speed_m_s,
@@ -149,13 +145,6 @@ pub struct Arm<L: RobotLink> {
     /// Where the next held object goes in the bin's drop grid ([`Arm::drop_point`]); the fast
     /// cycle plans the carry before the grasp judgement, so it needs it up front.
     pub drop_index: u64,
-    /// Objects released into the bin since it was last emptied (a scene reset, a new
-    /// evaluation run), as the cell counts them: the release height rises with it.
-    pub bin_fill: u64,
-    /// World height of the fingertips where the last grasp closed (m): a held object, which
-    /// rested on the table or on something on it, hangs at most this far over the table
-    /// below them. `None` before a grasp closes.
-    pub closed_tips_z_m: Option<f64>,
     /// The arm waits over the bin, out of the camera's view (the fast cycle's observe pose),
     /// after a carry that has not been released yet or after a release.
     pub over_bin: bool,
@@ -214,8 +203,6 @@ impl<L: RobotLink> Arm<L> {
             motion_time_s: 0.0,
             phases: Vec::new(),
             drop_index: 0,
-            bin_fill: 0,
-            closed_tips_z_m: None,
             over_bin: false,
         }
     }
@@ -582,7 +569,6 @@ impl<L: RobotLink> Arm<L> {
             lift_to,
         } = plan;
         self.over_bin = false;
-        self.closed_tips_z_m = None;
         let stopped = |e: MotionEnd| e.stopped();
         let mut contact = false;
         let mut force_stopped = false;
@@ -618,8 +604,6 @@ impl<L: RobotLink> Arm<L> {
             false => lift,
         };
         let watch = |s: &RobotState, c: &mut bool| *c |= s.gripper_object_detected != 0;
-        let closing_at = self.servo.start_sample()?;
-        self.closed_tips_z_m = Some(self.planner.kin.fk(&closing_at.q).translation.vector.z);
         if stopped(self.gripper_to(0.0, |s| watch(s, &mut contact))?) {
             return Ok(done(contact, false, 0.0, true, force_stopped));
         }

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue 12 (2026-12-21, 2-core machine; the commit that added this directory, whose
+# Issue 12 (2026-12-21, 2-core machine; commit 06b013e, whose
 # controller has controller.bin_release_clearance_m): the shipped recipe's three seed pairs
 # (models/experiments/qpick-palm-guard-sK-avg10) on the sparse and medium scenes of the flat
 # and tilted suites, 2 runs per scene, with the reach config (base-*) and with the held object

@@ -78,17 +78,6 @@ pub struct ControllerConfig {
     /// dense scene's 20 objects piles ~10 cm over its walls, and at 12 cm the departing
     /// fingers dragged objects off the pile and out of the bin (`scenes/flat`, 2026-12-18).
     pub bin_drop_clearance_m: f64,
-    /// After the carry, the held object is lowered straight down (guarded) until the
-    /// fingertips are this far over the bin's walls (m), and released there: a drop from
-    /// `bin_drop_clearance_m` knocks blocks already in the bin over its walls. The height rises
-    /// by `bin_release_rise_per_round_m` for each full round of the drop grid placed since the
-    /// bin was last emptied (a count the cell keeps, not a measurement), and never exceeds
-    /// `bin_drop_clearance_m`. Negative: no lowering, the release at the carry height (the
-    /// arm before 2026-12-21).
-    pub bin_release_clearance_m: f64,
-    /// How much higher the release is per full round of the drop grid (its 9 points) placed
-    /// since the bin was emptied (m): about one layer of blocks.
-    pub bin_release_rise_per_round_m: f64,
     /// A push after which fewer cells of the heightmap stand above `change_height_m` than
     /// before, by more than this many, lost objects (out of view or onto each other): it earns
     /// no reward. Half the smallest object's footprint at 2 mm cells. Judged from the
@@ -260,8 +249,6 @@ impl Default for ControllerConfig {
             push_edge_margin_m: 0.06,
             bin_drop_margin_m: 0.05,
             bin_drop_clearance_m: 0.17,
-            bin_release_clearance_m: -1.0,
-            bin_release_rise_per_round_m: 0.05,
             push_loss_cells: 200,
             cycle: CycleKind::Fast,
             lift_blend_height_m: 0.1,
@@ -358,19 +345,6 @@ impl Section for ControllerConfig {
             "controller.bin_drop_clearance_m",
             self.bin_drop_clearance_m,
             "a height in [0, 0.5] m over the bin's walls",
-        );
-        v.require(
-            self.bin_release_clearance_m.is_finite() && self.bin_release_clearance_m <= 0.5,
-            "controller.bin_release_clearance_m",
-            self.bin_release_clearance_m,
-            "a height ≤ 0.5 m over the bin's walls (negative: no lowering)",
-        );
-        v.require(
-            self.bin_release_rise_per_round_m.is_finite()
-                && (0.0..=0.2).contains(&self.bin_release_rise_per_round_m),
-            "controller.bin_release_rise_per_round_m",
-            self.bin_release_rise_per_round_m,
-            "a height in [0, 0.2] m",
         );
         v.at_least_one("controller.push_loss_cells", self.push_loss_cells);
         v.require(
