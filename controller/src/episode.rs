@@ -295,11 +295,17 @@ impl Episode {
         arm.retreat()?;
         let mut pending: Option<Pending> = None;
         let mut published = 0u64;
+        // The refilled scene's first observation, taken early for the transition that
+        // cleared the last one (`controller.bootstrap_across_clearing`).
+        let mut refilled: Option<Observation> = None;
         loop {
             if pending.is_none() && self.script_done() {
                 return Ok(self.stats.clone());
             }
-            let obs = env.observe()?;
+            let obs = match refilled.take() {
+                Some(obs) => obs,
+                None => env.observe()?,
+            };
             let empty = workspace_empty(&obs.heightmap.depth, c.empty_workspace_cells);
             if let Some(p) = pending.take().filter(|p| {
                 if p.discard {
@@ -353,6 +359,15 @@ impl Episode {
                 if reset {
                     rec.outcome |= outcome::RESET_AFTER;
                 }
+                // The place that cleared the scene bootstraps on the refilled one: reset now
+                // (seeded as the reset below would be, after this transition's iteration).
+                let reset_early = reset && empty && p.placed && c.bootstrap_across_clearing;
+                if reset_early && self.reset_scene(env, self.iteration + 1)? {
+                    let fresh = env.observe()?;
+                    rec.frame_id_s_next = fresh.frame_id;
+                    rec.next_max_q = fresh.proposal.max_q;
+                    refilled = Some(fresh);
+                }
                 rec.stamp_ns = ipc_types::time::monotonic_ns();
                 rec.set_flags();
                 if let Some(path) = &self.log_path {
@@ -390,15 +405,8 @@ impl Episode {
                     return Ok(self.stats.clone());
                 }
                 if reset {
-                    self.stats.resets += 1;
-                    self.consecutive_failures = 0;
-                    self.failed_here.clear();
-                    self.unplannable.clear();
-                    let seed = c.seed.wrapping_add(self.iteration);
-                    if !env.reset(seed)? {
-                        env.ask_operator(
-                            "no scene reset service: refill the workspace (the robot carries on)",
-                        )?;
+                    if !reset_early {
+                        self.reset_scene(env, self.iteration)?;
                     }
                     continue;
                 }
@@ -407,6 +415,25 @@ impl Episode {
             }
             pending = Some(self.act(arm, env, &obs)?);
         }
+    }
+
+    /// A training reset: the simulator's reset service seeded from `seed_iteration`, else the
+    /// operator is asked to refill the workspace. Whether the service reset it.
+    fn reset_scene<E: Environment>(
+        &mut self,
+        env: &mut E,
+        seed_iteration: u64,
+    ) -> Result<bool, ServoError> {
+        self.stats.resets += 1;
+        self.consecutive_failures = 0;
+        self.failed_here.clear();
+        self.unplannable.clear();
+        let seed = self.config.controller.seed.wrapping_add(seed_iteration);
+        if env.reset(seed)? {
+            return Ok(true);
+        }
+        env.ask_operator("no scene reset service: refill the workspace (the robot carries on)")?;
+        Ok(false)
     }
 
     /// Sim-only, evaluation only: where the objects are now (scoring, never a decision).
@@ -684,6 +711,86 @@ mod tests {
             0
         );
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A block that is gone from the observation after the first one (the place took it),
+    /// back after a reset with a higher proposal (0.9 against 0.7).
+    struct OneBlockThenEmpty {
+        frame: u64,
+        placed: bool,
+        refilled: bool,
+        reset_seeds: Vec<u64>,
+        published: Vec<TransitionRecord>,
+    }
+
+    impl Environment for OneBlockThenEmpty {
+        fn observe(&mut self) -> Result<Observation, ServoError> {
+            self.frame += 1;
+            let block = !self.placed || self.refilled;
+            // Observed once with the block: the next observation follows its place.
+            self.placed = true;
+            let hm = match block {
+                true => hm_with_block(112, 112, 12, 0.04),
+                false => hm_with_block(10, 10, 1, 0.0),
+            };
+            let max_q = if self.refilled { 0.9 } else { 0.7 };
+            let mut o = Observation::fake(self.frame, hm, 112, 112, max_q);
+            o.stamps.proposal_received_ns = 1;
+            Ok(o)
+        }
+        fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
+            self.published.push(rec.clone());
+            Ok(())
+        }
+        fn reset(&mut self, seed: u64) -> Result<bool, ServoError> {
+            self.reset_seeds.push(seed);
+            self.refilled = true;
+            Ok(true)
+        }
+        fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
+            Ok(true)
+        }
+    }
+
+    #[test]
+    fn the_place_that_clears_the_scene_bootstraps_on_the_refilled_one_when_asked() {
+        let run = |across: bool| {
+            let mut config = greedy_config(2);
+            config.controller.bootstrap_across_clearing = across;
+            let mut arm = Arm::new(FakeRobot::for_config(&config), &config);
+            arm.servo.link_mut().object_width_m = Some(0.04);
+            let mut env = OneBlockThenEmpty {
+                frame: 0,
+                placed: false,
+                refilled: false,
+                reset_seeds: vec![],
+                published: vec![],
+            };
+            let (mut ep, _) = Episode::new(&config).unwrap();
+            ep.run(&mut arm, &mut env).unwrap();
+            env
+        };
+        let off = run(false);
+        let on = run(true);
+        for env in [&off, &on] {
+            let p = &env.published;
+            assert_eq!(p.len(), 2);
+            assert!(
+                p[0].flags.contains(&"placed".to_string()),
+                "{:?}",
+                p[0].flags
+            );
+            assert!(p[0].outcome & outcome::RESET_AFTER != 0);
+            // One reset, seeded the same either way.
+            assert_eq!(env.reset_seeds.len(), 1);
+        }
+        assert_eq!(off.reset_seeds, on.reset_seeds);
+        // Off: s′ is the empty workspace (frame 2); on: the refilled scene, which the next
+        // transition starts from.
+        assert_eq!(off.published[0].frame_id_s_next, 2);
+        assert_eq!(off.published[0].next_max_q, 0.7);
+        assert_eq!(on.published[0].frame_id_s_next, on.published[1].frame_id_s);
+        assert_eq!(on.published[0].next_max_q, 0.9);
     }
 
     #[test]

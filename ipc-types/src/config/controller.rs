@@ -44,6 +44,13 @@ pub struct ControllerConfig {
     /// `robot.collision_force_limit_n` before the guard could stop (README, "What the misses
     /// are"). Off: the fingers' floor alone, as before.
     pub guard_watches_palm: bool,
+    /// Training: the grasp that places the last object of a scene bootstraps on the scene the
+    /// reset brings (the robot's work goes on: `next_max_q` and `frame_id_s_next` are the
+    /// refilled workspace's) instead of on the empty workspace. With pushes earning 0.5 and
+    /// γ = 0.5, a push that only moves the last object is worth 0.5 / (1 − γ) = 1, as much as
+    /// grasping it (1 + γ · 0): the push agent pushed the last object until its runs ran out
+    /// of tries (README, issue 17). Without a reset service (an operator refills), unchanged.
+    pub bootstrap_across_clearing: bool,
     /// The model's greedy choice judges each pixel by the mean of its Q-map over ± this
     /// distance (m, a square window), so the chosen grasp is one whose neighbours are good
     /// too: robust to a few millimetres of position error at an object's edge. The learner
@@ -241,6 +248,7 @@ impl Default for ControllerConfig {
             reachable_grasps_only: false,
             plan_before_commit: false,
             guard_watches_palm: false,
+            bootstrap_across_clearing: false,
             greedy_q_smoothing_m: 0.0,
             guard_force_n: 30.0,
             guarded_speed_m_s: 0.025,
