@@ -4,14 +4,8 @@
 # refilled one (configs/experiments/push-clear-seedK.toml = reach-seedK.toml +
 # controller.bootstrap_across_clearing = true): with push reward 0.5 and γ = 0.5 a push that
 # only moves the last object is worth as much as grasping it, and the first agents pushed the
-# last object until their runs ran out of tries. Seed pairs side by side. Resumable: add
-# --resume to a command.
+# last object until their runs ran out of tries. Seed pairs side by side. Resumable (see
+# ../train-seeds.sh).
 # Usage: train.sh K [K …]
 set -euo pipefail
-q=${QPICK:-./target/release/qpick}
-mkdir -p runs
-for k in "$@"; do
-  "$q" train --push --config configs/experiments/push-clear-seed$k.toml \
-    --session runs/push-clear-s$k --iterations 3000 --quiet > runs/push-clear-s$k.log 2>&1 &
-done
-wait
+exec bash docs/results/train-seeds.sh --push push-clear push-clear "$@"

@@ -4,13 +4,7 @@
 # palm-guard config plus the fingers kept 5 mm over what they would land on and the greedy
 # choice passing over grasps that cannot hold) and `--push`. The fingers can no longer be
 # driven into the 0.3 mm gaps of a packed row, so a push that opens one pays. Seed pairs run
-# side by side. Resumable: add --resume to a command.
+# side by side. Resumable (see ../train-seeds.sh).
 # Usage: train.sh K [K …]
 set -euo pipefail
-q=${QPICK:-./target/release/qpick}
-mkdir -p runs
-for k in "$@"; do
-  "$q" train --push --config configs/experiments/reach-seed$k.toml \
-    --session runs/push-reach-s$k --iterations 3000 --quiet > runs/push-reach-s$k.log 2>&1 &
-done
-wait
+exec bash docs/results/train-seeds.sh --push reach push-reach "$@"
