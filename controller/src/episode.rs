@@ -629,7 +629,10 @@ mod tests {
         frame: u64,
         published: Vec<TransitionRecord>,
         resets: u32,
+        reset_seeds: Vec<u64>,
         grasp_holds: bool,
+        /// The proposal's max Q once the scene was reset (0.7 before).
+        max_q_after_reset: f32,
     }
 
     impl FakeEnv {
@@ -639,7 +642,9 @@ mod tests {
                 frame: 0,
                 published: vec![],
                 resets: 0,
+                reset_seeds: vec![],
                 grasp_holds,
+                max_q_after_reset: 0.7,
             }
         }
     }
@@ -661,7 +666,12 @@ mod tests {
                 None => hm_with_block(10, 10, 1, 0.0),
             };
             let (r, c) = self.block.unwrap_or((112, 112));
-            let mut o = Observation::fake(self.frame, hm, r, c, 0.7);
+            let max_q = if self.resets > 0 {
+                self.max_q_after_reset
+            } else {
+                0.7
+            };
+            let mut o = Observation::fake(self.frame, hm, r, c, max_q);
             o.stamps.proposal_received_ns = 1;
             Ok(o)
         }
@@ -669,8 +679,9 @@ mod tests {
             self.published.push(rec.clone());
             Ok(())
         }
-        fn reset(&mut self, _seed: u64) -> Result<bool, ServoError> {
+        fn reset(&mut self, seed: u64) -> Result<bool, ServoError> {
             self.resets += 1;
+            self.reset_seeds.push(seed);
             self.block = Some((112, 112));
             Ok(true)
         }
@@ -713,39 +724,21 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
-    /// A block that is gone from the observation after the first one (the place took it),
-    /// back after a reset with a higher proposal (0.9 against 0.7).
-    struct OneBlockThenEmpty {
-        frame: u64,
-        placed: bool,
-        refilled: bool,
-        reset_seeds: Vec<u64>,
-        published: Vec<TransitionRecord>,
-    }
-
-    impl Environment for OneBlockThenEmpty {
+    /// [`FakeEnv`] whose block is gone once a place is published (with `grasp_holds`): the
+    /// fake robot holds whatever it closes on, and the scene loses the block it closed on.
+    struct Clearing<'a>(&'a mut FakeEnv);
+    impl Environment for Clearing<'_> {
         fn observe(&mut self) -> Result<Observation, ServoError> {
-            self.frame += 1;
-            let block = !self.placed || self.refilled;
-            // Observed once with the block: the next observation follows its place.
-            self.placed = true;
-            let hm = match block {
-                true => hm_with_block(112, 112, 12, 0.04),
-                false => hm_with_block(10, 10, 1, 0.0),
-            };
-            let max_q = if self.refilled { 0.9 } else { 0.7 };
-            let mut o = Observation::fake(self.frame, hm, 112, 112, max_q);
-            o.stamps.proposal_received_ns = 1;
-            Ok(o)
+            self.0.observe()
         }
-        fn publish(&mut self, rec: &TransitionRecord) -> Result<(), ServoError> {
-            self.published.push(rec.clone());
-            Ok(())
+        fn publish(&mut self, r: &TransitionRecord) -> Result<(), ServoError> {
+            if r.outcome & outcome::PLACED != 0 && self.0.grasp_holds {
+                self.0.block = None;
+            }
+            self.0.publish(r)
         }
-        fn reset(&mut self, seed: u64) -> Result<bool, ServoError> {
-            self.reset_seeds.push(seed);
-            self.refilled = true;
-            Ok(true)
+        fn reset(&mut self, s: u64) -> Result<bool, ServoError> {
+            self.0.reset(s)
         }
         fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
             Ok(true)
@@ -755,42 +748,43 @@ mod tests {
     #[test]
     fn the_place_that_clears_the_scene_bootstraps_on_the_refilled_one_when_asked() {
         let run = |across: bool| {
-            let mut config = greedy_config(2);
+            let mut config = greedy_config(3);
             config.controller.bootstrap_across_clearing = across;
             let mut arm = Arm::new(FakeRobot::for_config(&config), &config);
             arm.servo.link_mut().object_width_m = Some(0.04);
-            let mut env = OneBlockThenEmpty {
-                frame: 0,
-                placed: false,
-                refilled: false,
-                reset_seeds: vec![],
-                published: vec![],
-            };
+            let mut env = FakeEnv::new(true);
+            env.max_q_after_reset = 0.9;
             let (mut ep, _) = Episode::new(&config).unwrap();
-            ep.run(&mut arm, &mut env).unwrap();
+            ep.run(&mut arm, &mut Clearing(&mut env)).unwrap();
             env
         };
         let off = run(false);
         let on = run(true);
+        // The second place is the first that leaves the workspace empty (the first place is
+        // published while the next frame still shows its block): it asks for a reset, and so
+        // does the third, on the refilled one-block scene.
         for env in [&off, &on] {
             let p = &env.published;
-            assert_eq!(p.len(), 2);
+            assert_eq!(p.len(), 3);
             assert!(
-                p[0].flags.contains(&"placed".to_string()),
+                p[1].flags.contains(&"placed".to_string()),
                 "{:?}",
-                p[0].flags
+                p[1].flags
             );
-            assert!(p[0].outcome & outcome::RESET_AFTER != 0);
-            // One reset, seeded the same either way.
-            assert_eq!(env.reset_seeds.len(), 1);
+            assert!(p[0].outcome & outcome::RESET_AFTER == 0);
+            assert!(p[1].outcome & outcome::RESET_AFTER != 0);
         }
-        assert_eq!(off.reset_seeds, on.reset_seeds);
-        // Off: s′ is the empty workspace (frame 2); on: the refilled scene, which the next
-        // transition starts from.
-        assert_eq!(off.published[0].frame_id_s_next, 2);
-        assert_eq!(off.published[0].next_max_q, 0.7);
-        assert_eq!(on.published[0].frame_id_s_next, on.published[1].frame_id_s);
-        assert_eq!(on.published[0].next_max_q, 0.9);
+        // Off, the run stops at its limit before the third's reset; on, that reset came before
+        // the third was published. The first is seeded the same either way.
+        assert_eq!(off.reset_seeds.len(), 1);
+        assert_eq!(on.reset_seeds.len(), 2);
+        assert_eq!(off.reset_seeds[0], on.reset_seeds[0]);
+        // Off: s′ is the empty workspace, the refilled scene comes after it; on: s′ is the
+        // refilled scene, which the next transition starts from.
+        assert!(off.published[2].frame_id_s > off.published[1].frame_id_s_next);
+        assert_eq!(off.published[1].next_max_q, 0.7);
+        assert_eq!(on.published[1].frame_id_s_next, on.published[2].frame_id_s);
+        assert_eq!(on.published[1].next_max_q, 0.9);
     }
 
     #[test]
@@ -803,24 +797,6 @@ mod tests {
         // The fake robot holds whatever it closes on; the fake scene loses its block when the
         // gripper closed on it, emulated here by holding 4 cm and clearing the block.
         arm.servo.link_mut().object_width_m = Some(0.04);
-        struct Clearing<'a>(&'a mut FakeEnv);
-        impl Environment for Clearing<'_> {
-            fn observe(&mut self) -> Result<Observation, ServoError> {
-                self.0.observe()
-            }
-            fn publish(&mut self, r: &TransitionRecord) -> Result<(), ServoError> {
-                if r.outcome & outcome::PLACED != 0 && self.0.grasp_holds {
-                    self.0.block = None;
-                }
-                self.0.publish(r)
-            }
-            fn reset(&mut self, s: u64) -> Result<bool, ServoError> {
-                self.0.reset(s)
-            }
-            fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
-                Ok(true)
-            }
-        }
         let stats = ep.run(&mut arm, &mut Clearing(&mut env)).unwrap();
         assert_eq!(stats.transitions, 3);
         let p = &env.published;
