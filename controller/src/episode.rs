@@ -22,7 +22,9 @@ use crate::primitives::Arm;
 use crate::servo::{RobotLink, ServoError};
 
 pub use crate::observation::{Heightmap, Observation};
-pub use crate::reward::{area_lost, heightmap_changed, push_reward, reward, workspace_empty};
+pub use crate::reward::{
+    area_lost, heightmap_changed, occupied_cells, push_reward, reward, workspace_empty,
+};
 use crate::transition_log::append_record;
 use ipc_types::records::transition::read_transitions;
 /// The record the episode logs and publishes (the [`Environment`] speaks it).
@@ -392,6 +394,7 @@ impl Episode {
                     return Ok(self.stats.clone());
                 }
                 if eval && (empty || failures_out) {
+                    log_run_end(&obs.heightmap.depth, empty, &c);
                     return Ok(self.stats.clone());
                 }
                 if eval && c.eval_max_actions > 0 && published >= c.eval_max_actions as u64 {
@@ -411,6 +414,7 @@ impl Episode {
                     continue;
                 }
             } else if eval && empty {
+                log_run_end(&obs.heightmap.depth, empty, &c);
                 return Ok(self.stats.clone());
             }
             pending = Some(self.act(arm, env, &obs)?);
@@ -553,6 +557,25 @@ impl Episode {
         rec.phases_s = arm.take_phases();
         pending.rec = rec;
         Ok(pending)
+    }
+}
+
+/// Why an evaluation run ended, with the occupied area the empty test saw: a run that ends
+/// "empty" with an object left shows here as a count just under the threshold.
+fn log_run_end(depth: &[f32], empty: bool, c: &ipc_types::config::ControllerConfig) {
+    let cells = occupied_cells(depth, crate::reward::EMPTY_HEIGHT_M);
+    if empty {
+        tracing::info!(
+            occupied_cells = cells,
+            threshold = c.empty_workspace_cells,
+            "evaluation run ends: the workspace looks empty"
+        );
+    } else {
+        tracing::info!(
+            occupied_cells = cells,
+            failures = c.eval_max_consecutive_failures,
+            "evaluation run ends: consecutive failures"
+        );
     }
 }
 

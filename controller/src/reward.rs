@@ -58,9 +58,13 @@ pub fn heightmap_changed(a: &[f32], b: &[f32], height_m: f64, cells: u32) -> boo
     n > cells as usize
 }
 
-/// The workspace looks empty: fewer than `cells` cells stand above 2 cm.
+/// The height above the table (m) that counts a cell as occupied for [`workspace_empty`]
+/// (VPG's 2 cm).
+pub const EMPTY_HEIGHT_M: f64 = 0.02;
+
+/// The workspace looks empty: fewer than `cells` cells stand above [`EMPTY_HEIGHT_M`].
 pub fn workspace_empty(depth: &[f32], cells: u32) -> bool {
-    occupied_cells(depth, 0.02) < cells as usize
+    occupied_cells(depth, EMPTY_HEIGHT_M) < cells as usize
 }
 
 #[cfg(test)]
@@ -123,6 +127,29 @@ mod tests {
         assert_eq!(reward(true, false), 0.5, "touched, not placed");
         assert_eq!(reward(true, true), 1.0);
         assert_eq!(reward(false, true), 1.0);
+    }
+
+    /// The smallest footprint a lone object of the catalogue leaves above 2 cm: a half-disc
+    /// (⌀ 61 mm, 25 mm thick) lying on its flat face, arc up. VPG's 300 cells call it empty
+    /// (measured on tilted-medium-03: 297–299 cells, the run ended with the object left).
+    #[test]
+    fn a_half_disc_lying_arc_up_is_not_an_empty_workspace_under_the_default_threshold() {
+        let (side, cell_m, radius_m) = (224usize, 0.002f64, 0.0305f64);
+        let mut depth = vec![0.0f32; side * side];
+        for row in 100..(100 + (0.025 / cell_m) as usize) {
+            for col in 0..side {
+                let x_m = (col as f64 + 0.5) * cell_m - 0.224;
+                if x_m.abs() < radius_m {
+                    depth[row * side + col] = (radius_m * radius_m - x_m * x_m).sqrt() as f32;
+                }
+            }
+        }
+        let cells = occupied_cells(&depth, EMPTY_HEIGHT_M);
+        assert!(cells > 200 && cells < 300, "{cells} cells above 2 cm");
+        assert!(workspace_empty(&depth, 300), "VPG's threshold misses it");
+        let default = ipc_types::config::ControllerConfig::default().empty_workspace_cells;
+        assert!(!workspace_empty(&depth, default));
+        assert!(workspace_empty(&vec![0.0f32; side * side], default));
     }
 
     #[test]

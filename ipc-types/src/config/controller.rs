@@ -105,7 +105,9 @@ pub struct ControllerConfig {
     pub empty_width_m: f64,
     /// Reset after this many consecutive failures.
     pub max_consecutive_failures: u32,
-    /// The workspace counts as empty when fewer cells than this stand above 2 cm.
+    /// The workspace counts as empty when fewer cells than this stand above 2 cm. VPG's 300
+    /// (12 cm² at 2 mm) is more than a lone half-disc lying arc up shows (≈ 290 cells): runs
+    /// ended with it left, so 100, a third of the smallest lone object's footprint.
     pub empty_workspace_cells: u32,
     /// Seconds to wait for a frame or proposal before re-triggering.
     pub frame_timeout_s: f64,
@@ -263,7 +265,7 @@ impl Default for ControllerConfig {
             approach_blend_speed_m_s: 0.3,
             empty_width_m: 0.005,
             max_consecutive_failures: 10,
-            empty_workspace_cells: 300,
+            empty_workspace_cells: 100,
             frame_timeout_s: 5.0,
             autorun: true,
             seed: 11,
