@@ -46,11 +46,34 @@ fn main() -> Result<()> {
 
     let heartbeats = bus.inbox(&services::HEARTBEAT)?;
     let mut children = Vec::new();
+    // Whatever fails, every process started so far is stopped: a child left running would
+    // hold this process's stdout open for whoever reads it to the end.
+    let followed = start(&heartbeats, &config, &mut children).and_then(|()| {
+        follow(
+            &triggers,
+            &frames,
+            &heightmaps,
+            &proposals,
+            &commands,
+            &transitions,
+        )
+    });
+    stop(children);
+    followed
+}
+
+/// Starts the four processes in `STAGES` order into `children`; the controller once the
+/// pipeline is ready.
+fn start(
+    heartbeats: &impl Receive<Item = Heartbeat>,
+    config: &std::path::Path,
+    children: &mut Vec<Child>,
+) -> Result<()> {
     for stage in STAGES {
         if stage == "controller" {
             // As the supervisor does: the robot program starts once the pipeline is ready, so
             // that its first frame is not lost to a stage still loading its model.
-            wait_until_ready(&heartbeats, &STAGES[..3])?;
+            wait_until_ready(heartbeats, &STAGES[..3])?;
         }
         let child = Command::new(binary(stage)?)
             .args(["--config".as_ref(), config.as_os_str()])
@@ -65,16 +88,7 @@ fn main() -> Result<()> {
         println!("started {stage:<10} pid {}", child.id());
         children.push(child);
     }
-    let followed = follow(
-        &triggers,
-        &frames,
-        &heightmaps,
-        &proposals,
-        &commands,
-        &transitions,
-    );
-    stop(children);
-    followed
+    Ok(())
 }
 
 fn follow(
