@@ -224,6 +224,7 @@ fn q_maps_match_candle_s(name: &str) {
     let config = ModelConfig {
         backbone: meta.backbone,
         pad_rotations: meta.pad_rotations,
+        push: meta.push,
         ..ModelConfig::default()
     };
     let model = QModel::new(&config, 224, 224).unwrap();
