@@ -183,6 +183,8 @@ pub struct EpisodeStats {
     /// Choices passed over because they did not plan (`controller.plan_before_commit`): not
     /// attempts, nothing moved.
     pub plan_refusals: u64,
+    /// Actions whose transition was dropped: the robot restarted or was reset under them.
+    pub dropped: u64,
 }
 
 /// The episode loop state.
@@ -200,6 +202,9 @@ pub struct Episode {
     failed_here: Vec<policy::Exclusion>,
     unplannable: Vec<policy::Exclusion>,
     rng: rand::rngs::StdRng,
+    /// The simulator's scene reset put the arm home since the last action: the next action
+    /// reads the robot's state first.
+    arm_reset: bool,
 }
 
 impl Episode {
@@ -229,6 +234,7 @@ impl Episode {
                 failed_here: Vec::new(),
                 unplannable: Vec::new(),
                 rng: rand::rngs::StdRng::seed_from_u64(c.seed ^ iteration.wrapping_mul(0x9e37)),
+                arm_reset: false,
             },
             tail,
         ))
@@ -311,6 +317,7 @@ impl Episode {
             let empty = workspace_empty(&obs.heightmap.depth, c.empty_workspace_cells);
             if let Some(p) = pending.take().filter(|p| {
                 if p.discard {
+                    self.stats.dropped += 1;
                     tracing::warn!(
                         iteration = p.rec.iteration,
                         "the robot restarted during the action: transition dropped"
@@ -434,6 +441,7 @@ impl Episode {
         self.unplannable.clear();
         let seed = self.config.controller.seed.wrapping_add(seed_iteration);
         if env.reset(seed)? {
+            self.arm_reset = true;
             return Ok(true);
         }
         env.ask_operator("no scene reset service: refill the workspace (the robot carries on)")?;
@@ -462,6 +470,12 @@ impl Episode {
         env: &mut E,
         obs: &Observation,
     ) -> Result<Pending, ServoError> {
+        if std::mem::take(&mut self.arm_reset) {
+            // The reset moved the arm home: take that state now, so that the choice plans
+            // from where the arm is and the jump is not read as a restart under this action
+            // (which would drop it).
+            arm.servo.sync()?;
+        }
         let c = &self.config;
         let eps = epsilon(self.iteration, &c.controller);
         let (rotations, span) = if obs.proposal.num_rotations > 0 {
@@ -808,6 +822,54 @@ mod tests {
         assert_eq!(off.published[1].next_max_q, 0.7);
         assert_eq!(on.published[1].frame_id_s_next, on.published[2].frame_id_s);
         assert_eq!(on.published[1].next_max_q, 0.9);
+    }
+
+    /// [`Clearing`] whose reset also puts the arm home at the same tick, as the simulator's
+    /// reset does.
+    struct ResettingArm<'a>(
+        Clearing<'a>,
+        std::rc::Rc<std::cell::RefCell<FakeRobot>>,
+        crate::kinematics::Joints,
+    );
+    impl Environment for ResettingArm<'_> {
+        fn observe(&mut self) -> Result<Observation, ServoError> {
+            self.0.observe()
+        }
+        fn publish(&mut self, r: &TransitionRecord) -> Result<(), ServoError> {
+            self.0.publish(r)
+        }
+        fn reset(&mut self, s: u64) -> Result<bool, ServoError> {
+            let reset = self.0.reset(s)?;
+            self.1.borrow_mut().reset_arm(self.2);
+            Ok(reset)
+        }
+        fn clear_protective_stop(&mut self) -> Result<bool, ServoError> {
+            Ok(true)
+        }
+    }
+
+    #[test]
+    fn the_action_after_a_scene_reset_that_moved_the_arm_home_is_kept() {
+        let config = greedy_config(3);
+        let robot = std::rc::Rc::new(std::cell::RefCell::new(FakeRobot::for_config(&config)));
+        robot.borrow_mut().object_width_m = Some(0.04);
+        let mut arm = Arm::new(crate::servo::fake::SharedRobot(robot.clone()), &config);
+        let mut env = FakeEnv::new(true);
+        let (mut ep, _) = Episode::new(&config).unwrap();
+        let home = config.robot.home_joint_positions_rad;
+        let stats = ep
+            .run(
+                &mut arm,
+                &mut ResettingArm(Clearing(&mut env), robot.clone(), home),
+            )
+            .unwrap();
+        // The second place clears the scene and resets it (see the test above); the arm,
+        // over the bin, jumps home. The third action starts from there and is published.
+        assert_eq!(env.resets, 1);
+        assert!(arm.servo.stats().resyncs >= 1, "the jump was seen");
+        assert_eq!(stats.dropped, 0);
+        assert_eq!(env.published.len(), 3);
+        assert_eq!(stats.transitions, 3);
     }
 
     #[test]

@@ -538,6 +538,15 @@ pub mod fake {
             self.restart_at = Some((tick, q));
         }
 
+        /// The arm put at `q` at rest at the same tick, as the simulator's scene reset does
+        /// (a jump, not a restart); the state is queued.
+        pub fn reset_arm(&mut self, q: Joints) {
+            self.state.joint_positions_rad = q;
+            self.state.joint_velocities_rad_s = [0.0; 6];
+            self.prev_v = [0.0; 6];
+            self.outbox.push_back(self.state);
+        }
+
         pub fn restart(&mut self, q: Joints) {
             self.state = RobotState {
                 tick: 0,
