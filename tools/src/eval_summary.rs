@@ -327,6 +327,7 @@ pub fn format_table(s: &EvalSummary) -> String {
     out.push_str(
         "n: runs per scene; scenes per class and overall (means over scenes, 95 % t-intervals over scenes).\n\
          place % (GT): objects found in the bin by the simulator's ground truth (sim-only) per held grasp.\n\
+         completion % / cleared %: objects present at the start that ended in the bin, and runs that ended with all of them there (sim-only ground truth, scoring only).\n\
          lost: objects that ended outside the workspace and the bin (sim-only ground truth).\n\
          actions: grasp attempts and pushes; grasp % is over grasp attempts only.\n\
          action eff. % (VPG): objects found in the bin per action, pushes included.\n",

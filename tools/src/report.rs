@@ -25,7 +25,7 @@ fn pct(r: Option<Rate>) -> String {
 /// `lost` came with pushes (a grasp-only run has as many actions as attempts, no push).
 pub fn table(files: &[(String, EvalSummary)]) -> String {
     let mut out = String::from(
-        "| suite | policy | class | scenes | grasp % | place % (GT) | completion % | cleared % | attempts | lost | actions | pushes | action eff. % |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| suite | policy | class | scenes | grasp % | place % (GT) | completion % (GT) | cleared % (GT) | attempts | lost (GT) | actions | pushes | action eff. % |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for (suite, f) in files {
         for r in f.classes.iter().chain(std::iter::once(&f.overall)) {
@@ -69,7 +69,7 @@ pub fn seeds_table(
     }
     let labels: Vec<&str> = files.iter().map(|(l, _)| l.as_str()).collect();
     let mut out = format!(
-        "| class | grasp % per seed ({}) | grasp % mean ± sd (range) | completion % per seed | completion % mean ± sd (range) |",
+        "| class | grasp % per seed ({}) | grasp % mean ± sd (range) | completion % (GT) per seed | completion % (GT) mean ± sd (range) |",
         labels.join(", ")
     );
     if let Some((label, _)) = baseline {
