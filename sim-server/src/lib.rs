@@ -6,6 +6,7 @@
 //! * [`fk`]: UR5 kinematics, the tool frame and the joint-6 ↔ gripper-yaw mapping.
 //! * [`servo`]: servo ticks, limit checks, protective stop.
 //! * [`scene`] / [`objects`]: scene files and VPG's block set.
+//! * [`packed`]: blocks pressed together side by side (VPG's adversarial arrangements).
 //! * [`camera`] / [`render`]: RGB-D frames.
 //! * [`requests`]: robot dashboard and sim-only control requests.
 //! * [`stage`]: the process's handlers on the stage runner ([`run`], [`serve`]).
@@ -25,6 +26,7 @@
 pub mod camera;
 pub mod fk;
 pub mod objects;
+pub mod packed;
 pub mod render;
 pub mod requests;
 pub mod scene;

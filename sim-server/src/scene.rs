@@ -264,6 +264,17 @@ impl Scene {
 }
 
 impl SceneObject {
+    /// A block at scale 1 lying flat on the table (1 mm above it) at (x, y) and `yaw`.
+    pub fn lying_flat(shape: ShapeKind, color: [u8; 3], x: f64, y: f64, yaw: f64) -> Self {
+        Self {
+            shape,
+            position_m: [x, y, shape.size_m()[2] / 2.0 + 0.001],
+            orientation_rpy: [0.0, 0.0, yaw],
+            color,
+            scale: 1.0,
+        }
+    }
+
     /// The collider shape and its world pose at spawn, exactly as
     /// [`crate::world::SimWorld::add_object`] builds them from this object.
     pub fn spawn_collider(&self) -> (SharedShape, Pose) {

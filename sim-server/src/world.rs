@@ -45,6 +45,10 @@ const LINK_RADII_M: [f32; 6] = [0.06, 0.054, 0.045, 0.04, 0.04, 0.038];
 const OBJECT_ANGULAR_DAMPING: f32 = 2.0;
 /// Total kinetic energy (J) under which the blocks count as settled.
 pub const SETTLED_KINETIC_ENERGY_J: f64 = 2e-4;
+/// Mixed into a reset's seed for the draw of whether it is packed, and the packed layout.
+const PACKED_RESET_STREAM: u64 = 0x7061_636b_6564;
+/// Packed layouts drawn for a reset before it drops its blocks instead.
+const PACKED_RESET_DRAWS: usize = 20;
 
 const G_STATIC: Group = Group::GROUP_1;
 const G_BASE: Group = Group::GROUP_2;
@@ -933,9 +937,18 @@ impl SimWorld {
     }
 
     /// Clears the table and bin, puts the arm home, drops `count` random blocks one at a time
-    /// above the workspace with random orientations, and lets them settle.
+    /// above the workspace with random orientations, and lets them settle. A share
+    /// `sim.packed_reset_fraction` of seeds lays the blocks out packed side by side instead
+    /// ([`crate::packed::layout`]; dropped as usual where `count` blocks make no packed layout).
     pub fn reset_random(&mut self, seed: u64, count: usize) {
         self.reset_arm();
+        if let Some(layout) = self.packed_reset_layout(seed, count) {
+            for o in &layout {
+                self.add_object(o);
+            }
+            self.settle(3.0);
+            return;
+        }
         let mut rng = StdRng::seed_from_u64(seed);
         let ws: WorkspaceBounds = self.config.workspace.bounds;
         let margin = 0.1;
@@ -962,6 +975,23 @@ impl SimWorld {
             self.run_for(0.12);
         }
         self.settle(3.0);
+    }
+
+    /// The packed layout a reset with `seed` lays out, if its draw (on a stream of its own, so
+    /// that the drops of a fraction of 0 are those of before) asks for one.
+    fn packed_reset_layout(&self, seed: u64, count: usize) -> Option<Vec<SceneObject>> {
+        let fraction = self.config.sim.packed_reset_fraction;
+        if fraction <= 0.0 {
+            return None;
+        }
+        let mut rng = StdRng::seed_from_u64(seed ^ PACKED_RESET_STREAM);
+        if !rng.random_bool(fraction.min(1.0)) {
+            return None;
+        }
+        // A draw whose clusters found no room is followed by the next, as the packed suite's.
+        (0..PACKED_RESET_DRAWS).find_map(|_| {
+            crate::packed::layout(&self.config.workspace.bounds, count..=count, &mut rng)
+        })
     }
 
     /// Clears, then places the scene's blocks in file order and lets them settle.

@@ -125,6 +125,59 @@ fn thirty_object_pile_settles_above_the_table() {
 }
 
 #[test]
+fn a_packed_reset_lays_every_block_flat_against_a_neighbour_and_a_drop_does_not() {
+    let mut config = Config::default();
+    config.sim.packed_reset_fraction = 1.0;
+    let mut packed = SimWorld::new(&config).unwrap();
+    config.sim.packed_reset_fraction = 0.0;
+    let mut dropped = SimWorld::new(&config).unwrap();
+    // Centre-to-centre distance to the nearest other block, per block (m).
+    let nearest = |w: &SimWorld| -> Vec<f64> {
+        let n = w.objects().len();
+        let c: Vec<_> = (0..n)
+            .map(|i| w.object_pose(i).unwrap().translation)
+            .collect();
+        (0..n)
+            .map(|i| {
+                (0..n)
+                    .filter(|&j| j != i)
+                    .map(|j| {
+                        let d = c[i] - c[j];
+                        (d.x * d.x + d.y * d.y).sqrt() as f64
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect()
+    };
+    let mut loose_drops = 0;
+    for seed in [1, 2, 3] {
+        packed.reset_random(seed, 10);
+        let gt = packed.ground_truth();
+        assert_eq!((gt.total, gt.in_workspace), (10, 10), "seed {seed}: {gt:?}");
+        for (i, d) in nearest(&packed).into_iter().enumerate() {
+            // Rows of 5 cm wide blocks: a neighbour's centre 5 cm away (a little more where
+            // a 5 × 5 row meets a 10 × 5 one), and every block still flat on the table.
+            assert!(
+                d < 0.08,
+                "seed {seed}: block {i} has no neighbour within 8 cm ({d} m)"
+            );
+            let z = packed.object_pose(i).unwrap().translation.z;
+            assert!(
+                z < 0.06,
+                "seed {seed}: block {i} is not lying flat (z = {z} m)"
+            );
+        }
+        dropped.reset_random(seed, 10);
+        loose_drops += nearest(&dropped).into_iter().filter(|&d| d >= 0.08).count();
+    }
+    // The same seeds dropped as the paper drops them leave blocks apart.
+    assert!(
+        loose_drops > 0,
+        "every dropped block lay within 8 cm of another"
+    );
+}
+
+#[test]
 fn fingers_driven_into_the_table_trigger_a_collision() {
     let config = Config::default();
     let mut w = SimWorld::new(&config).unwrap();

@@ -13,12 +13,10 @@
 //!   pose against the settled cluster and is dropped there; dropping the flat cluster's
 //!   positions as they are scatters it (blocks topple away), so a drop that breaks the
 //!   cluster is undone and redrawn. Dense: the same pile style as `flat`.
-//! * `packed` (scenes/packed): one class, VPG's adversarial arrangements: 2–4 clusters of
-//!   3–6 cuboid blocks (cube, slab, pillar, brick, plank) lying flat and pressed together side
-//!   by side in tight rows ([`CLUSTER_GAP_M`] apart, long sides across the row, like books on
-//!   a shelf), 12–20 blocks in all; each cluster at a random position and yaw, at least
-//!   [`PACKED_CLUSTER_CLEARANCE_M`] from the others and inside the workspace with a
-//!   [`PACKED_EDGE_MARGIN_M`] margin. A grasp finds no room for the fingers between blocks.
+//! * `packed` (scenes/packed): one class, VPG's adversarial arrangements
+//!   ([`sim_server::packed`]): clusters of cuboid blocks pressed together side by side in
+//!   tight rows, [`PACKED_OBJECTS`] blocks in all. A grasp finds no room for the fingers
+//!   between blocks.
 //!
 //! Every scene is settled in the simulator before it is written; blocks that left the
 //! workspace are left out of the file.
@@ -32,6 +30,7 @@ use nalgebra::{Quaternion, UnitQuaternion};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use sim_server::objects::{ShapeKind, COLORS};
+use sim_server::packed;
 use sim_server::scene::{Scene, SceneObject};
 use sim_server::world::SimWorld;
 
@@ -57,22 +56,10 @@ const TOUCH_GAP_M: f64 = 0.002;
 const LAYOUT_MARGIN_M: f64 = 0.04;
 /// Clearance of a tilted object's lowest possible point above the table when dropped (m).
 const DROP_HEIGHT_M: f64 = 0.01;
-/// Least gap between two clusters of a packed scene (m).
-pub const PACKED_CLUSTER_CLEARANCE_M: f64 = 0.02;
-/// How far every block of a packed scene stays inside the workspace edge (m).
-pub const PACKED_EDGE_MARGIN_M: f64 = 0.02;
 /// Largest gap (m) at which a settled packed block still counts as touching its neighbour.
 pub const PACKED_TOUCH_M: f64 = 0.001;
 /// Blocks of a packed scene in all.
 const PACKED_OBJECTS: std::ops::RangeInclusive<usize> = 12..=20;
-/// Clusters of a packed scene, and blocks per cluster.
-const PACKED_CLUSTERS: std::ops::RangeInclusive<usize> = 2..=4;
-const PACKED_CLUSTER_BLOCKS: std::ops::RangeInclusive<usize> = 3..=6;
-/// The cuboids of a packed row: 5 × 5 cm footprints, or 10 × 5 cm (one family per row, so
-/// that a row is a straight strip and rows lie flush against each other).
-const PACKED_SQUARE: [ShapeKind; 3] = [ShapeKind::Cube, ShapeKind::Slab, ShapeKind::Pillar];
-const PACKED_LONG: [ShapeKind; 2] = [ShapeKind::Brick, ShapeKind::Plank];
-
 /// Which suite `qpick sim generate-suite` writes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SuiteKind {
@@ -258,16 +245,6 @@ fn random_block(rng: &mut StdRng) -> (ShapeKind, [u8; 3]) {
 }
 
 /// A block lying flat on the table (1 mm above it) at `yaw`.
-fn lying_flat(shape: ShapeKind, color: [u8; 3], x: f64, y: f64, yaw: f64) -> SceneObject {
-    SceneObject {
-        shape,
-        position_m: [x, y, shape.size_m()[2] / 2.0 + 0.001],
-        orientation_rpy: [0.0, 0.0, yaw],
-        color,
-        scale: 1.0,
-    }
-}
-
 fn inside_layout(config: &Config, x: f64, y: f64) -> bool {
     let ws = config.workspace.bounds;
     x >= ws.x_min_m + LAYOUT_MARGIN_M
@@ -301,7 +278,7 @@ fn sparse_layout(config: &Config, rng: &mut StdRng) -> Result<Vec<SceneObject>> 
         for _ in 0..200 {
             let x = cx + (i as f64 - 1.0) * pitch + rng.random_range(-0.015..0.015);
             let y = cy + (j as f64 - 1.0) * pitch + rng.random_range(-0.015..0.015);
-            let o = lying_flat(
+            let o = SceneObject::lying_flat(
                 shape,
                 color,
                 x,
@@ -342,7 +319,7 @@ fn cluster_layout(config: &Config, rng: &mut StdRng) -> Result<Vec<SceneObject>>
     let (cx, cy) = jittered_centre(config, rng);
     let n = rng.random_range(9..=10);
     let (shape, color) = random_block(rng);
-    let mut objects = vec![lying_flat(
+    let mut objects = vec![SceneObject::lying_flat(
         shape,
         color,
         cx,
@@ -352,7 +329,7 @@ fn cluster_layout(config: &Config, rng: &mut StdRng) -> Result<Vec<SceneObject>>
     while objects.len() < n {
         let (shape, color) = random_block(rng);
         let yaw = rng.random_range(0.0..std::f64::consts::PI);
-        let block = lying_flat(shape, color, cx, cy, yaw);
+        let block = SceneObject::lying_flat(shape, color, cx, cy, yaw);
         let placed = (0..100).find_map(|_| {
             slide_in(&block, &objects, cx, cy, rng)
                 .filter(|o| inside_layout(config, o.position_m[0], o.position_m[1]))
@@ -447,7 +424,7 @@ fn tilted_cluster(config: &Config, rng: &mut StdRng, name: &str) -> Result<Optio
     let (cx, cy) = jittered_centre(config, rng);
     let n = rng.random_range(9..=10);
     let (shape, color) = random_block(rng);
-    let first = tilt(rng, lying_flat(shape, color, cx, cy, 0.0));
+    let first = tilt(rng, SceneObject::lying_flat(shape, color, cx, cy, 0.0));
     let mut world = world_with(config, &[])?;
     drop_block(&mut world, &first);
     let mut scene = read_back(&world, config, name);
@@ -455,7 +432,7 @@ fn tilted_cluster(config: &Config, rng: &mut StdRng, name: &str) -> Result<Optio
         let (shape, color) = random_block(rng);
         let mut accepted = None;
         for _ in 0..30 {
-            let block = tilt(rng, lying_flat(shape, color, cx, cy, 0.0));
+            let block = tilt(rng, SceneObject::lying_flat(shape, color, cx, cy, 0.0));
             let Some(o) = slide_in(&block, &scene.objects, cx, cy, rng)
                 .or_else(|| Some(block.clone()))
                 .filter(|o| inside_layout(config, o.position_m[0], o.position_m[1]))
@@ -481,115 +458,6 @@ fn tilted_cluster(config: &Config, rng: &mut StdRng, name: &str) -> Result<Optio
     Ok(Some(read_back(&world, config, name)))
 }
 
-/// One packed cluster of `m` blocks in its own frame (centred on its blocks' mean): 1 to 3
-/// rows (at most `m / 2`) along u, each row one footprint family with every block's long side
-/// across the row (along v), blocks [`CLUSTER_GAP_M`] apart; each row after the first flush
-/// against the one before, staggered along u by up to half a block.
-fn packed_cluster(m: usize, rng: &mut StdRng) -> Vec<SceneObject> {
-    let rows = rng.random_range(1..=(m / 2).clamp(1, 3));
-    let cols = m.div_ceil(rows);
-    let mut blocks: Vec<SceneObject> = Vec::new();
-    let (mut v, mut previous_width) = (0.0, 0.0);
-    for r in 0..rows {
-        let in_row = cols.min(m - r * cols);
-        let family: &[ShapeKind] = if rng.random_bool(0.5) {
-            &PACKED_LONG
-        } else {
-            &PACKED_SQUARE
-        };
-        let [width, step, _] = family[0].size_m();
-        let mut stagger = 0.0;
-        if r > 0 {
-            v += previous_width / 2.0 + CLUSTER_GAP_M + width / 2.0;
-            stagger = rng.random_range(-0.5..0.5) * step;
-        }
-        for c in 0..in_row {
-            let shape = family[rng.random_range(0..family.len())];
-            let color = COLORS[rng.random_range(0..COLORS.len())];
-            let u = stagger + c as f64 * (step + CLUSTER_GAP_M);
-            blocks.push(lying_flat(shape, color, u, v, std::f64::consts::FRAC_PI_2));
-        }
-        previous_width = width;
-    }
-    let n = blocks.len() as f64;
-    let mu = blocks.iter().map(|b| b.position_m[0]).sum::<f64>() / n;
-    let mv = blocks.iter().map(|b| b.position_m[1]).sum::<f64>() / n;
-    for b in &mut blocks {
-        b.position_m[0] -= mu;
-        b.position_m[1] -= mv;
-    }
-    blocks
-}
-
-/// `cluster` (in its own frame) turned by `yaw` and moved to (x, y).
-fn place_cluster(cluster: &[SceneObject], x: f64, y: f64, yaw: f64) -> Vec<SceneObject> {
-    let (s, c) = yaw.sin_cos();
-    cluster
-        .iter()
-        .map(|b| {
-            let [u, v, z] = b.position_m;
-            let mut o = b.clone();
-            o.position_m = [x + c * u - s * v, y + s * u + c * v, z];
-            o.orientation_rpy[2] = (b.orientation_rpy[2] + yaw).rem_euclid(std::f64::consts::TAU);
-            o
-        })
-        .collect()
-}
-
-/// Whether the whole footprint of a block lying flat is at least `margin` inside the
-/// workspace.
-fn footprint_inside(config: &Config, o: &SceneObject, margin: f64) -> bool {
-    let ws = config.workspace.bounds;
-    let [sx, sy, _] = o.shape.size_m().map(|v| v * o.scale / 2.0);
-    let (s, c) = o.orientation_rpy[2].sin_cos();
-    let (ex, ey) = (
-        (c * sx).abs() + (s * sy).abs(),
-        (s * sx).abs() + (c * sy).abs(),
-    );
-    let [x, y, _] = o.position_m;
-    x - ex >= ws.x_min_m + margin
-        && x + ex <= ws.x_max_m - margin
-        && y - ey >= ws.y_min_m + margin
-        && y + ey <= ws.y_max_m - margin
-}
-
-/// A packed layout: cluster sizes drawn until they sum to [`PACKED_OBJECTS`], each cluster
-/// built by [`packed_cluster`] and dropped at a random position and yaw until it fits (inside
-/// the workspace, clear of the clusters already there). `None` when a cluster found no room.
-fn packed_layout(config: &Config, rng: &mut StdRng) -> Option<Vec<SceneObject>> {
-    let sizes = loop {
-        let clusters = rng.random_range(PACKED_CLUSTERS);
-        let sizes: Vec<usize> = (0..clusters)
-            .map(|_| rng.random_range(PACKED_CLUSTER_BLOCKS))
-            .collect();
-        if PACKED_OBJECTS.contains(&sizes.iter().sum()) {
-            break sizes;
-        }
-    };
-    let ws = config.workspace.bounds;
-    let mut objects: Vec<SceneObject> = Vec::new();
-    for m in sizes {
-        let cluster = packed_cluster(m, rng);
-        let placed = (0..500).find_map(|_| {
-            let x = rng.random_range(ws.x_min_m..ws.x_max_m);
-            let y = rng.random_range(ws.y_min_m..ws.y_max_m);
-            let yaw = rng.random_range(0.0..std::f64::consts::TAU);
-            let c = place_cluster(&cluster, x, y, yaw);
-            let fits = c
-                .iter()
-                .all(|b| footprint_inside(config, b, PACKED_EDGE_MARGIN_M))
-                && c.iter().all(|b| {
-                    objects
-                        .iter()
-                        .all(|o| o.clearance(b) >= PACKED_CLUSTER_CLEARANCE_M)
-                });
-            fits.then_some(c)
-        })?;
-        objects.extend(placed);
-    }
-    Some(objects)
-}
-
 /// How many objects of a scene have a neighbour within `gap_m`.
 pub fn touching_count(scene: &Scene, gap_m: f64) -> usize {
     let o = &scene.objects;
@@ -604,7 +472,8 @@ pub fn touching_count(scene: &Scene, gap_m: f64) -> usize {
 fn packed_scene(config: &Config, seed: u64, name: &str) -> Result<Scene> {
     let mut rng = StdRng::seed_from_u64(seed);
     for _ in 0..20 {
-        let Some(layout) = packed_layout(config, &mut rng) else {
+        let Some(layout) = packed::layout(&config.workspace.bounds, PACKED_OBJECTS, &mut rng)
+        else {
             continue;
         };
         let n = layout.len();
@@ -967,10 +836,13 @@ mod tests {
             );
             // 2–4 separate clusters, flat, inside the workspace with a margin.
             let k = clusters(&scene, 0.005);
-            assert!(PACKED_CLUSTERS.contains(&k), "{what}: {k} clusters");
+            assert!(packed::CLUSTERS.contains(&k), "{what}: {k} clusters");
             for o in &scene.objects {
                 assert!(!is_tipped(o, 0.05), "{what}: {o:?}");
-                assert!(footprint_inside(&cfg, o, 0.01), "{what}: {o:?}");
+                assert!(
+                    packed::footprint_inside(&cfg.workspace.bounds, o, 0.01),
+                    "{what}: {o:?}"
+                );
                 assert!(ws.contains_xy(o.position_m[0], o.position_m[1]), "{what}");
             }
         }
@@ -994,12 +866,12 @@ mod tests {
     #[test]
     fn a_packed_cluster_is_rows_of_blocks_pressed_together_without_overlap() {
         let mut rng = StdRng::seed_from_u64(7);
-        for m in PACKED_CLUSTER_BLOCKS {
+        for m in packed::CLUSTER_BLOCKS {
             for _ in 0..5 {
-                let c = packed_cluster(m, &mut rng);
+                let c = packed::cluster(m, &mut rng);
                 let scene = Scene {
                     name: None,
-                    objects: place_cluster(
+                    objects: packed::place_cluster(
                         &c,
                         0.5,
                         0.0,

@@ -25,6 +25,10 @@ pub struct SimConfig {
     pub seed: u64,
     /// Scene file to load at start instead of a random drop (empty: random).
     pub scene: String,
+    /// Share of random resets (the training refills and the first automatic scene) that lay
+    /// their blocks out packed side by side, in rows as the packed suite's scenes are, instead
+    /// of dropping them; 0 drops every scene as the paper does.
+    pub packed_reset_fraction: f64,
 }
 
 impl Default for SimConfig {
@@ -39,6 +43,7 @@ impl Default for SimConfig {
             default_object_count: 10,
             seed: 1,
             scene: String::new(),
+            packed_reset_fraction: 0.0,
         }
     }
 }
@@ -59,5 +64,11 @@ impl Section for SimConfig {
         v.positive("sim.finger_friction", self.finger_friction);
         v.positive("sim.object_friction", self.object_friction);
         v.positive("sim.object_density_kg_m3", self.object_density_kg_m3);
+        v.require(
+            (0.0..=1.0).contains(&self.packed_reset_fraction),
+            "sim.packed_reset_fraction",
+            self.packed_reset_fraction,
+            "0.0..=1.0",
+        );
     }
 }
