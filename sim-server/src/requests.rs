@@ -46,9 +46,9 @@ pub fn handle_sim_request(robot: &mut Robot, req: &SimControlRequest) -> SimCont
             Err(format!("object_count {n} is above 200"))
         } else {
             let t = Instant::now();
-            robot.world.reset_random(req.seed, n as usize);
+            let packed = robot.world.reset_random(req.seed, n as usize);
             robot.after_reset();
-            tracing::info!(seed = req.seed, objects = n, took = ?t.elapsed(), "scene reset");
+            tracing::info!(seed = req.seed, objects = n, packed, took = ?t.elapsed(), "scene reset");
             Ok(())
         }
     } else if req.kind == SimRequestKind::LoadScene as u32 {

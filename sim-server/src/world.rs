@@ -940,14 +940,15 @@ impl SimWorld {
     /// above the workspace with random orientations, and lets them settle. A share
     /// `sim.packed_reset_fraction` of seeds lays the blocks out packed side by side instead
     /// ([`crate::packed::layout`]; dropped as usual where `count` blocks make no packed layout).
-    pub fn reset_random(&mut self, seed: u64, count: usize) {
+    /// Returns whether the blocks were laid out packed.
+    pub fn reset_random(&mut self, seed: u64, count: usize) -> bool {
         self.reset_arm();
         if let Some(layout) = self.packed_reset_layout(seed, count) {
             for o in &layout {
                 self.add_object(o);
             }
             self.settle(3.0);
-            return;
+            return true;
         }
         let mut rng = StdRng::seed_from_u64(seed);
         let ws: WorkspaceBounds = self.config.workspace.bounds;
@@ -975,6 +976,7 @@ impl SimWorld {
             self.run_for(0.12);
         }
         self.settle(3.0);
+        false
     }
 
     /// The packed layout a reset with `seed` lays out, if its draw (on a stream of its own, so

@@ -158,7 +158,7 @@ fn flat_object(rng: &mut StdRng, x: f64, y: f64) -> SceneObject {
 
 /// Builds one scene of the paper suite in the simulator and returns its settled objects as a scene.
 pub fn generate(config: &Config, density: Density, seed: u64, name: &str) -> Result<Scene> {
-    let mut world = SimWorld::new(config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut world = suite_world(config)?;
     let mut rng = StdRng::seed_from_u64(seed);
     let ws = config.workspace.bounds;
     let (cx, cy) = (
@@ -399,8 +399,16 @@ fn tilt(rng: &mut StdRng, mut o: SceneObject) -> SceneObject {
 }
 
 /// A world holding `objects` at their poses, settled.
+/// An empty cell for a suite's scene. Its random piles are dropped, whatever share of
+/// training resets the config packs.
+fn suite_world(config: &Config) -> Result<SimWorld> {
+    let mut config = config.clone();
+    config.sim.packed_reset_fraction = 0.0;
+    SimWorld::new(&config).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
 fn world_with(config: &Config, objects: &[SceneObject]) -> Result<SimWorld> {
-    let mut world = SimWorld::new(config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut world = suite_world(config)?;
     for o in objects {
         world.add_object(o);
     }
