@@ -762,10 +762,11 @@ pub fn run(cli: Cli) -> Result<()> {
             print!("{}", crate::eval::format_table(&summary));
             if let Some(v) = viewed {
                 println!(
-                    "wrote {} ({} camera frames, {} grasps marked: green placed, amber held then lost, orange touched, red missed, grey unexecutable)",
+                    "wrote {} ({} camera frames, {} grasps marked: green placed, amber held then lost, orange touched, red missed, grey unexecutable; {} pushes in blue, from the dot)",
                     gif.display(),
                     v.gif_frames,
-                    v.gif_grasps_marked
+                    v.gif_grasps_marked,
+                    v.gif_pushes_marked
                 );
             }
             Ok(())

@@ -1,6 +1,7 @@
 //! The episode as an animated GIF from the camera: one picture per camera frame (half size),
 //! each grasp drawn where it was aimed (its closing axis projected through the camera) in the
-//! colour of its outcome, with a strip of that colour along the bottom.
+//! colour of its outcome, each push as its stroke from where it starts (blue), with a strip of
+//! that colour along the bottom.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -16,6 +17,10 @@ const MAX_FRAMES: usize = 400;
 const FRAME_DELAY_MS: u32 = 700;
 /// Half the jaw opening drawn along the closing axis (m).
 const DRAWN_HALF_OPENING_M: f64 = 0.04;
+/// Length of a drawn push stroke (m): VPG's 10 cm push.
+const DRAWN_PUSH_LENGTH_M: f64 = 0.1;
+/// Colour of a push, whatever it changed.
+pub const PUSH_COLOUR: [u8; 3] = [50, 120, 240];
 
 /// Colour of an outcome: placed green, held then lost amber, touched only orange,
 /// unexecutable grey, missed red.
@@ -44,6 +49,7 @@ struct Picture {
 pub struct EpisodeGif {
     pictures: BTreeMap<u64, Picture>,
     grasps_marked: usize,
+    pushes_marked: usize,
 }
 
 impl EpisodeGif {
@@ -88,24 +94,55 @@ impl EpisodeGif {
         yaw_rad: f64,
         flags: u32,
     ) -> bool {
+        let (ax, ay) = ipc_types::closing_axis(yaw_rad);
+        let half = DRAWN_HALF_OPENING_M;
+        let a = [
+            position_m[0] - half * ax,
+            position_m[1] - half * ay,
+            position_m[2],
+        ];
+        let b = [
+            position_m[0] + half * ax,
+            position_m[1] + half * ay,
+            position_m[2],
+        ];
+        let marked = self.mark(frame_id, a, b, &[a, b], Rgb(outcome_colour(flags)));
+        self.grasps_marked += marked as usize;
+        marked
+    }
+
+    /// Draws the push chosen in frame `frame_id`: its stroke from world `start_m` along
+    /// `direction_rad` (world yaw), a dot where it starts. False when that frame is not kept.
+    pub fn mark_push(&mut self, frame_id: u64, start_m: [f64; 3], direction_rad: f64) -> bool {
+        let (s, c) = direction_rad.sin_cos();
+        let end = [
+            start_m[0] + DRAWN_PUSH_LENGTH_M * c,
+            start_m[1] + DRAWN_PUSH_LENGTH_M * s,
+            start_m[2],
+        ];
+        let marked = self.mark(frame_id, start_m, end, &[start_m], Rgb(PUSH_COLOUR));
+        self.pushes_marked += marked as usize;
+        marked
+    }
+
+    /// Draws the world segment a–b with dots at `dots` and the bottom strip, in `colour`.
+    fn mark(
+        &mut self,
+        frame_id: u64,
+        a: [f64; 3],
+        b: [f64; 3],
+        dots: &[[f64; 3]],
+        colour: Rgb<u8>,
+    ) -> bool {
         let Some(p) = self.pictures.get_mut(&frame_id) else {
             return false;
         };
-        let colour = Rgb(outcome_colour(flags));
-        let (ax, ay) = ipc_types::closing_axis(yaw_rad);
-        let end = |s: f64| {
-            [
-                position_m[0] + s * DRAWN_HALF_OPENING_M * ax,
-                position_m[1] + s * DRAWN_HALF_OPENING_M * ay,
-                position_m[2],
-            ]
-        };
         let project =
             |w: [f64; 3]| ipc_types::world_to_image(&p.camera_to_world, p.intrinsics_px, w);
-        if let (Some(a), Some(b)) = (project(end(-1.0)), project(end(1.0))) {
+        if let (Some(a), Some(b)) = (project(a), project(b)) {
             draw_segment(&mut p.image, a, b, colour);
-            for e in [a, b] {
-                draw_disc(&mut p.image, e, 3.0, colour);
+            for d in dots.iter().filter_map(|&d| project(d)) {
+                draw_disc(&mut p.image, d, 3.0, colour);
             }
         }
         let (w, h) = (p.image.width(), p.image.height());
@@ -114,7 +151,6 @@ impl EpisodeGif {
                 p.image.put_pixel(x, y, colour);
             }
         }
-        self.grasps_marked += 1;
         true
     }
 
@@ -124,6 +160,10 @@ impl EpisodeGif {
 
     pub fn grasps_marked(&self) -> usize {
         self.grasps_marked
+    }
+
+    pub fn pushes_marked(&self) -> usize {
+        self.pushes_marked
     }
 
     /// Writes the animation (looping), in frame order.
@@ -188,7 +228,7 @@ mod tests {
     }
 
     #[test]
-    fn a_marked_grasp_is_drawn_where_the_camera_sees_it_and_the_gif_reads_back() {
+    fn a_marked_grasp_and_a_marked_push_are_drawn_where_the_camera_sees_them_and_the_gif_reads_back() {
         let grey = vec![128u8; 640 * 480 * 3];
         let mut gif = EpisodeGif::default();
         gif.add_frame(&header(3), &grey);
@@ -200,6 +240,22 @@ mod tests {
         let p = &gif.pictures[&3].image;
         assert_eq!(p.get_pixel(160, 120).0, outcome_colour(outcome::PLACED));
         assert_eq!(gif.pictures[&4].image.get_pixel(160, 120).0, [128; 3]);
+        // A push from the centre towards +x: blue where it starts, grey behind it, and the
+        // bottom strip blue.
+        assert!(gif.mark_push(4, [0.5, 0.0, 0.0], 0.0));
+        let p = &gif.pictures[&4].image;
+        assert_eq!(p.get_pixel(160, 120).0, PUSH_COLOUR);
+        let ahead = ipc_types::world_to_image(
+            &gif.pictures[&4].camera_to_world,
+            gif.pictures[&4].intrinsics_px,
+            [0.55, 0.0, 0.0],
+        )
+        .unwrap();
+        let behind = (2.0 * 160.0 - ahead.0, 2.0 * 120.0 - ahead.1);
+        assert_eq!(p.get_pixel(ahead.0 as u32, ahead.1 as u32).0, PUSH_COLOUR);
+        assert_eq!(p.get_pixel(behind.0 as u32, behind.1 as u32).0, [128; 3]);
+        assert_eq!(p.get_pixel(5, p.height() - 2).0, PUSH_COLOUR);
+        assert_eq!((gif.grasps_marked(), gif.pushes_marked()), (1, 1));
         let dir = std::env::temp_dir().join(format!("qpick-gif-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("episode.gif");

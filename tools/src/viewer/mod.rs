@@ -58,6 +58,7 @@ pub struct ViewerSummary {
     pub gif: Option<PathBuf>,
     pub gif_frames: usize,
     pub gif_grasps_marked: usize,
+    pub gif_pushes_marked: usize,
 }
 
 /// A running viewer; [`Viewer::finish`] stops it and closes its sinks.
@@ -232,6 +233,7 @@ fn run(
         gif.write(path)?;
         summary.gif_frames = gif.frames();
         summary.gif_grasps_marked = gif.grasps_marked();
+        summary.gif_pushes_marked = gif.pushes_marked();
     }
     drop(rec);
     if let Some(m) = mcap {

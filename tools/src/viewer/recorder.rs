@@ -14,7 +14,7 @@ use foxglove::messages::{
 use foxglove::{Channel, Context};
 use ipc_types::config::Config;
 use ipc_types::messages::{
-    outcome, FrameHeader, HeightmapHeader, ProposalHeader, RobotState, ServoCommand,
+    outcome, primitive, FrameHeader, HeightmapHeader, ProposalHeader, RobotState, ServoCommand,
     SimControlResponse, Transition, WorkspaceBounds,
 };
 
@@ -494,7 +494,12 @@ impl Recorder {
                     [x, y, table_z + height as f64]
                 });
             if let Some(p) = position {
-                gif.mark_grasp(t.frame_id_s, p, yaw, t.outcome);
+                if a.is_push() {
+                    let direction = primitive::push_direction_rad(a.primitive, yaw);
+                    gif.mark_push(t.frame_id_s, p, direction);
+                } else {
+                    gif.mark_grasp(t.frame_id_s, p, yaw, t.outcome);
+                }
             }
         }
     }
