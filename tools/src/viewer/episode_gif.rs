@@ -228,7 +228,7 @@ mod tests {
     }
 
     #[test]
-    fn a_marked_grasp_and_a_marked_push_are_drawn_where_the_camera_sees_them_and_the_gif_reads_back() {
+    fn a_marked_grasp_and_push_are_drawn_where_the_camera_sees_them_and_the_gif_reads_back() {
         let grey = vec![128u8; 640 * 480 * 3];
         let mut gif = EpisodeGif::default();
         gif.add_frame(&header(3), &grey);
