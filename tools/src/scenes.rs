@@ -244,7 +244,6 @@ fn random_block(rng: &mut StdRng) -> (ShapeKind, [u8; 3]) {
     )
 }
 
-/// A block lying flat on the table (1 mm above it) at `yaw`.
 fn inside_layout(config: &Config, x: f64, y: f64) -> bool {
     let ws = config.workspace.bounds;
     x >= ws.x_min_m + LAYOUT_MARGIN_M
@@ -398,7 +397,6 @@ fn tilt(rng: &mut StdRng, mut o: SceneObject) -> SceneObject {
     o
 }
 
-/// A world holding `objects` at their poses, settled.
 /// An empty cell for a suite's scene. Its random piles are dropped, whatever share of
 /// training resets the config packs.
 fn suite_world(config: &Config) -> Result<SimWorld> {
@@ -407,6 +405,7 @@ fn suite_world(config: &Config) -> Result<SimWorld> {
     SimWorld::new(&config).map_err(|e| anyhow::anyhow!("{e}"))
 }
 
+/// A world holding `objects` at their poses, settled.
 fn world_with(config: &Config, objects: &[SceneObject]) -> Result<SimWorld> {
     let mut world = suite_world(config)?;
     for o in objects {
@@ -888,8 +887,12 @@ mod tests {
                 };
                 assert_eq!(scene.objects.len(), m);
                 assert!(scene.spawn_penetrations().is_empty(), "{scene:?}");
-                assert_eq!(touching_count(&scene, 2.0 * CLUSTER_GAP_M), m, "{scene:?}");
-                assert!(is_one_cluster(&scene, 2.0 * CLUSTER_GAP_M), "{scene:?}");
+                assert_eq!(
+                    touching_count(&scene, 2.0 * packed::ROW_GAP_M),
+                    m,
+                    "{scene:?}"
+                );
+                assert!(is_one_cluster(&scene, 2.0 * packed::ROW_GAP_M), "{scene:?}");
             }
         }
     }
