@@ -2,6 +2,15 @@
 //! critical path), then transitions → acknowledgements, and training between messages, so
 //! that it overlaps the arm's motion (the transition of iteration k arrives after the proposal
 //! of k + 1).
+//!
+//! Training is deterministic: before a heightmap is answered, every transition already
+//! published is received and trained on. The controller publishes iteration k's transition
+//! before it moves for k + 1 and triggers the frame of k + 2, so the proposal of k + 2 always
+//! sees the network trained through k, and each replay draw sees the memory through the
+//! transition it trains — whatever the machine's load. (Training only between messages let a
+//! frame that came quickly, after an action that did not move, be answered with older weights,
+//! and two runs with the same seeds parted on the same heightmap after 128 identical actions:
+//! README, "The 300-cell empty test in training".)
 
 use std::sync::atomic::AtomicBool;
 
@@ -26,9 +35,24 @@ pub fn serve(bus: &Bus, config: &Config, stop: &AtomicBool) -> anyhow::Result<()
     let channels = node.model.num_primitives;
     let proposals = bus.slice_outbox(&services::PROPOSAL, channels * r * rows * cols * 4)?;
     let acks = bus.outbox(&services::TRANSITION_ACK)?;
+    // Persists (and acknowledges) every transition published so far.
+    let receive_transitions = |node: &mut InferenceNode| -> anyhow::Result<()> {
+        while let Some(t) = transitions.receive()? {
+            if let Some(ack) = node.handle_transition(&t)? {
+                acks.send(ack)?;
+            }
+        }
+        Ok(())
+    };
     let inputs = Inputs::new()
         .on(&heightmaps, |node: &mut InferenceNode, cx| {
             while let Some(sample) = heightmaps.receive()? {
+                receive_transitions(node)?;
+                while node.has_pending_training() {
+                    if let Some(ack) = node.train_pending()? {
+                        acks.send(ack)?;
+                    }
+                }
                 let h = *sample.user_header();
                 match node.handle_heightmap(&h, sample.payload()) {
                     Ok((mut proposal, qmaps)) => {
@@ -49,14 +73,7 @@ pub fn serve(bus: &Bus, config: &Config, stop: &AtomicBool) -> anyhow::Result<()
             }
             Ok(())
         })
-        .on(&transitions, |node, _| {
-            while let Some(t) = transitions.receive()? {
-                if let Some(ack) = node.handle_transition(&t)? {
-                    acks.send(ack)?;
-                }
-            }
-            Ok(())
-        })
+        .on(&transitions, |node, _| receive_transitions(node))
         .between_messages(|node, _| {
             if !node.has_pending_training() {
                 return Ok(false);

@@ -174,3 +174,99 @@ fn server_answers_heightmaps_and_acknowledges_transitions_over_the_bus() {
         server.join().unwrap().unwrap();
     });
 }
+
+#[test]
+fn a_heightmap_is_answered_only_after_the_transitions_published_before_it_are_trained() {
+    let config = small_config("d");
+    let prefix = config.deployment.prefix.clone();
+    let stop = AtomicBool::new(false);
+    std::thread::scope(|s| {
+        let server = s.spawn(|| {
+            let bus = Bus::open(&prefix, "inference").unwrap();
+            inference::serve(&bus, &config, &stop)
+        });
+        // A failed assertion below still stops the server (the scope joins it).
+        let _stop_on_exit = StopOnDrop(&stop);
+        let bus = Bus::open(&prefix, "test-controller").unwrap();
+        let proposals: SliceInbox<ProposalHeader> = bus.slice_inbox(&services::PROPOSAL).unwrap();
+        let (header, payload) = heightmap_message(&config, 1);
+        let maps = bus
+            .slice_outbox::<HeightmapHeader>(&services::HEIGHTMAP, payload.len())
+            .unwrap();
+        let transitions = bus.outbox::<Transition>(&services::TRANSITION).unwrap();
+        let parts = [
+            &payload[..64 * 64 * 3],
+            &payload[HeightmapLayout::new(64, 64).depth_offset..],
+        ];
+        let send_frame = |frame_id: u64| {
+            let h = HeightmapHeader {
+                source_frame_id: frame_id,
+                ..header
+            };
+            maps.send_parts(h, &parts).unwrap();
+        };
+        // Each answer's frame and Q-maps, in order.
+        let answers = |n: usize| {
+            let mut got = Vec::new();
+            while got.len() < n {
+                let sample = proposals
+                    .receive_timeout(Duration::from_secs(30))
+                    .unwrap()
+                    .expect("an answer");
+                let q = bytes_as_f32(sample.payload()).unwrap().to_vec();
+                got.push((sample.user_header().source_frame_id, q));
+            }
+            got
+        };
+        // Until the server listens, heightmaps may be lost: resend frame 1 until answered.
+        let mut first = None;
+        for _ in 0..100 {
+            send_frame(1);
+            if let Some(sample) = proposals
+                .receive_timeout(Duration::from_millis(300))
+                .unwrap()
+            {
+                first = Some(bytes_as_f32(sample.payload()).unwrap().to_vec());
+                break;
+            }
+        }
+        let untrained = first.expect("frame 1 answered");
+        while proposals
+            .receive_timeout(Duration::from_millis(200))
+            .unwrap()
+            .is_some()
+        {}
+        // While the server works on frame 2, the controller publishes the transition of frame 1
+        // and then frame 3 (the order of a real iteration): frame 3 is answered after training
+        // on it, although it was waiting in the inbox when frame 2's answer went out.
+        send_frame(2);
+        transitions
+            .send(Transition {
+                iteration: 0,
+                frame_id_s: 1,
+                frame_id_s_next: 1,
+                reward: 1.0,
+                next_max_q: 0.2,
+                ..Default::default()
+            })
+            .unwrap();
+        send_frame(3);
+        let got = answers(2);
+        assert_eq!((got[0].0, got[1].0), (2, 3));
+        assert!(
+            got[1].1 != untrained,
+            "frame 3 answered with the weights from before the transition published ahead of it"
+        );
+        stop.store(true, Ordering::Relaxed);
+        server.join().unwrap().unwrap();
+    });
+}
+
+/// Sets the flag when dropped, so that a panicking test thread still stops the server.
+struct StopOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for StopOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
