@@ -11,7 +11,9 @@ use ipc_types::messages::{
     HeightmapHeader, HeightmapLayout, ProposalHeader, Transition, TransitionAck, WorkspaceBounds,
 };
 use ipc_types::services;
-use ipc_types::transport::{bytes_as_f32, f32_as_bytes, Bus, Inbox, SliceInbox};
+use ipc_types::transport::{
+    bytes_as_f32, f32_as_bytes, Bus, Inbox, Outbox, SliceInbox, SliceOutbox,
+};
 
 fn heightmap_message(config: &Config, frame_id: u64) -> (HeightmapHeader, Vec<u8>) {
     let ws = config.workspace.bounds;
@@ -87,21 +89,14 @@ fn handler_answers_a_heightmap_with_a_proposal_inside_the_workspace() {
 #[test]
 fn server_answers_heightmaps_and_acknowledges_transitions_over_the_bus() {
     let config = small_config("b");
-    let prefix = config.deployment.prefix.clone();
-    let stop = AtomicBool::new(false);
-    std::thread::scope(|s| {
-        let server = s.spawn(|| {
-            let bus = Bus::open(&prefix, "inference").unwrap();
-            inference::serve(&bus, &config, &stop)
-        });
-        let bus = Bus::open(&prefix, "test-controller").unwrap();
-        let proposals: SliceInbox<ProposalHeader> = bus.slice_inbox(&services::PROPOSAL).unwrap();
+    with_server(&config, |bus| {
         let acks: Inbox<TransitionAck> = bus.inbox(&services::TRANSITION_ACK).unwrap();
         let (header, payload) = heightmap_message(&config, 1);
-        let maps = bus
-            .slice_outbox::<HeightmapHeader>(&services::HEIGHTMAP, payload.len())
-            .unwrap();
-        let transitions = bus.outbox::<Transition>(&services::TRANSITION).unwrap();
+        let ControllerPorts {
+            proposals,
+            maps,
+            transitions,
+        } = ControllerPorts::open(bus, payload.len());
         let mut got = None;
         for _ in 0..100 {
             maps.send_parts(
@@ -170,30 +165,19 @@ fn server_answers_heightmaps_and_acknowledges_transitions_over_the_bus() {
             last.trained_updates, 1,
             "one update: the transition (nothing else to replay)"
         );
-        stop.store(true, Ordering::Relaxed);
-        server.join().unwrap().unwrap();
     });
 }
 
 #[test]
 fn a_heightmap_is_answered_only_after_the_transitions_published_before_it_are_trained() {
     let config = small_config("d");
-    let prefix = config.deployment.prefix.clone();
-    let stop = AtomicBool::new(false);
-    std::thread::scope(|s| {
-        let server = s.spawn(|| {
-            let bus = Bus::open(&prefix, "inference").unwrap();
-            inference::serve(&bus, &config, &stop)
-        });
-        // A failed assertion below still stops the server (the scope joins it).
-        let _stop_on_exit = StopOnDrop(&stop);
-        let bus = Bus::open(&prefix, "test-controller").unwrap();
-        let proposals: SliceInbox<ProposalHeader> = bus.slice_inbox(&services::PROPOSAL).unwrap();
+    with_server(&config, |bus| {
         let (header, payload) = heightmap_message(&config, 1);
-        let maps = bus
-            .slice_outbox::<HeightmapHeader>(&services::HEIGHTMAP, payload.len())
-            .unwrap();
-        let transitions = bus.outbox::<Transition>(&services::TRANSITION).unwrap();
+        let ControllerPorts {
+            proposals,
+            maps,
+            transitions,
+        } = ControllerPorts::open(bus, payload.len());
         let parts = [
             &payload[..64 * 64 * 3],
             &payload[HeightmapLayout::new(64, 64).depth_offset..],
@@ -257,9 +241,44 @@ fn a_heightmap_is_answered_only_after_the_transitions_published_before_it_are_tr
             got[1].1 != untrained,
             "frame 3 answered with the weights from before the transition published ahead of it"
         );
-        stop.store(true, Ordering::Relaxed);
+    });
+}
+
+/// Runs `body` with a bus of its own against the inference server on `config`'s prefix,
+/// served from a scoped thread; the server stops when `body` returns or panics.
+fn with_server(config: &Config, body: impl FnOnce(&Bus)) {
+    let prefix = &config.deployment.prefix;
+    let stop = AtomicBool::new(false);
+    std::thread::scope(|s| {
+        let server = s.spawn(|| {
+            let bus = Bus::open(prefix, "inference").unwrap();
+            inference::serve(&bus, config, &stop)
+        });
+        {
+            let _stop_on_exit = StopOnDrop(&stop);
+            body(&Bus::open(prefix, "test-controller").unwrap());
+        }
         server.join().unwrap().unwrap();
     });
+}
+
+/// The controller's side of the inference server's topics.
+struct ControllerPorts {
+    proposals: SliceInbox<ProposalHeader>,
+    maps: SliceOutbox<HeightmapHeader>,
+    transitions: Outbox<Transition>,
+}
+
+impl ControllerPorts {
+    fn open(bus: &Bus, heightmap_len: usize) -> Self {
+        Self {
+            proposals: bus.slice_inbox(&services::PROPOSAL).unwrap(),
+            maps: bus
+                .slice_outbox(&services::HEIGHTMAP, heightmap_len)
+                .unwrap(),
+            transitions: bus.outbox(&services::TRANSITION).unwrap(),
+        }
+    }
 }
 
 /// Sets the flag when dropped, so that a panicking test thread still stops the server.
